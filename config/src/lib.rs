@@ -1,0 +1,1090 @@
+//! The one typed configuration of a CIRBA swarm.
+//!
+//! Every constant and default of the model (MODEL.md) lives in `config/swarm.toml`, which is
+//! compiled into this crate. A user's file is laid over it: it names only what it changes, a key
+//! the defaults do not have is an error, and the result is validated as a whole, with errors
+//! that name the field and the rule it breaks.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The default configuration, as kept in the repository.
+pub const DEFAULT_TOML: &str = include_str!("../swarm.toml");
+
+/// Largest swarm the runtime is built for; service limits are sized for it.
+pub const MAX_ROBOTS: u16 = 64;
+
+/// An independent seed for stream `stream` (a robot's id, a figure's series) of seed `base`.
+///
+/// SplitMix64 of the pair, so that neighbouring ids give unrelated streams.
+pub fn derive_seed(base: u64, stream: u64) -> u64 {
+    let mut z = base ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Why a configuration could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read configuration {path}: {source}")]
+    Read {
+        /// The file asked for.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The text is not TOML.
+    #[error("{origin} is not valid TOML: {message}")]
+    Syntax {
+        /// Where the text came from.
+        origin: String,
+        /// The parser's account, with line and column.
+        message: String,
+    },
+    /// A key that no setting has.
+    #[error("{origin}: `{field}` is not a setting (known here: {known})")]
+    UnknownKey {
+        /// Where the text came from.
+        origin: String,
+        /// Dotted path of the key.
+        field: String,
+        /// The keys that exist at that level.
+        known: String,
+    },
+    /// A value of the wrong type or shape.
+    #[error("{origin}: `{field}`: {message}")]
+    Shape {
+        /// Where the text came from.
+        origin: String,
+        /// Dotted path of the value.
+        field: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A value that breaks a rule of the model.
+    #[error("{origin}: {field} = {value} {rule}")]
+    Invalid {
+        /// Where the configuration came from.
+        origin: String,
+        /// Dotted path of the value.
+        field: String,
+        /// The value as given.
+        value: String,
+        /// The rule, phrased to follow the value.
+        rule: String,
+    },
+}
+
+/// How the world advances time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockMode {
+    /// Tick `t+1` starts only when every robot answered tick `t` (or its deadline passed).
+    Lockstep,
+    /// Ticks follow the wall clock; a late robot's last actuation is held.
+    Realtime,
+}
+
+/// Where a robot's mood comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MoodSource {
+    /// The robot's seeded generator: runs are reproducible.
+    Seeded,
+    /// The operating system's entropy: the paper's "hardware noise".
+    Entropy,
+}
+
+/// The swarm as a whole and its clock.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwarmSettings {
+    /// Number of robot processes.
+    pub robots: u16,
+    /// Seed of the world; each robot's generator derives from it and the robot's id.
+    pub seed: u64,
+    /// Simulated seconds a launch runs; 0 runs until stopped.
+    pub duration: f64,
+    /// Lockstep or real time.
+    pub clock: ClockMode,
+    /// Control ticks per simulated second.
+    pub control_hz: f64,
+    /// RK4 substep of the plant, seconds.
+    pub physics_dt: f64,
+    /// Lockstep: wall milliseconds the world waits for a robot's answer.
+    pub answer_deadline_ms: u64,
+    /// Where moods come from.
+    pub mood_source: MoodSource,
+}
+
+/// The robot's body, eq. 5 and 7.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantParams {
+    /// Moment of inertia `m`.
+    pub mass: f64,
+    /// Spring `k` pulling the heading toward 0.
+    pub spring: f64,
+    /// Damping `c`.
+    pub damping: f64,
+    /// Radius of the body disc, metres.
+    pub radius: f64,
+}
+
+/// Gains learned per place, eq. 9.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainParams {
+    /// Initial proportional gain.
+    pub kp0: f64,
+    /// Initial derivative gain.
+    pub kd0: f64,
+    /// Saturation of the proportional gain.
+    pub kps: f64,
+    /// Saturation of the derivative gain.
+    pub kds: f64,
+    /// Scale of a visit's random kp step.
+    pub s1: f64,
+    /// Scale of a visit's random kd step.
+    pub s2: f64,
+    /// Side of a place (grid cell), metres.
+    pub cell_size: f64,
+}
+
+/// Decisions and learning, eq. 3, 4, 13.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecisionParams {
+    /// Weight of the mood, `w_m`.
+    pub mood_weight: f64,
+    /// Learning resolution `dL`.
+    pub learning_rate: f64,
+    /// Fall of `P_exp_call` after an unrewarded return.
+    pub unlearn_penalty: f64,
+    /// Floor of both experiences.
+    pub p_exp_min: f64,
+    /// A probability above this means act.
+    pub act_threshold: f64,
+    /// Seconds between light-search decisions of a hungry wanderer.
+    pub interval: f64,
+}
+
+/// Sensors and the thresholds that read them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SenseParams {
+    /// `L_h`: light above this feeds.
+    pub happiness_threshold: f64,
+    /// Hungry below this energy.
+    pub hunger_threshold: f64,
+    /// Angle of each eye off the heading, degrees.
+    pub eye_angle_deg: f64,
+    /// Distance of the eyes from the body centre, metres.
+    pub eye_offset: f64,
+    /// Proximity range to other robots, metres.
+    pub sense_range: f64,
+    /// Standard deviation of the noise on each light reading.
+    pub light_noise_std: f64,
+}
+
+/// Speeds and steering.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionParams {
+    /// Speed of travel, m/s.
+    pub cruise_speed: f64,
+    /// `v_max`, m/s.
+    pub max_speed: f64,
+    /// `k_photo`: heading offset per unit of normalised eye difference.
+    pub photo_gain: f64,
+    /// Bound of the phototaxis offset, radians.
+    pub max_heading_offset: f64,
+    /// Seconds between random-walk turns.
+    pub wander_interval: f64,
+    /// Largest random-walk turn, radians.
+    pub wander_turn: f64,
+}
+
+/// The reflex that frees a stuck robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReflexParams {
+    /// Moving less than this ...
+    pub stuck_eps: f64,
+    /// ... over this many seconds while commanded to move means stuck.
+    pub stuck_time: f64,
+    /// Seconds the escape holds the motors.
+    pub escape_time: f64,
+    /// Reverse speed of the escape, m/s.
+    pub escape_speed: f64,
+    /// Largest random turn of the escape, radians.
+    pub escape_turn: f64,
+}
+
+/// Energy, hunger and feeding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnergyParams {
+    /// Energy at start.
+    pub initial: f64,
+    /// Largest energy.
+    pub max: f64,
+    /// Loss per second.
+    pub decay: f64,
+    /// Gain per second while the light reading exceeds `L_h`.
+    pub feed_rate: f64,
+    /// Energy of one reward at home.
+    pub home_meal: f64,
+}
+
+/// The home-call schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CallParams {
+    /// Time of the first call.
+    pub first: f64,
+    /// Time between calls.
+    pub period: f64,
+    /// How long a call is open.
+    pub window: f64,
+    /// `p_home_reward`: chance a robot that came home is fed.
+    pub reward_probability: f64,
+}
+
+/// The home base.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HomeBase {
+    /// Centre, x.
+    pub x: f64,
+    /// Centre, y.
+    pub y: f64,
+    /// Inside this radius a robot is home.
+    pub radius: f64,
+}
+
+/// The rectangle the robots live in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArenaParams {
+    /// Extent in x, from 0.
+    pub width: f64,
+    /// Extent in y, from 0.
+    pub height: f64,
+    /// Pitch of the grid of start positions around home.
+    pub start_spacing: f64,
+}
+
+/// A light source.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightSource {
+    /// Position, x.
+    pub x: f64,
+    /// Position, y.
+    pub y: f64,
+    /// `I0`.
+    pub intensity: f64,
+    /// `d0`, the distance at which the reading halves.
+    pub d0: f64,
+}
+
+/// An obstacle in the arena.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Obstacle {
+    /// A disc.
+    Circle {
+        /// Centre, x.
+        x: f64,
+        /// Centre, y.
+        y: f64,
+        /// Radius.
+        radius: f64,
+    },
+    /// An axis-aligned box.
+    Box {
+        /// Centre, x.
+        x: f64,
+        /// Centre, y.
+        y: f64,
+        /// Extent in x.
+        width: f64,
+        /// Extent in y.
+        height: f64,
+    },
+}
+
+/// Formation and the group protocol (MODEL section 6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationParams {
+    /// Side of the triangle, and row pitch of the wedge, metres.
+    pub spacing: f64,
+    /// Heading correction per metre of cross-track slot error (0 = the paper's rule alone).
+    pub slot_gain: f64,
+    /// Bound of that correction, radians.
+    pub max_slot_correction: f64,
+    /// Speed correction per metre of along-track slot error.
+    pub speed_gain: f64,
+    /// A follower within this distance of its slot holds formation.
+    pub slot_tolerance: f64,
+    /// A challenger must exceed the lead's light by this ...
+    pub lead_margin: f64,
+    /// ... for this many seconds to take the lead.
+    pub lead_dwell: f64,
+    /// Control ticks between decision rounds.
+    pub round_ticks: u32,
+}
+
+/// How the paper's figures are drawn from the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureParams {
+    /// Fig. 2: number of decisions of one robot.
+    pub trials: u32,
+    /// Fig. 2: chance that a goal-directed search finds light.
+    pub p_find_seeking: f64,
+    /// Fig. 2: chance that a random walk finds light.
+    pub p_find_wandering: f64,
+    /// Fig. 3: number of visits to one place.
+    pub visits: u32,
+    /// Fig. 3: robots whose gains make the group's.
+    pub robots: u16,
+    /// Fig. 4: the visits whose gains drive the heading responses.
+    pub response_visits: Vec<u32>,
+    /// Fig. 4: initial heading.
+    pub theta0: f64,
+    /// Fig. 4: reference heading.
+    pub theta_ref: f64,
+    /// Fig. 4: simulated seconds of each response.
+    pub response_duration: f64,
+}
+
+/// The whole configuration of a swarm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwarmConfig {
+    /// The swarm and its clock.
+    pub swarm: SwarmSettings,
+    /// The body.
+    pub plant: PlantParams,
+    /// Gains per place.
+    pub gains: GainParams,
+    /// Decisions and learning.
+    pub decision: DecisionParams,
+    /// Sensors.
+    pub senses: SenseParams,
+    /// Speeds and steering.
+    pub motion: MotionParams,
+    /// The escape reflex.
+    pub reflex: ReflexParams,
+    /// Energy and feeding.
+    pub energy: EnergyParams,
+    /// Home calls.
+    pub calls: CallParams,
+    /// The home base.
+    pub home: HomeBase,
+    /// The arena.
+    pub arena: ArenaParams,
+    /// Light sources.
+    pub lights: Vec<LightSource>,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Formation and group protocol.
+    pub formation: FormationParams,
+    /// The paper's figures.
+    pub figures: FigureParams,
+}
+
+impl Default for SwarmConfig {
+    fn default() -> Self {
+        // The embedded defaults are part of the program, checked by a unit test; they are not input.
+        Self::from_toml(DEFAULT_TOML, "the built-in defaults")
+            .expect("the built-in config/swarm.toml is valid")
+    }
+}
+
+impl SwarmConfig {
+    /// Reads `path`, lays it over the defaults and validates the result.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Loads `path` when given, the defaults otherwise.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok(Self::default()),
+        }
+    }
+
+    /// Lays `text` (TOML, from `origin`) over the defaults and validates the result.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let syntax = |origin: &str, e: toml::de::Error| ConfigError::Syntax {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        };
+        let overlay: toml::Table = text.parse().map_err(|e| syntax(origin, e))?;
+        let mut merged: toml::Table = DEFAULT_TOML
+            .parse()
+            .map_err(|e| syntax("the built-in defaults", e))?;
+        overlay_table(&mut merged, overlay, "", origin)?;
+        let config: SwarmConfig =
+            serde_path_to_error::deserialize(merged).map_err(|e| ConfigError::Shape {
+                origin: origin.to_string(),
+                field: e.path().to_string(),
+                // toml appends its own "in `path`" line; the path is already given
+                message: e
+                    .inner()
+                    .to_string()
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .to_string(),
+            })?;
+        config.validate().map_err(|e| match e {
+            ConfigError::Invalid {
+                field, value, rule, ..
+            } => ConfigError::Invalid {
+                origin: origin.to_string(),
+                field,
+                value,
+                rule,
+            },
+            other => other,
+        })?;
+        Ok(config)
+    }
+
+    /// The configuration as TOML, complete (every key), for a run's record.
+    pub fn to_toml(&self) -> String {
+        // Serialising plain structs of numbers, strings and arrays cannot fail.
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Seconds of one control tick.
+    pub fn control_dt(&self) -> f64 {
+        1.0 / self.swarm.control_hz
+    }
+
+    /// Physics substeps per control tick.
+    pub fn substeps(&self) -> u32 {
+        (self.control_dt() / self.swarm.physics_dt).round() as u32
+    }
+
+    /// Checks every rule of the model; the first broken one is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.swarm;
+        if s.robots == 0 || s.robots > MAX_ROBOTS {
+            return Err(invalid(
+                "swarm.robots",
+                s.robots,
+                format!("must be between 1 and {MAX_ROBOTS}"),
+            ));
+        }
+        non_negative("swarm.duration", s.duration)?;
+        positive("swarm.control_hz", s.control_hz)?;
+        positive("swarm.physics_dt", s.physics_dt)?;
+        let steps = self.control_dt() / s.physics_dt;
+        if steps < 1.0 || (steps - steps.round()).abs() > 1e-6 {
+            return Err(invalid(
+                "swarm.physics_dt",
+                s.physics_dt,
+                format!(
+                    "must divide the control period 1/control_hz = {} s a whole number of times",
+                    self.control_dt()
+                ),
+            ));
+        }
+        if s.answer_deadline_ms == 0 {
+            return Err(invalid("swarm.answer_deadline_ms", 0, "must be positive"));
+        }
+
+        let p = &self.plant;
+        positive("plant.mass", p.mass)?;
+        positive("plant.spring", p.spring)?;
+        positive("plant.damping", p.damping)?;
+        positive("plant.radius", p.radius)?;
+
+        let g = &self.gains;
+        for (field, v) in [
+            ("gains.kp0", g.kp0),
+            ("gains.kd0", g.kd0),
+            ("gains.kps", g.kps),
+            ("gains.kds", g.kds),
+            ("gains.s1", g.s1),
+            ("gains.s2", g.s2),
+            ("gains.cell_size", g.cell_size),
+        ] {
+            positive(field, v)?;
+        }
+        if g.kp0 <= p.spring {
+            return Err(invalid(
+                "gains.kp0",
+                g.kp0,
+                format!(
+                    "must exceed plant.spring (k) = {}, else the robot cannot turn",
+                    p.spring
+                ),
+            ));
+        }
+        if g.kp0 <= g.kd0 {
+            return Err(invalid(
+                "gains.kp0",
+                g.kp0,
+                format!("must exceed gains.kd0 = {} (the paper's kp0 > kd0)", g.kd0),
+            ));
+        }
+        if g.kps < g.kp0 {
+            return Err(invalid(
+                "gains.kps",
+                g.kps,
+                format!(
+                    "is a saturation and may not be below its start gains.kp0 = {}",
+                    g.kp0
+                ),
+            ));
+        }
+        if g.kds < g.kd0 {
+            return Err(invalid(
+                "gains.kds",
+                g.kds,
+                format!(
+                    "is a saturation and may not be below its start gains.kd0 = {}",
+                    g.kd0
+                ),
+            ));
+        }
+
+        let d = &self.decision;
+        unit_open_closed("decision.mood_weight", d.mood_weight)?;
+        positive("decision.learning_rate", d.learning_rate)?;
+        positive("decision.unlearn_penalty", d.unlearn_penalty)?;
+        non_negative("decision.p_exp_min", d.p_exp_min)?;
+        finite("decision.act_threshold", d.act_threshold)?;
+        if d.act_threshold <= 0.0 || d.act_threshold >= 1.0 {
+            return Err(invalid(
+                "decision.act_threshold",
+                d.act_threshold,
+                "must lie strictly between 0 and 1",
+            ));
+        }
+        positive("decision.interval", d.interval)?;
+
+        let n = &self.senses;
+        positive("senses.happiness_threshold", n.happiness_threshold)?;
+        positive("senses.hunger_threshold", n.hunger_threshold)?;
+        positive("senses.eye_angle_deg", n.eye_angle_deg)?;
+        if n.eye_angle_deg >= 90.0 {
+            return Err(invalid(
+                "senses.eye_angle_deg",
+                n.eye_angle_deg,
+                "must be below 90, else the eyes do not look ahead",
+            ));
+        }
+        positive("senses.eye_offset", n.eye_offset)?;
+        positive("senses.sense_range", n.sense_range)?;
+        non_negative("senses.light_noise_std", n.light_noise_std)?;
+
+        let m = &self.motion;
+        positive("motion.cruise_speed", m.cruise_speed)?;
+        positive("motion.max_speed", m.max_speed)?;
+        if m.cruise_speed > m.max_speed {
+            return Err(invalid(
+                "motion.cruise_speed",
+                m.cruise_speed,
+                format!("may not exceed motion.max_speed = {}", m.max_speed),
+            ));
+        }
+        positive("motion.photo_gain", m.photo_gain)?;
+        positive("motion.max_heading_offset", m.max_heading_offset)?;
+        positive("motion.wander_interval", m.wander_interval)?;
+        positive("motion.wander_turn", m.wander_turn)?;
+
+        let r = &self.reflex;
+        positive("reflex.stuck_eps", r.stuck_eps)?;
+        positive("reflex.stuck_time", r.stuck_time)?;
+        positive("reflex.escape_time", r.escape_time)?;
+        positive("reflex.escape_speed", r.escape_speed)?;
+        if r.escape_speed > m.max_speed {
+            return Err(invalid(
+                "reflex.escape_speed",
+                r.escape_speed,
+                format!("may not exceed motion.max_speed = {}", m.max_speed),
+            ));
+        }
+        positive("reflex.escape_turn", r.escape_turn)?;
+
+        let e = &self.energy;
+        positive("energy.max", e.max)?;
+        non_negative("energy.initial", e.initial)?;
+        if e.initial > e.max {
+            return Err(invalid(
+                "energy.initial",
+                e.initial,
+                format!("may not exceed energy.max = {}", e.max),
+            ));
+        }
+        positive("energy.decay", e.decay)?;
+        positive("energy.feed_rate", e.feed_rate)?;
+        positive("energy.home_meal", e.home_meal)?;
+        if n.hunger_threshold >= e.max {
+            return Err(invalid(
+                "senses.hunger_threshold",
+                n.hunger_threshold,
+                format!(
+                    "must be below energy.max = {}, else the robot is never sated",
+                    e.max
+                ),
+            ));
+        }
+
+        let c = &self.calls;
+        non_negative("calls.first", c.first)?;
+        positive("calls.period", c.period)?;
+        positive("calls.window", c.window)?;
+        if c.window > c.period {
+            return Err(invalid(
+                "calls.window",
+                c.window,
+                format!(
+                    "may not exceed calls.period = {}: calls would overlap",
+                    c.period
+                ),
+            ));
+        }
+        unit_closed("calls.reward_probability", c.reward_probability)?;
+
+        let a = &self.arena;
+        positive("arena.width", a.width)?;
+        positive("arena.height", a.height)?;
+        positive("arena.start_spacing", a.start_spacing)?;
+        if a.start_spacing < 2.0 * p.radius {
+            return Err(invalid(
+                "arena.start_spacing",
+                a.start_spacing,
+                format!(
+                    "must be at least two body radii ({}), else robots start inside each other",
+                    2.0 * p.radius
+                ),
+            ));
+        }
+        let h = &self.home;
+        positive("home.radius", h.radius)?;
+        inside_arena("home", h.x, h.y, a)?;
+
+        if self.lights.is_empty() {
+            return Err(invalid(
+                "lights",
+                "[]",
+                "must hold at least one light: light is the robots' food",
+            ));
+        }
+        for (i, l) in self.lights.iter().enumerate() {
+            inside_arena(&format!("lights[{i}]"), l.x, l.y, a)?;
+            positive(&format!("lights[{i}].intensity"), l.intensity)?;
+            positive(&format!("lights[{i}].d0"), l.d0)?;
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let at = format!("obstacles[{i}]");
+            match *o {
+                Obstacle::Circle { x, y, radius } => {
+                    inside_arena(&at, x, y, a)?;
+                    positive(&format!("{at}.radius"), radius)?;
+                }
+                Obstacle::Box {
+                    x,
+                    y,
+                    width,
+                    height,
+                } => {
+                    inside_arena(&at, x, y, a)?;
+                    positive(&format!("{at}.width"), width)?;
+                    positive(&format!("{at}.height"), height)?;
+                }
+            }
+        }
+
+        let f = &self.formation;
+        positive("formation.spacing", f.spacing)?;
+        if f.spacing < 2.0 * p.radius {
+            return Err(invalid(
+                "formation.spacing",
+                f.spacing,
+                format!(
+                    "must be at least two body radii ({}): slots would overlap",
+                    2.0 * p.radius
+                ),
+            ));
+        }
+        non_negative("formation.slot_gain", f.slot_gain)?;
+        non_negative("formation.max_slot_correction", f.max_slot_correction)?;
+        non_negative("formation.speed_gain", f.speed_gain)?;
+        positive("formation.slot_tolerance", f.slot_tolerance)?;
+        non_negative("formation.lead_margin", f.lead_margin)?;
+        non_negative("formation.lead_dwell", f.lead_dwell)?;
+        if f.round_ticks == 0 {
+            return Err(invalid("formation.round_ticks", 0, "must be at least 1"));
+        }
+
+        let fig = &self.figures;
+        if fig.trials == 0 {
+            return Err(invalid("figures.trials", 0, "must be at least 1"));
+        }
+        unit_closed("figures.p_find_seeking", fig.p_find_seeking)?;
+        unit_closed("figures.p_find_wandering", fig.p_find_wandering)?;
+        if fig.visits == 0 {
+            return Err(invalid("figures.visits", 0, "must be at least 1"));
+        }
+        if fig.robots == 0 || fig.robots > MAX_ROBOTS {
+            return Err(invalid(
+                "figures.robots",
+                fig.robots,
+                format!("must be between 1 and {MAX_ROBOTS}"),
+            ));
+        }
+        if fig.response_visits.is_empty()
+            || fig.response_visits.windows(2).any(|w| w[0] >= w[1])
+            || fig.response_visits[0] == 0
+            || fig.response_visits.iter().any(|&v| v > fig.visits)
+        {
+            return Err(invalid(
+                "figures.response_visits",
+                format!("{:?}", fig.response_visits),
+                format!(
+                    "must be visits in strictly increasing order within 1..={}",
+                    fig.visits
+                ),
+            ));
+        }
+        finite("figures.theta0", fig.theta0)?;
+        finite("figures.theta_ref", fig.theta_ref)?;
+        positive("figures.response_duration", fig.response_duration)?;
+        Ok(())
+    }
+}
+
+/// Lays `overlay` onto `base`, refusing keys that `base` does not have.
+fn overlay_table(
+    base: &mut toml::Table,
+    overlay: toml::Table,
+    prefix: &str,
+    origin: &str,
+) -> Result<(), ConfigError> {
+    for (key, value) in overlay {
+        let field = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match base.get_mut(&key) {
+            None => {
+                return Err(ConfigError::UnknownKey {
+                    origin: origin.to_string(),
+                    field,
+                    known: base.keys().cloned().collect::<Vec<_>>().join(", "),
+                });
+            }
+            Some(toml::Value::Table(inner)) => match value {
+                toml::Value::Table(over) => overlay_table(inner, over, &field, origin)?,
+                other => {
+                    return Err(ConfigError::Shape {
+                        origin: origin.to_string(),
+                        field,
+                        message: format!("must be a table, found {}", other.type_str()),
+                    });
+                }
+            },
+            Some(slot) => *slot = value,
+        }
+    }
+    Ok(())
+}
+
+fn invalid(field: &str, value: impl std::fmt::Display, rule: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        origin: "configuration".to_string(),
+        field: field.to_string(),
+        value: value.to_string(),
+        rule: rule.into(),
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "is not a finite number"))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be positive"))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "may not be negative"))
+    }
+}
+
+fn unit_closed(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "is a probability and must lie in [0, 1]"))
+    }
+}
+
+fn unit_open_closed(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must lie in (0, 1]"))
+    }
+}
+
+fn inside_arena(field: &str, x: f64, y: f64, a: &ArenaParams) -> Result<(), ConfigError> {
+    finite(&format!("{field}.x"), x)?;
+    finite(&format!("{field}.y"), y)?;
+    if !(0.0..=a.width).contains(&x) {
+        return Err(invalid(
+            &format!("{field}.x"),
+            x,
+            format!("must lie inside the arena, 0..={}", a.width),
+        ));
+    }
+    if !(0.0..=a.height).contains(&y) {
+        return Err(invalid(
+            &format!("{field}.y"),
+            y,
+            format!("must lie inside the arena, 0..={}", a.height),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> String {
+        match SwarmConfig::from_toml(text, "test.toml") {
+            Ok(_) => panic!("accepted: {text}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn derived_seeds_differ_per_stream_and_repeat() {
+        assert_eq!(derive_seed(7, 1), derive_seed(7, 1));
+        assert_ne!(derive_seed(7, 1), derive_seed(7, 2));
+        assert_ne!(derive_seed(7, 1), derive_seed(8, 1));
+    }
+
+    #[test]
+    fn defaults_load_and_hold_the_papers_values() {
+        let c = SwarmConfig::default();
+        assert_eq!(c.swarm.robots, 3);
+        assert_eq!(
+            (c.gains.kp0, c.gains.kd0, c.gains.kps, c.gains.kds),
+            (2.5, 0.5, 9.0, 5.0)
+        );
+        assert_eq!(c.plant.spring, 0.1);
+        assert_eq!(c.substeps(), 10);
+        assert_eq!(c.lights.len(), 1);
+        assert_eq!(c.obstacles.len(), 2);
+    }
+
+    #[test]
+    fn an_overlay_changes_only_what_it_names() {
+        let c = SwarmConfig::from_toml("[swarm]\nrobots = 5\n", "t").unwrap();
+        assert_eq!(c.swarm.robots, 5);
+        assert_eq!(c.swarm.seed, SwarmConfig::default().swarm.seed);
+    }
+
+    #[test]
+    fn arrays_are_replaced_whole() {
+        let c = SwarmConfig::from_toml(
+            "[[obstacles]]\nshape = \"box\"\nx = 5.0\ny = 5.0\nwidth = 1.0\nheight = 2.0\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(
+            c.obstacles,
+            vec![Obstacle::Box {
+                x: 5.0,
+                y: 5.0,
+                width: 1.0,
+                height: 2.0
+            }]
+        );
+    }
+
+    #[test]
+    fn round_trips_through_its_own_toml() {
+        let c = SwarmConfig::default();
+        let again = SwarmConfig::from_toml(&c.to_toml(), "t").unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn kp0_not_above_spring_is_refused_naming_the_field_and_why() {
+        let e = err("[gains]\nkp0 = 0.05\nkd0 = 0.01\n");
+        assert!(e.contains("gains.kp0 = 0.05"), "{e}");
+        assert!(e.contains("plant.spring (k) = 0.1"), "{e}");
+        assert!(e.contains("cannot turn"), "{e}");
+    }
+
+    #[test]
+    fn kp0_not_above_kd0_is_refused() {
+        let e = err("[gains]\nkd0 = 2.5\n");
+        assert!(
+            e.contains("gains.kp0 = 2.5 must exceed gains.kd0 = 2.5"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_saturation_below_its_start_is_refused() {
+        assert!(err("[gains]\nkps = 2.0\n").contains("gains.kps = 2 is a saturation"));
+        assert!(err("[gains]\nkds = 0.4\n").contains("gains.kds = 0.4 is a saturation"));
+    }
+
+    #[test]
+    fn nan_and_infinities_are_refused() {
+        assert!(err("[plant]\nmass = nan\n").contains("plant.mass = NaN is not a finite number"));
+        assert!(err("[plant]\ndamping = inf\n").contains("plant.damping = inf is not a finite"));
+        assert!(err("[decision]\nlearning_rate = -inf\n").contains("decision.learning_rate"));
+    }
+
+    #[test]
+    fn non_positive_constants_are_refused() {
+        assert!(err("[plant]\nmass = 0.0\n").contains("plant.mass = 0 must be positive"));
+        assert!(err("[arena]\nwidth = -3.0\n").contains("arena.width = -3 must be positive"));
+        assert!(err("[energy]\ndecay = 0.0\n").contains("energy.decay = 0 must be positive"));
+    }
+
+    #[test]
+    fn negative_sizes_are_refused_at_the_type() {
+        let e = err("[swarm]\nrobots = -2\n");
+        assert!(e.contains("`swarm.robots`"), "{e}");
+    }
+
+    #[test]
+    fn robot_count_is_bounded() {
+        assert!(err("[swarm]\nrobots = 0\n").contains("swarm.robots = 0 must be between 1 and 64"));
+        assert!(err("[swarm]\nrobots = 65\n").contains("swarm.robots = 65"));
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_with_their_path() {
+        let e = err("[gains]\nkp1 = 3.0\n");
+        assert!(e.contains("`gains.kp1` is not a setting"), "{e}");
+        assert!(e.contains("kp0"), "lists the known keys: {e}");
+        let e = err("[gainz]\nkp0 = 3.0\n");
+        assert!(e.contains("`gainz` is not a setting"), "{e}");
+        let e = err("[[lights]]\nx = 1.0\ny = 1.0\nintensity = 1.0\nd0 = 1.0\nhue = 3\n");
+        assert!(e.contains("lights[0]") && e.contains("hue"), "{e}");
+    }
+
+    #[test]
+    fn wrong_types_name_the_field() {
+        let e = err("[swarm]\nclock = \"sundial\"\n");
+        assert!(e.contains("`swarm.clock`"), "{e}");
+        let e = err("[plant]\nmass = \"heavy\"\n");
+        assert!(e.contains("`plant.mass`"), "{e}");
+        let e = err("plant = 3\n");
+        assert!(e.contains("`plant`: must be a table"), "{e}");
+    }
+
+    #[test]
+    fn text_that_is_not_toml_is_refused_with_its_origin() {
+        let e = err("[swarm\nrobots = 3\n");
+        assert!(e.starts_with("test.toml is not valid TOML"), "{e}");
+    }
+
+    #[test]
+    fn a_missing_file_names_the_path() {
+        let e = SwarmConfig::load(Path::new("/nonexistent/swarm.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/swarm.toml"), "{e}");
+    }
+
+    #[test]
+    fn physics_step_must_divide_the_control_period() {
+        let e = err("[swarm]\nphysics_dt = 0.003\n");
+        assert!(e.contains("swarm.physics_dt = 0.003 must divide"), "{e}");
+    }
+
+    #[test]
+    fn probabilities_must_be_probabilities() {
+        let e = err("[calls]\nreward_probability = 1.5\n");
+        assert!(
+            e.contains("calls.reward_probability = 1.5 is a probability"),
+            "{e}"
+        );
+        assert!(err("[decision]\nmood_weight = 0.0\n").contains("decision.mood_weight = 0"));
+        assert!(err("[decision]\nact_threshold = 1.0\n").contains("decision.act_threshold = 1"));
+    }
+
+    #[test]
+    fn places_must_lie_in_the_arena() {
+        let e = err("[home]\nx = 11.0\n");
+        assert!(e.contains("home.x = 11 must lie inside the arena"), "{e}");
+        let e = err("[[lights]]\nx = 1.0\ny = -1.0\nintensity = 1.0\nd0 = 1.0\n");
+        assert!(e.contains("lights[0].y = -1"), "{e}");
+    }
+
+    #[test]
+    fn at_least_one_light() {
+        let e = err("lights = []\n");
+        assert!(
+            e.contains("lights = [] must hold at least one light"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn overlapping_geometry_is_refused() {
+        let e = err("[formation]\nspacing = 0.1\n");
+        assert!(e.contains("formation.spacing = 0.1"), "{e}");
+        let e = err("[arena]\nstart_spacing = 0.1\n");
+        assert!(e.contains("arena.start_spacing = 0.1"), "{e}");
+    }
+
+    #[test]
+    fn the_figure_visits_must_be_ordered_and_in_range() {
+        let e = err("[figures]\nresponse_visits = [10, 1]\n");
+        assert!(e.contains("figures.response_visits = [10, 1]"), "{e}");
+        let e = err("[figures]\nresponse_visits = [1, 100]\n");
+        assert!(e.contains("within 1..=60"), "{e}");
+    }
+
+    #[test]
+    fn calls_may_not_overlap() {
+        let e = err("[calls]\nwindow = 40.0\n");
+        assert!(
+            e.contains("calls.window = 40 may not exceed calls.period = 30"),
+            "{e}"
+        );
+    }
+}
