@@ -1,0 +1,17 @@
+//! Pure group logic of a CIRBA swarm (MODEL sections 4 and 6).
+//!
+//! Who leads, in which order the gains travel, what the group decides and where each follower
+//! belongs. Nothing here touches IPC, a clock or the OS: time and measurements come in as
+//! arguments, so the same code runs in a robot process, a unit test and the figure generator.
+
+mod election;
+mod relay;
+mod roster;
+mod slots;
+
+pub use election::{Challenge, LeadElection, strongest};
+pub use relay::{Contribution, FoldError, GroupDecision, GroupGains, PartialSums, RelayFold};
+pub use roster::{Epoch, MemberSet, RobotId, Roster, RosterError};
+pub use slots::{
+    FollowerCommand, Pose2, SlotError, follower_command, slot_error, slot_offset, wrap_angle,
+};

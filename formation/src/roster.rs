@@ -1,0 +1,332 @@
+//! Robot ids, epochs and the roster that orders the relay.
+
+use serde::{Deserialize, Serialize};
+use swarm_config::MAX_ROBOTS;
+
+/// A robot's id, `1..=MAX_ROBOTS`; robot 1 is the paper's Robot1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct RobotId(u16);
+
+impl RobotId {
+    /// The id `n`, if it is one a swarm can have.
+    pub fn new(n: u16) -> Result<Self, RosterError> {
+        if (1..=MAX_ROBOTS).contains(&n) {
+            Ok(Self(n))
+        } else {
+            Err(RosterError::IdOutOfRange(n))
+        }
+    }
+
+    /// The number.
+    pub fn get(self) -> u16 {
+        self.0
+    }
+
+    /// Zero-based index, for arrays and bit sets.
+    pub fn index(self) -> usize {
+        usize::from(self.0 - 1)
+    }
+
+    /// Every id of a swarm of `n` robots, ascending.
+    pub fn all(n: u16) -> impl Iterator<Item = RobotId> {
+        (1..=n.min(MAX_ROBOTS)).map(RobotId)
+    }
+}
+
+impl std::fmt::Display for RobotId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "robot-{}", self.0)
+    }
+}
+
+/// A set of robots, one bit per id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, Serialize, Deserialize)]
+pub struct MemberSet(u64);
+
+impl MemberSet {
+    /// No robot.
+    pub const EMPTY: MemberSet = MemberSet(0);
+
+    /// The set whose bits are `bits` (bit 0 is robot 1).
+    pub fn from_bits(bits: u64) -> Self {
+        Self(bits)
+    }
+
+    /// The bits (bit 0 is robot 1).
+    pub fn bits(self) -> u64 {
+        self.0
+    }
+
+    /// Adds `id`; returns whether it was new.
+    pub fn insert(&mut self, id: RobotId) -> bool {
+        let bit = 1u64 << id.index();
+        let new = self.0 & bit == 0;
+        self.0 |= bit;
+        new
+    }
+
+    /// Removes `id`.
+    pub fn remove(&mut self, id: RobotId) {
+        self.0 &= !(1u64 << id.index());
+    }
+
+    /// Whether `id` is in the set.
+    pub fn contains(self, id: RobotId) -> bool {
+        self.0 & (1u64 << id.index()) != 0
+    }
+
+    /// Number of members.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Members in ascending id order.
+    pub fn iter(self) -> impl Iterator<Item = RobotId> {
+        (0..MAX_ROBOTS).filter_map(move |i| (self.0 & (1u64 << i) != 0).then_some(RobotId(i + 1)))
+    }
+}
+
+impl FromIterator<RobotId> for MemberSet {
+    fn from_iter<T: IntoIterator<Item = RobotId>>(iter: T) -> Self {
+        let mut set = MemberSet::EMPTY;
+        for id in iter {
+            set.insert(id);
+        }
+        set
+    }
+}
+
+/// An epoch: a period with one pivot and one roster.
+///
+/// An epoch names its pivot, so two robots that both claim the pivot's role after a fault
+/// can never share an epoch: ordering is by number, then pivot id, and the higher epoch wins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Epoch {
+    /// Increases with every change of roster.
+    pub number: u32,
+    /// The lead robot, which computes and broadcasts the group's gains and decisions.
+    pub pivot: RobotId,
+}
+
+impl Epoch {
+    /// The epoch that follows this one, led by `pivot`.
+    pub fn next(self, pivot: RobotId) -> Epoch {
+        Epoch {
+            number: self.number.saturating_add(1),
+            pivot,
+        }
+    }
+
+    /// Packs the epoch into one integer that orders like the epoch (for messages).
+    pub fn to_wire(self) -> u64 {
+        (u64::from(self.number) << 16) | u64::from(self.pivot.get())
+    }
+
+    /// Unpacks [`Epoch::to_wire`]; `None` when the pivot id is not a robot's.
+    pub fn from_wire(wire: u64) -> Option<Epoch> {
+        let pivot = RobotId::new((wire & 0xffff) as u16).ok()?;
+        let number = u32::try_from(wire >> 16).ok()?;
+        Some(Epoch { number, pivot })
+    }
+}
+
+impl std::fmt::Display for Epoch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "epoch {} (pivot {})", self.number, self.pivot)
+    }
+}
+
+/// Why a roster or id could not be formed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RosterError {
+    /// An id outside `1..=MAX_ROBOTS`.
+    #[error("robot id {0} is outside 1..={MAX_ROBOTS}")]
+    IdOutOfRange(u16),
+    /// The pivot named by the epoch is not among the members.
+    #[error("the pivot {0} is not a member of its own roster")]
+    PivotNotMember(RobotId),
+}
+
+/// The members of an epoch in relay order: followers by ascending id, the pivot last.
+///
+/// For three robots with robot 3 leading this is the paper's Robot1 -> Robot2 -> Robot3.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Roster {
+    epoch: Epoch,
+    order: Vec<RobotId>,
+}
+
+impl Roster {
+    /// The roster of `epoch` over `members` (which must include the epoch's pivot).
+    pub fn new(epoch: Epoch, members: MemberSet) -> Result<Self, RosterError> {
+        if !members.contains(epoch.pivot) {
+            return Err(RosterError::PivotNotMember(epoch.pivot));
+        }
+        let mut order: Vec<RobotId> = members.iter().filter(|&id| id != epoch.pivot).collect();
+        order.push(epoch.pivot);
+        Ok(Self { epoch, order })
+    }
+
+    /// The epoch.
+    pub fn epoch(&self) -> Epoch {
+        self.epoch
+    }
+
+    /// The pivot (lead).
+    pub fn pivot(&self) -> RobotId {
+        self.epoch.pivot
+    }
+
+    /// Every member in relay order, the pivot last.
+    pub fn order(&self) -> &[RobotId] {
+        &self.order
+    }
+
+    /// The followers in relay order.
+    pub fn followers(&self) -> &[RobotId] {
+        &self.order[..self.order.len() - 1]
+    }
+
+    /// The members as a set.
+    pub fn members(&self) -> MemberSet {
+        self.order.iter().copied().collect()
+    }
+
+    /// Number of members.
+    pub fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Always false: a roster holds at least its pivot.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Whether `id` is a member.
+    pub fn contains(&self, id: RobotId) -> bool {
+        self.order.contains(&id)
+    }
+
+    /// The robot that starts a round's relay (the pivot when it is alone).
+    pub fn first(&self) -> RobotId {
+        self.order[0]
+    }
+
+    /// Where `id` sends the relay next; `None` for the pivot or a non-member.
+    pub fn next_hop(&self, id: RobotId) -> Option<RobotId> {
+        let at = self.order.iter().position(|&m| m == id)?;
+        self.order.get(at + 1).copied()
+    }
+
+    /// From whom `id` receives the relay; `None` for the first member or a non-member.
+    pub fn previous_hop(&self, id: RobotId) -> Option<RobotId> {
+        let at = self.order.iter().position(|&m| m == id)?;
+        at.checked_sub(1).map(|p| self.order[p])
+    }
+
+    /// The formation slot of follower `id` (0 for the first follower); `None` for the pivot.
+    pub fn slot_index(&self, id: RobotId) -> Option<usize> {
+        self.followers().iter().position(|&m| m == id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(n: u16) -> RobotId {
+        RobotId::new(n).unwrap()
+    }
+
+    #[test]
+    fn ids_are_bounded() {
+        assert!(RobotId::new(0).is_err());
+        assert!(RobotId::new(65).is_err());
+        assert_eq!(id(64).index(), 63);
+    }
+
+    #[test]
+    fn three_robots_with_robot3_leading_give_the_papers_chain() {
+        let epoch = Epoch {
+            number: 1,
+            pivot: id(3),
+        };
+        let r = Roster::new(epoch, RobotId::all(3).collect()).unwrap();
+        assert_eq!(r.order(), &[id(1), id(2), id(3)]);
+        assert_eq!(r.first(), id(1));
+        assert_eq!(r.next_hop(id(1)), Some(id(2)));
+        assert_eq!(r.next_hop(id(2)), Some(id(3)));
+        assert_eq!(r.next_hop(id(3)), None);
+        assert_eq!(r.previous_hop(id(1)), None);
+        assert_eq!(r.previous_hop(id(3)), Some(id(2)));
+        assert_eq!(r.slot_index(id(2)), Some(1));
+        assert_eq!(r.slot_index(id(3)), None);
+    }
+
+    #[test]
+    fn the_pivot_goes_last_whatever_its_id() {
+        let epoch = Epoch {
+            number: 4,
+            pivot: id(2),
+        };
+        let r = Roster::new(epoch, [id(5), id(1), id(2), id(3)].into_iter().collect()).unwrap();
+        assert_eq!(r.order(), &[id(1), id(3), id(5), id(2)]);
+        assert_eq!(r.followers(), &[id(1), id(3), id(5)]);
+    }
+
+    #[test]
+    fn a_lone_robot_is_its_own_pivot_and_first() {
+        let epoch = Epoch {
+            number: 1,
+            pivot: id(1),
+        };
+        let r = Roster::new(epoch, [id(1)].into_iter().collect()).unwrap();
+        assert_eq!(r.first(), id(1));
+        assert!(r.followers().is_empty());
+        assert_eq!(r.next_hop(id(1)), None);
+    }
+
+    #[test]
+    fn a_roster_without_its_pivot_is_refused() {
+        let epoch = Epoch {
+            number: 1,
+            pivot: id(4),
+        };
+        let e = Roster::new(epoch, RobotId::all(3).collect()).unwrap_err();
+        assert_eq!(e, RosterError::PivotNotMember(id(4)));
+    }
+
+    #[test]
+    fn epochs_order_by_number_then_pivot_and_survive_the_wire() {
+        let a = Epoch {
+            number: 2,
+            pivot: id(9),
+        };
+        let b = a.next(id(1));
+        assert!(b > a);
+        assert!(a.to_wire() < b.to_wire());
+        let c = Epoch {
+            number: 3,
+            pivot: id(2),
+        };
+        assert!(c > b && c.to_wire() > b.to_wire());
+        assert_eq!(Epoch::from_wire(c.to_wire()), Some(c));
+        assert_eq!(Epoch::from_wire(0), None);
+    }
+
+    #[test]
+    fn member_sets_iterate_in_id_order() {
+        let s: MemberSet = [id(64), id(3), id(1)].into_iter().collect();
+        assert_eq!(s.iter().collect::<Vec<_>>(), vec![id(1), id(3), id(64)]);
+        assert_eq!(s.len(), 3);
+        let mut t = s;
+        assert!(!t.insert(id(3)));
+        t.remove(id(3));
+        assert!(!t.contains(id(3)));
+    }
+}
