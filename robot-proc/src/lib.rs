@@ -1,0 +1,19 @@
+//! One CIRBA robot (MODEL sections 1 to 4).
+//!
+//! The cognition is pure: [`step`] takes the robot's state and a sensor reading and returns the
+//! updated state and an actuation, with every random draw taken from a generator the caller
+//! passes in. The memory layers are distinct types: [`Phyletic`] is read-only once loaded;
+//! [`ConceptualMemory`] starts void and changes only through [`Learned`] records.
+
+pub mod control;
+pub mod decision;
+pub mod memory;
+pub mod mind;
+
+pub use memory::{
+    ConceptualMemory, ExecutiveMemory, Learned, PerceptualMemory, Phyletic, Place, PlaceGains,
+};
+pub use mind::{
+    Activity, Actuation, Escape, Goal, HomeOutcome, Neighbour, RobotState, Sensation, Step,
+    StepReport, WorkingMemory, phototaxis_offset, step,
+};
