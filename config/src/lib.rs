@@ -121,6 +121,16 @@ pub struct SwarmSettings {
     pub mood_source: MoodSource,
 }
 
+/// How robots tell each other they are alive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LivenessParams {
+    /// Wall milliseconds between a robot's heartbeats.
+    pub heartbeat_ms: u64,
+    /// Wall milliseconds of silence after which a robot is taken for hung.
+    pub deadline_ms: u64,
+}
+
 /// The robot's body, eq. 5 and 7.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -371,6 +381,8 @@ pub struct FigureParams {
 pub struct SwarmConfig {
     /// The swarm and its clock.
     pub swarm: SwarmSettings,
+    /// Heartbeats and their deadline.
+    pub liveness: LivenessParams,
     /// The body.
     pub plant: PlantParams,
     /// Gains per place.
@@ -507,6 +519,21 @@ impl SwarmConfig {
         }
         if s.answer_deadline_ms == 0 {
             return Err(invalid("swarm.answer_deadline_ms", 0, "must be positive"));
+        }
+
+        let l = &self.liveness;
+        if l.heartbeat_ms == 0 {
+            return Err(invalid("liveness.heartbeat_ms", 0, "must be positive"));
+        }
+        if l.deadline_ms <= l.heartbeat_ms {
+            return Err(invalid(
+                "liveness.deadline_ms",
+                l.deadline_ms,
+                format!(
+                    "must exceed liveness.heartbeat_ms = {}, else every robot looks hung",
+                    l.heartbeat_ms
+                ),
+            ));
         }
 
         let p = &self.plant;
@@ -1077,6 +1104,15 @@ mod tests {
         assert!(e.contains("figures.response_visits = [10, 1]"), "{e}");
         let e = err("[figures]\nresponse_visits = [1, 100]\n");
         assert!(e.contains("within 1..=60"), "{e}");
+    }
+
+    #[test]
+    fn the_heartbeat_deadline_must_exceed_its_period() {
+        let e = err("[liveness]\ndeadline_ms = 40\n");
+        assert!(
+            e.contains("liveness.deadline_ms = 40 must exceed liveness.heartbeat_ms = 50"),
+            "{e}"
+        );
     }
 
     #[test]
