@@ -1,47 +1,126 @@
-//! What crosses a process boundary in a CIRBA swarm (ARCHITECTURE, "What crosses a process
-//! boundary"): the names of the services under a swarm's namespace.
+//! What crosses a process boundary in a CIRBA swarm, and what every swarm process shares at its
+//! boundary (ARCHITECTURE, "What crosses a process boundary").
 //!
-//! Every process builds its service names through these functions, so that a name is spelled
-//! in exactly one place.
+//! - [`messages`]: the `#[repr(C)]` `ZeroCopySend` layouts, with a protocol version;
+//! - [`names`]: the service names, spelled once;
+//! - [`services`]: the one place that sets every service's limits and opens it;
+//! - [`Namespace`]: the iceoryx2 configuration of one swarm, its process locks, node list and
+//!   files;
+//! - [`process`]: logging, the monotonic clock and file-descriptor limits of a swarm process.
 
-/// Version of the wire protocol; a message of another version is refused.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub mod messages;
+mod namespace;
+pub mod process;
+pub mod services;
 
-/// `world/sensors/<id>`: the world's sensor frames for robot `id`.
-pub fn sensors_service(robot: u16) -> String {
-    format!("world/sensors/{robot}")
+pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
+pub use namespace::{
+    MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, Transport, WORLD_PROCESS,
+    robot_of_process, robot_process,
+};
+
+use std::path::PathBuf;
+
+/// What went wrong at the process boundary.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// A swarm id that cannot name a namespace.
+    #[error(
+        "swarm id `{0}` must be 1 to {MAX_SWARM_ID_LEN} characters of a-z, 0-9 and `-` (it becomes part of socket paths)"
+    )]
+    InvalidSwarmId(String),
+    /// The namespace configuration was refused.
+    #[error("cannot configure the namespace of swarm `{id}`: {detail}")]
+    Namespace {
+        /// The swarm id.
+        id: String,
+        /// What iceoryx2 said.
+        detail: String,
+    },
+    /// Another live process holds this process's name.
+    #[error("{name} is already running in swarm `{swarm}`{}", pid.map(|p| format!(" (pid {p})")).unwrap_or_default())]
+    AlreadyRunning {
+        /// The process name.
+        name: String,
+        /// The swarm.
+        swarm: String,
+        /// The holder's pid, when it could be read.
+        pid: Option<u32>,
+    },
+    /// iceoryx2 refused to create or open something.
+    #[error("cannot {action} `{name}`: {detail}")]
+    Port {
+        /// What was being done.
+        action: &'static str,
+        /// The node, service or port.
+        name: String,
+        /// What iceoryx2 said.
+        detail: String,
+    },
+    /// A file of the namespace could not be used.
+    #[error("cannot {action} {path}: {source}")]
+    Io {
+        /// What was being done.
+        action: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
 }
 
-/// `robot/<id>/actuation`: robot `id`'s commands to the world.
-pub fn actuation_service(robot: u16) -> String {
-    format!("robot/{robot}/actuation")
+impl IpcError {
+    /// An iceoryx2 failure while doing `action` on `name`.
+    pub fn port(action: &'static str, name: &str, error: impl std::fmt::Debug) -> Self {
+        IpcError::Port {
+            action,
+            name: name.to_string(),
+            detail: format!("{error:?}"),
+        }
+    }
 }
 
-/// `group/relay/<id>`: the relay's partial sums, from robot `id`'s predecessor.
-pub fn relay_service(robot: u16) -> String {
-    format!("group/relay/{robot}")
-}
+/// The service names of a swarm, spelled once.
+pub mod names {
+    /// `world/sensors/<id>`: the world's sensor frames for robot `id`.
+    pub fn sensors_service(robot: u16) -> String {
+        format!("world/sensors/{robot}")
+    }
 
-/// `group/broadcast`: the pivot's group gains and decisions, to every member.
-pub const BROADCAST_SERVICE: &str = "group/broadcast";
+    /// `robot/<id>/actuation`: robot `id`'s commands to the world.
+    pub fn actuation_service(robot: u16) -> String {
+        format!("robot/{robot}/actuation")
+    }
 
-/// `group/heartbeat`: every robot's liveness, light and epoch.
-pub const HEARTBEAT_SERVICE: &str = "group/heartbeat";
+    /// `group/relay/<id>`: a round's contributions, from robot `id`'s predecessor.
+    pub fn relay_service(robot: u16) -> String {
+        format!("group/relay/{robot}")
+    }
 
-/// `<process>/wake`: the one event service a process waits on.
-pub fn wake_service(process: &str) -> String {
-    format!("{process}/wake")
-}
+    /// `group/broadcast`: the pivot's group gains and decisions, to every member.
+    pub const BROADCAST_SERVICE: &str = "group/broadcast";
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+    /// `group/heartbeat`: every robot's liveness, light and epoch.
+    pub const HEARTBEAT_SERVICE: &str = "group/heartbeat";
 
-    #[test]
-    fn names_follow_the_architecture() {
-        assert_eq!(sensors_service(2), "world/sensors/2");
-        assert_eq!(actuation_service(3), "robot/3/actuation");
-        assert_eq!(relay_service(1), "group/relay/1");
-        assert_eq!(wake_service("robot-1"), "robot-1/wake");
+    /// `world/status`: the world's progress, for observers.
+    pub const WORLD_STATUS_SERVICE: &str = "world/status";
+
+    /// `<process>/wake`: the one event service a process waits on.
+    pub fn wake_service(process: &str) -> String {
+        format!("{process}/wake")
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn names_follow_the_architecture() {
+            assert_eq!(sensors_service(2), "world/sensors/2");
+            assert_eq!(actuation_service(3), "robot/3/actuation");
+            assert_eq!(relay_service(1), "group/relay/1");
+            assert_eq!(wake_service("robot-1"), "robot-1/wake");
+        }
     }
 }

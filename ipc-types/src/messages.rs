@@ -1,0 +1,397 @@
+//! The messages of a swarm, as laid out in shared memory.
+//!
+//! Every message is `#[repr(C)]` with an explicit type name (so that processes built from
+//! different module paths still agree) and starts with [`PROTOCOL_VERSION`]. Fixed-size arrays
+//! with a count stand in for lists; an id or call number of 0 means "none".
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the wire protocol; a message of another version is dropped and counted.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Largest swarm the messages can describe.
+pub const MAX_ROBOTS: usize = 64;
+
+/// Largest number of neighbours one sensor frame reports (the nearest ones).
+pub const MAX_NEIGHBOURS: usize = 16;
+
+/// One robot within proximity range.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.NeighbourEntry")]
+pub struct NeighbourEntry {
+    /// Its id.
+    pub robot_id: u16,
+    /// Its position minus the receiver's, x (world frame).
+    pub dx: f64,
+    /// Its position minus the receiver's, y (world frame).
+    pub dy: f64,
+    /// Its heading.
+    pub theta: f64,
+}
+
+/// `world/sensors/<id>`: what robot `id` senses on one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.SensorFrame")]
+pub struct SensorFrame {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// The robot it is for.
+    pub robot_id: u16,
+    /// Entries of `neighbours` in use.
+    pub neighbour_count: u16,
+    /// Contact during the last tick.
+    pub bump: bool,
+    /// Whether the light fed it during the last tick.
+    pub fed_by_light: bool,
+    /// The open home call, 0 if none.
+    pub call: u32,
+    /// The call whose outcome this frame reports, 0 if none.
+    pub outcome_call: u32,
+    /// Whether that outcome was a meal.
+    pub outcome_fed: bool,
+    /// Tick number.
+    pub tick: u64,
+    /// Simulated time, seconds.
+    pub sim_time: f64,
+    /// Odometry: position, x.
+    pub x: f64,
+    /// Odometry: position, y.
+    pub y: f64,
+    /// Odometry: heading.
+    pub theta: f64,
+    /// Turn rate.
+    pub omega: f64,
+    /// Left eye.
+    pub light_left: f64,
+    /// Right eye.
+    pub light_right: f64,
+    /// Energy.
+    pub energy: f64,
+    /// CLOCK_MONOTONIC when the world sent it, nanoseconds.
+    pub sent_ns: u64,
+    /// Robots in range, nearest first.
+    pub neighbours: [NeighbourEntry; MAX_NEIGHBOURS],
+}
+
+/// A robot's role in its epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum Role {
+    /// On its own: no group round has reached it.
+    #[default]
+    Solo = 0,
+    /// A follower of the formation.
+    Follower = 1,
+    /// The lead, which computes and broadcasts the group's gains and decisions.
+    Pivot = 2,
+}
+
+impl Role {
+    /// The role encoded as `value`, if it is one.
+    pub fn from_u8(value: u8) -> Option<Role> {
+        match value {
+            0 => Some(Role::Solo),
+            1 => Some(Role::Follower),
+            2 => Some(Role::Pivot),
+            _ => None,
+        }
+    }
+}
+
+/// `robot/<id>/actuation`: a robot's command for one tick, and what it decided (for the
+/// world's recording).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.ActuationFrame")]
+pub struct ActuationFrame {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// Who sends it.
+    pub robot_id: u16,
+    /// What it was doing (robot-proc's `Activity` as a number).
+    pub activity: u8,
+    /// Its [`Role`] as a number.
+    pub role: u8,
+    /// Whether it was hungry.
+    pub hungry: bool,
+    /// Whether `p_sl` holds a decision taken this tick.
+    pub has_p_sl: bool,
+    /// Whether `p_rsp` holds a decision taken this tick.
+    pub has_p_rsp: bool,
+    /// The call it answers by coming home, 0 if none.
+    pub answering_call: u32,
+    /// Its place (grid cell), column.
+    pub place_ix: i32,
+    /// Its place, row.
+    pub place_iy: i32,
+    /// Its visits to that place so far.
+    pub place_visits: u32,
+    /// Changes of conceptual memory made this tick.
+    pub learned: u32,
+    /// The tick answered.
+    pub tick: u64,
+    /// Its epoch (packed), 0 when solo.
+    pub epoch: u64,
+    /// The last decision round it applied.
+    pub round: u64,
+    /// Torque `F`.
+    pub torque: f64,
+    /// Forward speed.
+    pub speed: f64,
+    /// `kp` the controller used.
+    pub kp: f64,
+    /// `kd` the controller used.
+    pub kd: f64,
+    /// Its own gains at its place: `kp`.
+    pub own_kp: f64,
+    /// Its own gains at its place: `kd`.
+    pub own_kd: f64,
+    /// `P_exp_light`.
+    pub p_exp_light: f64,
+    /// `P_exp_call`.
+    pub p_exp_call: f64,
+    /// `P_sl` of a light-search decision this tick.
+    pub p_sl: f64,
+    /// `P_rsp` of a home-call decision this tick.
+    pub p_rsp: f64,
+    /// CLOCK_MONOTONIC when sent, nanoseconds.
+    pub sent_ns: u64,
+}
+
+/// A robot's liveness status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum Status {
+    /// Ports open, not yet in a roster.
+    #[default]
+    Joining = 0,
+    /// A member of the roster of its epoch.
+    Member = 1,
+    /// Shutting down.
+    Leaving = 2,
+}
+
+impl Status {
+    /// The status encoded as `value`, if it is one.
+    pub fn from_u8(value: u8) -> Option<Status> {
+        match value {
+            0 => Some(Status::Joining),
+            1 => Some(Status::Member),
+            2 => Some(Status::Leaving),
+            _ => None,
+        }
+    }
+}
+
+/// `group/heartbeat`: a robot is alive, what light it sees and which epoch it is in.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.Heartbeat")]
+pub struct Heartbeat {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// Who is alive.
+    pub robot_id: u16,
+    /// Its [`Status`] as a number.
+    pub status: u8,
+    /// Its process id.
+    pub pid: u32,
+    /// Increases with every heartbeat of this process.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC when the process started, nanoseconds (tells restarts apart).
+    pub incarnation: u64,
+    /// Its epoch (packed), 0 when in none.
+    pub epoch: u64,
+    /// The last tick it answered.
+    pub tick: u64,
+    /// Its light reading.
+    pub light: f64,
+    /// CLOCK_MONOTONIC when sent, nanoseconds.
+    pub sent_ns: u64,
+}
+
+/// One robot's contribution to a decision round, as it travels the relay.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.ContributionEntry")]
+pub struct ContributionEntry {
+    /// Who contributed.
+    pub robot_id: u16,
+    /// Whether it is hungry.
+    pub hungry: bool,
+    /// `kp_i` at its place.
+    pub kp: f64,
+    /// `kd_i` at its place.
+    pub kd: f64,
+    /// Its fresh mood `m_i`.
+    pub mood: f64,
+    /// `p_exp_call_i * dL`.
+    pub p_exp_call_dl: f64,
+    /// Its light reading.
+    pub light: f64,
+    /// CLOCK_MONOTONIC when it added its contribution (this hop's stamp), nanoseconds.
+    pub stamp_ns: u64,
+}
+
+/// `group/relay/<id>`: the contributions of a round so far, from robot `id`'s predecessor.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.RelayFrame")]
+pub struct RelayFrame {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// The sender.
+    pub from: u16,
+    /// The receiver.
+    pub to: u16,
+    /// Entries of `contributions` in use.
+    pub count: u16,
+    /// The epoch (packed).
+    pub epoch: u64,
+    /// The round number.
+    pub round: u64,
+    /// The control tick the round belongs to.
+    pub tick: u64,
+    /// The contributions, in the order the hops added them.
+    pub contributions: [ContributionEntry; MAX_ROBOTS],
+}
+
+impl Default for RelayFrame {
+    fn default() -> Self {
+        Self {
+            protocol: PROTOCOL_VERSION,
+            from: 0,
+            to: 0,
+            count: 0,
+            epoch: 0,
+            round: 0,
+            tick: 0,
+            contributions: [ContributionEntry::default(); MAX_ROBOTS],
+        }
+    }
+}
+
+/// The group's answer to a home call, as broadcast.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum CallDecision {
+    /// No call was decided this round.
+    #[default]
+    None = 0,
+    /// The formation returns home for `call`.
+    Respond = 1,
+    /// The formation keeps searching.
+    Decline = 2,
+}
+
+impl CallDecision {
+    /// The decision encoded as `value`, if it is one.
+    pub fn from_u8(value: u8) -> Option<CallDecision> {
+        match value {
+            0 => Some(CallDecision::None),
+            1 => Some(CallDecision::Respond),
+            2 => Some(CallDecision::Decline),
+            _ => None,
+        }
+    }
+}
+
+/// `group/broadcast`: the pivot's result of a round, to every member.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.GroupBroadcast")]
+pub struct GroupBroadcast {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// The pivot (sender).
+    pub pivot: u16,
+    /// The lead of the next epoch when it changes, else the pivot.
+    pub lead: u16,
+    /// Entries of `roster` in use.
+    pub roster_len: u16,
+    /// Entries of `contributions` in use.
+    pub count: u16,
+    /// [`CallDecision`] as a number.
+    pub decision: u8,
+    /// The call decided, 0 if none.
+    pub call: u32,
+    /// The epoch (packed).
+    pub epoch: u64,
+    /// The round number.
+    pub round: u64,
+    /// The control tick the round belongs to.
+    pub tick: u64,
+    /// Group gain `kp_g` (eq. 14).
+    pub kp_g: f64,
+    /// Group gain `kd_g` (eq. 14).
+    pub kd_g: f64,
+    /// Group `P_rsp` (eq. 13) when a call was decided.
+    pub p_rsp: f64,
+    /// The lead's pose by its own odometry, x.
+    pub lead_x: f64,
+    /// The lead's pose, y.
+    pub lead_y: f64,
+    /// The lead's heading.
+    pub lead_theta: f64,
+    /// The lead's commanded speed.
+    pub lead_speed: f64,
+    /// CLOCK_MONOTONIC when the pivot sent it, nanoseconds.
+    pub sent_ns: u64,
+    /// The roster in relay order, pivot last.
+    pub roster: [u16; MAX_ROBOTS],
+    /// Who takes over if the pivot fails, most light first.
+    pub succession: [u16; MAX_ROBOTS],
+    /// Every hop's contribution, with its stamp.
+    pub contributions: [ContributionEntry; MAX_ROBOTS],
+}
+
+impl Default for GroupBroadcast {
+    fn default() -> Self {
+        Self {
+            protocol: PROTOCOL_VERSION,
+            pivot: 0,
+            lead: 0,
+            roster_len: 0,
+            count: 0,
+            decision: 0,
+            call: 0,
+            epoch: 0,
+            round: 0,
+            tick: 0,
+            kp_g: 0.0,
+            kd_g: 0.0,
+            p_rsp: 0.0,
+            lead_x: 0.0,
+            lead_y: 0.0,
+            lead_theta: 0.0,
+            lead_speed: 0.0,
+            sent_ns: 0,
+            roster: [0; MAX_ROBOTS],
+            succession: [0; MAX_ROBOTS],
+            contributions: [ContributionEntry::default(); MAX_ROBOTS],
+        }
+    }
+}
+
+/// `world/status`: the world's progress, for observers such as the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.WorldStatus")]
+pub struct WorldStatus {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// Robots taking part in the current tick.
+    pub robots_present: u16,
+    /// False once the world has stopped.
+    pub running: bool,
+    /// The current tick.
+    pub tick: u64,
+    /// Simulated time, seconds.
+    pub sim_time: f64,
+    /// Simulated seconds the run lasts, 0 for "until stopped".
+    pub duration: f64,
+    /// CLOCK_MONOTONIC when sent, nanoseconds.
+    pub sent_ns: u64,
+}

@@ -1,0 +1,106 @@
+//! What every process of a swarm sets up the same way: its log, its clock, its file limits.
+
+use std::io::IsTerminal;
+
+use tracing_subscriber::EnvFilter;
+
+/// How a process writes its log to stderr.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LogFormat {
+    /// Lines for people (colour on a terminal).
+    #[default]
+    Human,
+    /// One JSON object per line.
+    Json,
+}
+
+impl std::str::FromStr for LogFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "human" => Ok(LogFormat::Human),
+            "json" => Ok(LogFormat::Json),
+            other => Err(format!(
+                "log format `{other}` is neither `human` nor `json`"
+            )),
+        }
+    }
+}
+
+/// Starts the log of process `name`: filtered by `RUST_LOG` (default `info`), every line naming
+/// the process. iceoryx2's own messages arrive through `tracing` too, from warnings up unless
+/// `IOX2_LOG_LEVEL` says otherwise.
+///
+/// Returns the guard of the span that names the process; keep it for the process's life.
+pub fn init_logging(name: &str, format: LogFormat) -> tracing::span::EnteredSpan {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    // a second initialisation (tests that run several processes' code) keeps the first
+    let _ = match format {
+        LogFormat::Human => builder
+            .with_ansi(std::io::stderr().is_terminal())
+            .try_init(),
+        LogFormat::Json => builder.json().try_init(),
+    };
+    tracing::info_span!("process", name = %name).entered()
+}
+
+/// CLOCK_MONOTONIC in nanoseconds: one clock for every process on the host, unlike `Instant`.
+pub fn monotonic_ns() -> u64 {
+    match nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC) {
+        Ok(t) => (t.tv_sec() as u64) * 1_000_000_000 + t.tv_nsec() as u64,
+        // CLOCK_MONOTONIC is always present on Linux; 0 makes a bad stamp obvious
+        Err(_) => 0,
+    }
+}
+
+/// Set by a supervisor (the launcher, the test harness) in its children's environment: a child
+/// that sees it dies with its supervisor, however the supervisor dies.
+pub const EXIT_WITH_PARENT_ENV: &str = "CIRBA_EXIT_WITH_PARENT";
+
+/// Makes this process die with its parent when [`EXIT_WITH_PARENT_ENV`] asks for it, so that a
+/// supervisor killed by SIGKILL leaves no swarm process behind.
+pub fn exit_with_parent_if_asked() {
+    if std::env::var_os(EXIT_WITH_PARENT_ENV).is_none() {
+        return;
+    }
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGKILL);
+    // the parent may have died before the request took effect
+    if nix::unistd::getppid() == nix::unistd::Pid::from_raw(1) {
+        std::process::exit(1);
+    }
+}
+
+/// Raises the soft limit of open files to the hard limit: a world with many robots holds a few
+/// descriptors per port. Returns the new soft limit.
+pub fn raise_file_limit() -> Option<u64> {
+    use nix::sys::resource::{Resource, getrlimit, setrlimit};
+    let (soft, hard) = getrlimit(Resource::RLIMIT_NOFILE).ok()?;
+    if soft < hard {
+        setrlimit(Resource::RLIMIT_NOFILE, hard, hard).ok()?;
+    }
+    Some(hard.max(soft))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_monotonic_clock_advances() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(a > 0 && b >= a);
+    }
+
+    #[test]
+    fn log_formats_parse() {
+        assert_eq!("json".parse::<LogFormat>(), Ok(LogFormat::Json));
+        assert!("xml".parse::<LogFormat>().is_err());
+    }
+}

@@ -1,0 +1,288 @@
+//! Every service of a swarm, opened one way by every process.
+//!
+//! iceoryx2 fixes a service's limits when the first process creates it and checks them when
+//! others open it, so they are set here and only here, from the swarm's size.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::messages::{
+    ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, RelayFrame, SensorFrame, WorldStatus,
+};
+use crate::{IpcError, Transport, names};
+
+/// A publish-subscribe service of payload `T`.
+pub type PubSub<T> = publish_subscribe::PortFactory<Transport, T, ()>;
+/// An event service.
+pub type Event = event::PortFactory<Transport>;
+/// A publisher of `T`.
+pub type Sender<T> = Publisher<Transport, T, ()>;
+/// A subscriber of `T`.
+pub type Receiver<T> = Subscriber<Transport, T, ()>;
+/// A notifier of a process's wake event.
+pub type WakeNotifier = Notifier<Transport>;
+/// The listener of a process's own wake event.
+pub type WakeListener = Listener<Transport>;
+
+/// The one event id senders notify with: "something for you". Receivers drain every
+/// subscriber after a wake, so one id is enough, and the listener has few counters to drain.
+pub const WAKE: EventId = EventId::new(1);
+const EVENT_ID_MAX: usize = 2;
+
+/// The limits of every service of a swarm of `robots` robots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceLimits {
+    robots: usize,
+}
+
+impl ServiceLimits {
+    /// Read-only observers (launcher, recorder, profiler, `iox2`) a service admits besides its
+    /// own processes.
+    pub const OBSERVERS: usize = 4;
+
+    /// The limits for a swarm of `robots` robots (at least 1, at most [`MAX_ROBOTS`]).
+    pub fn for_swarm(robots: u16) -> Self {
+        Self {
+            robots: usize::from(robots).clamp(1, MAX_ROBOTS),
+        }
+    }
+
+    /// Robots the limits are for.
+    pub fn robots(&self) -> usize {
+        self.robots
+    }
+
+    /// Processes that may open any one service: the world, every robot, a respawned robot
+    /// whose dead predecessor is not yet cleaned, and the observers.
+    fn nodes(&self) -> usize {
+        self.robots + 2 + Self::OBSERVERS
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| IpcError::port("name service", name, e))
+}
+
+struct PubSubShape {
+    publishers: usize,
+    subscribers: usize,
+    buffer: usize,
+    history: usize,
+}
+
+fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    name: &str,
+    shape: PubSubShape,
+) -> Result<PubSub<T>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(shape.publishers)
+        .max_subscribers(shape.subscribers)
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(shape.buffer)
+        .history_size(shape.history)
+        .subscriber_max_borrowed_samples(2)
+        // a full buffer drops the oldest sample: a sender never blocks on a slow or dead peer
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::port("open service", name, e))
+}
+
+/// `world/sensors/<robot>`: the world's frames for one robot. A late subscriber gets the last
+/// frame.
+pub fn sensors(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    robot: u16,
+) -> Result<PubSub<SensorFrame>, IpcError> {
+    let shape = PubSubShape {
+        publishers: 2,
+        subscribers: 2 + ServiceLimits::OBSERVERS,
+        buffer: 4,
+        history: 1,
+    };
+    open_pubsub(node, limits, &names::sensors_service(robot), shape)
+}
+
+/// `robot/<robot>/actuation`: one robot's commands. Two publishers, so that a respawned robot
+/// can start before its dead predecessor's port is cleaned away.
+pub fn actuation(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    robot: u16,
+) -> Result<PubSub<ActuationFrame>, IpcError> {
+    let shape = PubSubShape {
+        publishers: 2,
+        subscribers: 1 + ServiceLimits::OBSERVERS,
+        buffer: 4,
+        history: 0,
+    };
+    open_pubsub(node, limits, &names::actuation_service(robot), shape)
+}
+
+/// `group/relay/<robot>`: a round's contributions from `robot`'s predecessor, whoever that is.
+pub fn relay(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    robot: u16,
+) -> Result<PubSub<RelayFrame>, IpcError> {
+    let shape = PubSubShape {
+        publishers: limits.robots + 1,
+        subscribers: 2 + ServiceLimits::OBSERVERS,
+        buffer: 4,
+        history: 0,
+    };
+    open_pubsub(node, limits, &names::relay_service(robot), shape)
+}
+
+/// `group/broadcast`: the pivot's round results to every member. A late subscriber (a robot
+/// rejoining) gets the last broadcast, and with it the current epoch.
+pub fn broadcast(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+) -> Result<PubSub<GroupBroadcast>, IpcError> {
+    let shape = PubSubShape {
+        publishers: limits.robots + 1,
+        subscribers: limits.robots + 2 + ServiceLimits::OBSERVERS,
+        buffer: 4,
+        history: 1,
+    };
+    open_pubsub(node, limits, names::BROADCAST_SERVICE, shape)
+}
+
+/// `group/heartbeat`: every robot's liveness, to every robot and the world.
+pub fn heartbeat(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+) -> Result<PubSub<Heartbeat>, IpcError> {
+    let shape = PubSubShape {
+        publishers: limits.robots + 1,
+        subscribers: limits.robots + 2 + ServiceLimits::OBSERVERS,
+        buffer: 4,
+        history: 1,
+    };
+    open_pubsub(node, limits, names::HEARTBEAT_SERVICE, shape)
+}
+
+/// `world/status`: the world's progress, to observers.
+pub fn world_status(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+) -> Result<PubSub<WorldStatus>, IpcError> {
+    let shape = PubSubShape {
+        publishers: 1,
+        subscribers: ServiceLimits::OBSERVERS,
+        buffer: 2,
+        history: 1,
+    };
+    open_pubsub(node, limits, names::WORLD_STATUS_SERVICE, shape)
+}
+
+/// `<process>/wake`: the one event service a process waits on; everyone who sends it
+/// something notifies it.
+pub fn wake(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    process: &str,
+) -> Result<Event, IpcError> {
+    let name = names::wake_service(process);
+    node.service_builder(&service_name(&name)?)
+        .event()
+        .max_notifiers(limits.robots + 2 + ServiceLimits::OBSERVERS)
+        .max_listeners(2)
+        .max_nodes(limits.nodes())
+        .event_id_max_value(EVENT_ID_MAX)
+        .open_or_create()
+        .map_err(|e| IpcError::port("open event service", &name, e))
+}
+
+/// A publisher on `service`.
+pub fn sender<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    service: &PubSub<T>,
+) -> Result<Sender<T>, IpcError> {
+    service
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| IpcError::port("create publisher on", &service.name().to_string(), e))
+}
+
+/// A subscriber on `service`.
+pub fn receiver<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    service: &PubSub<T>,
+) -> Result<Receiver<T>, IpcError> {
+    service
+        .subscriber_builder()
+        .create()
+        .map_err(|e| IpcError::port("create subscriber on", &service.name().to_string(), e))
+}
+
+/// A notifier of `service` that sends [`WAKE`].
+pub fn notifier(service: &Event) -> Result<WakeNotifier, IpcError> {
+    service
+        .notifier_builder()
+        .default_event_id(WAKE)
+        .create()
+        .map_err(|e| IpcError::port("create notifier on", &service.name().to_string(), e))
+}
+
+/// The listener of `service`.
+pub fn listener(service: &Event) -> Result<WakeListener, IpcError> {
+    service
+        .listener_builder()
+        .create()
+        .map_err(|e| IpcError::port("create listener on", &service.name().to_string(), e))
+}
+
+/// How a wait on a process's wake event ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// A notification arrived.
+    Woken,
+    /// The timeout passed (or a signal other than SIGINT/SIGTERM interrupted the wait).
+    TimedOut,
+    /// SIGINT or SIGTERM: the process should end.
+    Stop,
+}
+
+/// Waits up to `timeout` on `listener`'s wake event, attached to `waitset`.
+///
+/// The listener is drained after every wait, also after a timeout. iceoryx2 0.10's event can
+/// swallow a wake-up: when a notifier sends between the listener's reset of its state and its
+/// emptying of the socket, the state is left "notified" with nothing to read, and every later
+/// `notify` sends nothing until the listener is drained again. Draining here bounds the cost
+/// of such a lost wake-up to one timeout instead of every wake-up that follows.
+///
+/// `Interrupt` is not a stop: epoll also returns EINTR after SIGSTOP/SIGCONT, and a real SIGINT
+/// or SIGTERM comes back as a termination request from the next wait.
+pub fn wait_for_wake(
+    waitset: &WaitSet<Transport>,
+    listener: &WakeListener,
+    timeout: Duration,
+) -> Result<Wake, IpcError> {
+    let mut fired = false;
+    let result = waitset
+        .wait_and_process_once_with_timeout(
+            |_| {
+                fired = true;
+                CallbackProgression::Continue
+            },
+            timeout,
+        )
+        .map_err(|e| IpcError::port("wait on", &listener.id().value().to_string(), e))?;
+    let _ = listener.try_wait(|_| {});
+    Ok(match result {
+        WaitSetRunResult::TerminationRequest => Wake::Stop,
+        _ if fired => Wake::Woken,
+        _ => Wake::TimedOut,
+    })
+}
