@@ -6,6 +6,9 @@
 
 pub mod arena;
 pub mod plant;
+pub mod process;
+pub mod recording;
+pub mod stats;
 pub mod world;
 
 pub use arena::Arena;
