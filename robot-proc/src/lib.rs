@@ -9,6 +9,7 @@ pub mod control;
 pub mod decision;
 pub mod memory;
 pub mod mind;
+pub mod process;
 
 pub use memory::{
     ConceptualMemory, ExecutiveMemory, Learned, PerceptualMemory, Phyletic, Place, PlaceGains,
