@@ -1,5 +1,8 @@
-//! Tools over a CIRBA swarm: the paper's figures drawn from the model.
+//! Tools over a CIRBA swarm: launching it as real processes, supervising them, and drawing
+//! the paper's figures from the model.
 
 pub mod figures;
+pub mod launch;
 pub mod paper;
 pub mod plot;
+pub mod supervise;

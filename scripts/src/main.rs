@@ -7,7 +7,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use swarm_config::SwarmConfig;
 use swarm_tools::figures::FigureData;
-use swarm_tools::paper::{FigureSummary, write_figures};
+use swarm_tools::launch::{LaunchOptions, bench_launch, launch, print_launch_summary};
+use swarm_tools::paper::{FigureSummary, print_figure_summary, write_figures};
 
 #[derive(Parser)]
 #[command(
@@ -21,6 +22,55 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Launch a swarm: the world and N robots as processes in a fresh namespace. Shows progress,
+    /// ends everything cleanly at the end or on Ctrl-C, removes the shared-memory files, and
+    /// writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into the run
+    /// directory.
+    Launch {
+        /// Number of robots (default: swarm.robots of the configuration, 3).
+        #[arg(long)]
+        robots: Option<u16>,
+        /// Seed of the world and, derived per robot, of every robot.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated seconds to run; 0 runs until Ctrl-C.
+        #[arg(long, value_name = "SIM_SECONDS")]
+        duration: Option<f64>,
+        /// Configuration laid over the defaults (config/swarm.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Pace ticks to the wall clock instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Run directory (default: runs/UNIXTIME-SWARMID).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Swarm id, the namespace (default: a fresh one).
+        #[arg(long)]
+        swarm: Option<String>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Launch the default swarm several times and report the median real-time factor and each
+    /// process's peak memory.
+    BenchLaunch {
+        /// Launches to make.
+        #[arg(long, default_value_t = 5)]
+        runs: u32,
+        /// Number of robots.
+        #[arg(long)]
+        robots: Option<u16>,
+        /// Simulated seconds of each run.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Configuration laid over the defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Directory of the runs.
+        #[arg(long, default_value = "runs/bench-launch")]
+        out: PathBuf,
+    },
     /// Draw the paper's Figures 2, 3 and 4 from the model: PNG, SVG and CSV of each.
     Figures {
         /// Seed of every random draw (default: swarm.seed of the configuration).
@@ -48,43 +98,58 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Launch {
+            robots,
+            seed,
+            duration,
+            config,
+            realtime,
+            out,
+            swarm,
+            quiet,
+        } => {
+            let options = LaunchOptions {
+                config,
+                robots,
+                seed,
+                duration,
+                realtime,
+                out,
+                swarm,
+                programs: None,
+                quiet,
+            };
+            let (out, summary) = launch(&options)?;
+            print_launch_summary(&out, &summary);
+            Ok(())
+        }
+        Command::BenchLaunch {
+            runs,
+            robots,
+            duration,
+            config,
+            out,
+        } => {
+            let options = LaunchOptions {
+                config,
+                robots,
+                duration,
+                ..LaunchOptions::default()
+            };
+            bench_launch(&options, runs, &out)
+        }
         Command::Figures { seed, out, config } => {
             let config = SwarmConfig::load_or_default(config.as_deref())?;
             let seed = seed.unwrap_or(config.swarm.seed);
             let data =
                 FigureData::from_model(&config, seed).context("drawing the figures' data")?;
             let files = write_figures(&data, &out, "", "from the model")?;
-            print_summary(&FigureSummary::of(&data));
+            print_figure_summary(&FigureSummary::of(&data));
             println!("\nwritten:");
             for f in files {
                 println!("  {}", f.display());
             }
             Ok(())
         }
-    }
-}
-
-fn print_summary(s: &FigureSummary) {
-    let opt = |v: Option<u32>| v.map_or("never".to_string(), |v| v.to_string());
-    println!("Figures from the model, seed {}", s.seed);
-    println!(
-        "Fig. 2  first 10 trials: mean P_sl {:.3}, mean P_rsp {:.3}; P_sl first 1 at trial {}, P_rsp at trial {}; {} dips of P_rsp after",
-        s.p_sl_first10,
-        s.p_rsp_first10,
-        opt(s.p_sl_first_one),
-        opt(s.p_rsp_first_one),
-        s.p_rsp_dips
-    );
-    println!("Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):");
-    for ((name, kp, kd), (_, fkp, fkd)) in s.gains_after_40.iter().zip(&s.fluctuation) {
-        println!("          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}");
-    }
-    println!("Fig. 4  visit  kp     kd     2% settling  overshoot");
-    for (visit, kp, kd, ts, os) in &s.responses {
-        let ts = ts.map_or("not settled".to_string(), |t| format!("{t:.2} s"));
-        println!(
-            "        {visit:5}  {kp:5.2}  {kd:5.2}  {ts:>11}  {:8.1}%",
-            os * 100.0
-        );
     }
 }

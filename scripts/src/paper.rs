@@ -298,3 +298,29 @@ fn response_panel(responses: &[HeadingResponse]) -> Panel {
         series,
     }
 }
+
+/// Prints the key numbers of the figures.
+pub fn print_figure_summary(s: &FigureSummary) {
+    let opt = |v: Option<u32>| v.map_or("never".to_string(), |v| v.to_string());
+    println!("Figures from the model, seed {}", s.seed);
+    println!(
+        "Fig. 2  first 10 trials: mean P_sl {:.3}, mean P_rsp {:.3}; P_sl first 1 at trial {}, P_rsp at trial {}; {} dips of P_rsp after",
+        s.p_sl_first10,
+        s.p_rsp_first10,
+        opt(s.p_sl_first_one),
+        opt(s.p_rsp_first_one),
+        s.p_rsp_dips
+    );
+    println!("Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):");
+    for ((name, kp, kd), (_, fkp, fkd)) in s.gains_after_40.iter().zip(&s.fluctuation) {
+        println!("          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}");
+    }
+    println!("Fig. 4  visit  kp     kd     2% settling  overshoot");
+    for (visit, kp, kd, ts, os) in &s.responses {
+        let ts = ts.map_or("not settled".to_string(), |t| format!("{t:.2} s"));
+        println!(
+            "        {visit:5}  {kp:5.2}  {kd:5.2}  {ts:>11}  {:8.1}%",
+            os * 100.0
+        );
+    }
+}

@@ -177,3 +177,130 @@ fn render<DB: DrawingBackend>(
     root.present().map_err(e)?;
     Ok(())
 }
+
+/// Points of a circle, for shapes in data coordinates.
+fn circle_points(x: f64, y: f64, r: f64) -> Vec<(f64, f64)> {
+    (0..=48)
+        .map(|i| {
+            let a = std::f64::consts::TAU * f64::from(i) / 48.0;
+            (x + r * a.cos(), y + r * a.sin())
+        })
+        .collect()
+}
+
+/// Writes `path` (PNG): the arena of `config` with its obstacles, lights (and the ring inside
+/// which the light feeds), home, and each robot's path from start (circle) to end (cross).
+pub fn write_trajectory(
+    path: &Path,
+    config: &swarm_config::SwarmConfig,
+    paths: &[(u16, Vec<(f64, f64)>)],
+) -> Result<(), PlotError> {
+    register_font()?;
+    let fail = |message: String| PlotError::Draw {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (w, h) = (config.arena.width, config.arena.height);
+    let side = 860u32;
+    let size = (
+        side,
+        (f64::from(side) * (h / w)).round().clamp(300.0, 2000.0) as u32 + 40,
+    );
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let draw = || -> Result<(), DrawingAreaErrorKind<_>> {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "{} robots, seed {}: paths over {} simulated s",
+                    config.swarm.robots, config.swarm.seed, config.swarm.duration
+                ),
+                (FAMILY, 20),
+            )
+            .margin(16)
+            .x_label_area_size(40)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0.0..w, 0.0..h)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .x_label_formatter(&tick_label)
+            .y_label_formatter(&tick_label)
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 16))
+            .draw()?;
+        let grey = RGBColor(150, 150, 150);
+        for o in &config.obstacles {
+            let outline = match *o {
+                swarm_config::Obstacle::Circle { x, y, radius } => circle_points(x, y, radius),
+                swarm_config::Obstacle::Box {
+                    x,
+                    y,
+                    width,
+                    height,
+                } => {
+                    let (hx, hy) = (width / 2.0, height / 2.0);
+                    vec![
+                        (x - hx, y - hy),
+                        (x + hx, y - hy),
+                        (x + hx, y + hy),
+                        (x - hx, y + hy),
+                    ]
+                }
+            };
+            chart.draw_series(std::iter::once(Polygon::new(outline, grey.filled())))?;
+        }
+        let amber = RGBColor(230, 170, 0);
+        for l in &config.lights {
+            // the reading exceeds L_h inside d = d0 * sqrt(I / L_h - 1)
+            let ratio = l.intensity / config.senses.happiness_threshold - 1.0;
+            if ratio > 0.0 {
+                chart.draw_series(std::iter::once(Polygon::new(
+                    circle_points(l.x, l.y, l.d0 * ratio.sqrt()),
+                    amber.mix(0.25).filled(),
+                )))?;
+            }
+            chart.draw_series(std::iter::once(Circle::new((l.x, l.y), 9, amber.filled())))?;
+        }
+        let home = &config.home;
+        let green = RGBColor(20, 90, 40);
+        chart.draw_series(std::iter::once(Polygon::new(
+            circle_points(home.x, home.y, home.radius),
+            green.mix(0.12).filled(),
+        )))?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            circle_points(home.x, home.y, home.radius),
+            BLACK.stroke_width(1),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            "home",
+            (home.x + home.radius * 0.8, home.y + home.radius * 0.8),
+            (FAMILY, 14).into_font().color(&green),
+        )))?;
+        for (i, (id, points)) in paths.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    points.iter().copied(),
+                    color.stroke_width(2),
+                ))?
+                .label(format!("robot {id}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            if let (Some(&start), Some(&end)) = (points.first(), points.last()) {
+                chart.draw_series(std::iter::once(Circle::new(start, 5, color.filled())))?;
+                chart.draw_series(std::iter::once(Cross::new(end, 7, color.stroke_width(3))))?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .label_font((FAMILY, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| fail(e.to_string()))
+}

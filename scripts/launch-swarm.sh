@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Launches a swarm: the world and N robots as separate processes over iceoryx2, in a fresh
+# namespace; shows progress, stops everything on Ctrl-C or at the end, removes the
+# shared-memory files, and prints what the robots did.
+#   scripts/launch-swarm.sh [--robots N] [--seed S] [--duration SIM_SECONDS] [--config FILE]
+#                           [--realtime] [--out DIR]
+# Writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into DIR
+# (default runs/<unix time>-<swarm id>). `--help` lists every option.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+target="${CARGO_TARGET_DIR:-$root/target}"
+cargo build --release --quiet --manifest-path "$root/Cargo.toml" \
+  -p world-proc -p robot-proc -p swarm-tools --bins
+exec "$target/release/swarm" launch "$@"

@@ -1,0 +1,486 @@
+//! `swarm launch`: runs a swarm of real processes in a fresh namespace, shows its progress,
+//! ends it cleanly, and writes what it did into a run directory.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use ipc_types::services::{self, ServiceLimits};
+use serde::Serialize;
+use swarm_config::{ClockMode, SwarmConfig};
+use world_proc::recording::{Record, read_recording};
+use world_proc::stats::{RobotSummary, RunStats};
+
+use crate::plot::write_trajectory;
+use crate::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
+
+/// What to launch.
+#[derive(Debug, Clone, Default)]
+pub struct LaunchOptions {
+    /// Configuration laid over the defaults.
+    pub config: Option<PathBuf>,
+    /// Number of robots (overrides `swarm.robots`).
+    pub robots: Option<u16>,
+    /// Seed (overrides `swarm.seed`).
+    pub seed: Option<u64>,
+    /// Simulated seconds (overrides `swarm.duration`; 0 runs until Ctrl-C).
+    pub duration: Option<f64>,
+    /// Real time instead of lockstep.
+    pub realtime: bool,
+    /// Run directory (default `runs/<time>-<swarm>`).
+    pub out: Option<PathBuf>,
+    /// Swarm id (default: a fresh one).
+    pub swarm: Option<String>,
+    /// Where the programs are (default: beside this one).
+    pub programs: Option<PathBuf>,
+    /// Hide the progress bar.
+    pub quiet: bool,
+}
+
+/// One process's resources.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessReport {
+    /// `world` or `robot-<id>`.
+    pub process: String,
+    /// Its pid.
+    pub pid: Option<u32>,
+    /// Peak resident memory, KiB.
+    pub peak_rss_kib: Option<u64>,
+    /// Exit code (`None`: ended by a signal).
+    pub exit_code: Option<i32>,
+    /// Whether it had to be killed.
+    pub forced: bool,
+}
+
+/// What a launch did: the content of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct LaunchSummary {
+    /// The swarm id.
+    pub swarm: String,
+    /// The seed.
+    pub seed: u64,
+    /// Robots.
+    pub robots: u16,
+    /// `lockstep` or `realtime`.
+    pub clock: String,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+    /// Wall seconds from tick 0 to the end.
+    pub wall_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+    /// Whether Ctrl-C (or SIGTERM) ended it early.
+    pub interrupted: bool,
+    /// Per robot.
+    pub per_robot: Vec<RobotSummary>,
+    /// Per process.
+    pub processes: Vec<ProcessReport>,
+    /// Files of the namespace removed at the end.
+    pub namespace_files_removed: usize,
+}
+
+/// A fresh swarm id: short enough for iceoryx2's socket paths.
+pub fn fresh_swarm_id() -> String {
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or_default();
+    let mix = swarm_config::derive_seed(nanos as u64, u64::from(std::process::id()));
+    format!("s{:08x}", mix as u32)
+}
+
+/// The configuration of a launch: the file (or the defaults) with the command line's overrides.
+pub fn resolve_config(options: &LaunchOptions) -> anyhow::Result<SwarmConfig> {
+    let mut config = SwarmConfig::load_or_default(options.config.as_deref())?;
+    if let Some(n) = options.robots {
+        config.swarm.robots = n;
+    }
+    if let Some(s) = options.seed {
+        config.swarm.seed = s;
+    }
+    if let Some(d) = options.duration {
+        config.swarm.duration = d;
+    }
+    if options.realtime {
+        config.swarm.clock = ClockMode::Realtime;
+    }
+    config
+        .validate()
+        .context("the command line's overrides break a rule")?;
+    Ok(config)
+}
+
+/// Runs a swarm to its end (or to Ctrl-C) and writes the run directory.
+pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary)> {
+    let config = resolve_config(options)?;
+    let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
+    let out = match &options.out {
+        Some(o) => o.clone(),
+        None => {
+            let secs = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or_default();
+            PathBuf::from("runs").join(format!("{secs}-{swarm}"))
+        }
+    };
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let config_path = out.join("config.toml");
+    std::fs::write(&config_path, config.to_toml())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    let programs = match &options.programs {
+        Some(dir) => Programs::in_dir(dir)?,
+        None => Programs::beside_this_program()?,
+    };
+    let recording = out.join("recording.bin");
+    let report = out.join("world-report.json");
+    let spec = SwarmSpec {
+        swarm: swarm.clone(),
+        config: config_path,
+        robots: config.swarm.robots,
+        record: Some(recording.clone()),
+        report: Some(report.clone()),
+        logs: Some(logs),
+        startup_timeout: 30.0,
+        env: Vec::new(),
+    };
+
+    // an observer of the world's progress, in the swarm's namespace
+    let ns = ipc_types::Namespace::new(&swarm)?;
+    let node = ns.create_node("observer-launch")?;
+    let limits = ServiceLimits::for_swarm(config.swarm.robots);
+    let status = services::receiver(&services::world_status(&node, &limits)?)?;
+
+    let mut running = RunningSwarm::launch(programs, spec)?;
+    let progress = Progress::new(config.swarm.duration, options.quiet);
+    let mut peaks: Vec<(String, Option<u32>, Option<u64>)> = std::iter::once("world".to_string())
+        .chain((1..=config.swarm.robots).map(|i| format!("robot-{i}")))
+        .map(|p| (p, None, None))
+        .collect();
+    let mut interrupted = false;
+    let mut last_peaks = Instant::now() - Duration::from_secs(1);
+    loop {
+        while let Ok(Some(s)) = status.receive() {
+            progress.show(s.sim_time, s.robots_present);
+        }
+        if last_peaks.elapsed() >= Duration::from_millis(200) {
+            last_peaks = Instant::now();
+            for (i, (_, pid, peak)) in peaks.iter_mut().enumerate() {
+                *pid = if i == 0 {
+                    running.world_pid()
+                } else {
+                    running.robot_pid(i as u16)
+                };
+                if let Some(kib) = pid.and_then(RunningSwarm::peak_rss_kib) {
+                    *peak = Some(kib);
+                }
+            }
+        }
+        if running.world_exited().is_some() {
+            break;
+        }
+        // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
+        if node.wait(Duration::from_millis(50)).is_err() {
+            interrupted = true;
+            break;
+        }
+    }
+    progress.finish();
+    let endings = running.shutdown(Duration::from_secs(3));
+    drop(status);
+    drop(node);
+    let removed = running.namespace().remove_files()?;
+    drop(running);
+
+    let world_report: serde_json::Value = std::fs::read_to_string(&report)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    let records = read_recording(&recording)?;
+    let Some(run) = RunStats::of_records(&records) else {
+        bail!("{} has no header", recording.display());
+    };
+    let processes = peaks
+        .into_iter()
+        .map(|(process, pid, peak)| {
+            let ending: Option<&Ending> = endings.iter().find(|e| e.process == process);
+            ProcessReport {
+                exit_code: ending.and_then(|e| e.code),
+                forced: ending.is_some_and(|e| e.forced),
+                process,
+                pid,
+                peak_rss_kib: peak,
+            }
+        })
+        .collect();
+    let wall_s = world_report["wall_s"].as_f64().unwrap_or(0.0);
+    let summary = LaunchSummary {
+        swarm,
+        seed: config.swarm.seed,
+        robots: config.swarm.robots,
+        clock: format!("{:?}", config.swarm.clock).to_lowercase(),
+        ticks: run.ticks,
+        sim_time_s: run.sim_time,
+        wall_s,
+        real_time_factor: world_report["real_time_factor"].as_f64().unwrap_or(0.0),
+        interrupted,
+        per_robot: run.robots,
+        processes,
+        namespace_files_removed: removed,
+    };
+    let json = serde_json::to_string_pretty(&summary)?;
+    std::fs::write(out.join("summary.json"), json)?;
+    write_trajectory(&out.join("trajectory.png"), &config, &paths_of(&records))?;
+    Ok((out, summary))
+}
+
+/// Each robot's path, from the frames of a recording.
+pub fn paths_of(records: &[Record]) -> Vec<(u16, Vec<(f64, f64)>)> {
+    let mut paths: Vec<(u16, Vec<(f64, f64)>)> = Vec::new();
+    for r in records {
+        let Record::Tick(t) = r else { continue };
+        for f in &t.frames {
+            match paths.iter_mut().find(|(id, _)| *id == f.robot) {
+                Some((_, p)) => p.push((f.x, f.y)),
+                None => paths.push((f.robot, vec![(f.x, f.y)])),
+            }
+        }
+    }
+    paths.sort_by_key(|(id, _)| *id);
+    paths
+}
+
+/// Prints the summary as a table.
+pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
+    println!(
+        "swarm {} ({} robots, {}, seed {}): {} ticks, {:.1} simulated s in {:.2} wall s, real-time factor {:.1}{}",
+        s.swarm,
+        s.robots,
+        s.clock,
+        s.seed,
+        s.ticks,
+        s.sim_time_s,
+        s.wall_s,
+        s.real_time_factor,
+        if s.interrupted { " (interrupted)" } else { "" }
+    );
+    println!(
+        "robot  fed (light+home)  calls answered  P_exp_light  P_exp_call  kp, kd at most-visited place   final pose (x, y, theta)"
+    );
+    for r in &s.per_robot {
+        let place = match (r.most_visited, r.gains_at_most_visited) {
+            (Some(((ix, iy), n)), Some((kp, kd))) => {
+                format!("{kp:.2}, {kd:.2} ({n} visits to ({ix},{iy}))")
+            }
+            _ => "-".to_string(),
+        };
+        println!(
+            "{:5}  {:4} ({:2}+{:2})     {:14}  {:11.1}  {:10.1}  {:30}  ({:.2}, {:.2}, {:+.2})",
+            r.robot,
+            r.times_fed,
+            r.light_feedings,
+            r.home_meals,
+            r.calls_answered,
+            r.p_exp_light,
+            r.p_exp_call,
+            place,
+            r.final_pose.0,
+            r.final_pose.1,
+            r.final_pose.2
+        );
+    }
+    println!("process     peak RSS   exit");
+    for p in &s.processes {
+        println!(
+            "{:10}  {:>7}  {}",
+            p.process,
+            p.peak_rss_kib
+                .map_or("-".to_string(), |k| format!("{:.1} MiB", k as f64 / 1024.0)),
+            match (p.exit_code, p.forced) {
+                (_, true) => "killed after the grace period".to_string(),
+                (Some(c), false) => c.to_string(),
+                (None, false) => "signal".to_string(),
+            }
+        );
+    }
+    println!("\nwritten into {}:", out.display());
+    for f in [
+        "summary.json",
+        "recording.bin",
+        "trajectory.png",
+        "config.toml",
+        "logs/",
+    ] {
+        println!("  {f}");
+    }
+}
+
+/// Progress on the terminal: a bar over simulated time, or a line now and then when stderr is
+/// not a terminal.
+struct Progress {
+    bar: Option<ProgressBar>,
+    duration: f64,
+    last_line: std::cell::Cell<Option<Instant>>,
+    quiet: bool,
+}
+
+impl Progress {
+    fn new(duration: f64, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = if duration > 0.0 {
+                ProgressBar::new((duration * 10.0) as u64)
+            } else {
+                ProgressBar::new_spinner()
+            };
+            let style =
+                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar());
+            bar.set_style(style);
+            bar.enable_steady_tick(Duration::from_millis(200));
+            bar
+        });
+        Self {
+            bar,
+            duration,
+            last_line: std::cell::Cell::new(None),
+            quiet,
+        }
+    }
+
+    fn show(&self, sim_time: f64, present: u16) {
+        let msg = if self.duration > 0.0 {
+            format!(
+                "{sim_time:.1} / {:.1} simulated s, {present} robots",
+                self.duration
+            )
+        } else {
+            format!("{sim_time:.1} simulated s, {present} robots (Ctrl-C ends)")
+        };
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position((sim_time * 10.0) as u64);
+                bar.set_message(msg);
+            }
+            None if !self.quiet => {
+                let due = self
+                    .last_line
+                    .get()
+                    .is_none_or(|t| t.elapsed() >= Duration::from_secs(5));
+                if due {
+                    self.last_line.set(Some(Instant::now()));
+                    eprintln!("running: {msg}");
+                }
+            }
+            None => {}
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// The median of `values` (the mean of the middle two for an even count).
+pub fn median(values: &mut [f64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    Some(if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    })
+}
+
+/// Launches `runs` times with `options` (each into its own directory under `out`) and prints
+/// every run's real-time factor and each process's peak memory, with their medians.
+pub fn bench_launch(options: &LaunchOptions, runs: u32, out: &Path) -> anyhow::Result<()> {
+    let mut factors = Vec::new();
+    let mut rss: Vec<(String, Vec<f64>)> = Vec::new();
+    for i in 1..=runs {
+        let mut o = options.clone();
+        o.out = Some(out.join(format!("run-{i}")));
+        o.quiet = true;
+        let (_, s) = launch(&o)?;
+        println!(
+            "run {i}: {} ticks in {:.3} wall s, real-time factor {:.1}",
+            s.ticks, s.wall_s, s.real_time_factor
+        );
+        factors.push(s.real_time_factor);
+        for p in &s.processes {
+            let kib = p.peak_rss_kib.unwrap_or(0) as f64;
+            match rss.iter_mut().find(|(name, _)| *name == p.process) {
+                Some((_, v)) => v.push(kib),
+                None => rss.push((p.process.clone(), vec![kib])),
+            }
+        }
+    }
+    let spread = |v: &[f64]| {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lo, hi)
+    };
+    let (lo, hi) = spread(&factors);
+    println!(
+        "real-time factor: median {:.1} (min {lo:.1}, max {hi:.1}) over {runs} runs",
+        median(&mut factors).unwrap_or(0.0)
+    );
+    println!("peak resident memory, median over the runs:");
+    for (name, mut v) in rss {
+        println!(
+            "  {name:10} {:6.1} MiB",
+            median(&mut v).unwrap_or(0.0) / 1024.0
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&mut []), None);
+    }
+
+    #[test]
+    fn fresh_swarm_ids_are_valid_namespaces() {
+        let id = fresh_swarm_id();
+        assert!(ipc_types::Namespace::new(&id).is_ok(), "{id}");
+    }
+
+    #[test]
+    fn overrides_are_validated() {
+        let o = LaunchOptions {
+            robots: Some(0),
+            ..LaunchOptions::default()
+        };
+        let e = resolve_config(&o).unwrap_err();
+        assert!(format!("{e:#}").contains("swarm.robots = 0"), "{e:#}");
+        let o = LaunchOptions {
+            robots: Some(5),
+            seed: Some(9),
+            duration: Some(3.0),
+            realtime: true,
+            ..LaunchOptions::default()
+        };
+        let c = resolve_config(&o).unwrap();
+        assert_eq!(
+            (c.swarm.robots, c.swarm.seed, c.swarm.duration),
+            (5, 9, 3.0)
+        );
+        assert_eq!(c.swarm.clock, ClockMode::Realtime);
+    }
+}

@@ -1,0 +1,411 @@
+//! Starting, signalling and ending the processes of one swarm, and removing what they leave in
+//! shared memory. The launcher and the multi-process tests both stand on this.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use ipc_types::process::EXIT_WITH_PARENT_ENV;
+use ipc_types::{IpcError, Namespace};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+/// Why a swarm could not be started or ended.
+#[derive(Debug, thiserror::Error)]
+pub enum SuperviseError {
+    /// A program is not where it should be.
+    #[error(
+        "{0} is missing: build the workspace's programs first (cargo build --workspace --bins)"
+    )]
+    MissingProgram(PathBuf),
+    /// A process could not be started.
+    #[error("cannot start {what}: {source}")]
+    Spawn {
+        /// Which process.
+        what: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A log file could not be created.
+    #[error("cannot create log {path}: {source}")]
+    Log {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The namespace failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A robot that is still running was asked to start.
+    #[error("robot {0} is still running")]
+    RobotRunning(u16),
+    /// A robot id outside the swarm.
+    #[error("robot {id} is not in this swarm of {robots}")]
+    NoSuchRobot {
+        /// The id.
+        id: u16,
+        /// The swarm's size.
+        robots: u16,
+    },
+}
+
+/// Where the swarm's programs are.
+#[derive(Debug, Clone)]
+pub struct Programs {
+    /// `world-proc`.
+    pub world: PathBuf,
+    /// `robot-proc`.
+    pub robot: PathBuf,
+}
+
+impl Programs {
+    /// The programs in `dir` (a cargo target directory such as `target/release`).
+    pub fn in_dir(dir: &Path) -> Result<Self, SuperviseError> {
+        let find = |name: &str| {
+            let p = dir.join(name);
+            if p.is_file() {
+                Ok(p)
+            } else {
+                Err(SuperviseError::MissingProgram(p))
+            }
+        };
+        Ok(Self {
+            world: find("world-proc")?,
+            robot: find("robot-proc")?,
+        })
+    }
+
+    /// The programs built beside the running executable.
+    pub fn beside_this_program() -> Result<Self, SuperviseError> {
+        let exe = std::env::current_exe().map_err(|source| SuperviseError::Spawn {
+            what: "(locating this program)".to_string(),
+            source,
+        })?;
+        let mut dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+        // test executables live one level down, in deps/
+        if dir.ends_with("deps") {
+            dir.pop();
+        }
+        Self::in_dir(&dir)
+    }
+}
+
+/// What to start.
+#[derive(Debug, Clone)]
+pub struct SwarmSpec {
+    /// The swarm id, its namespace.
+    pub swarm: String,
+    /// The configuration file every process loads.
+    pub config: PathBuf,
+    /// Robots, ids `1..=robots`.
+    pub robots: u16,
+    /// Where the world writes its recording.
+    pub record: Option<PathBuf>,
+    /// Where the world writes its closing report (JSON).
+    pub report: Option<PathBuf>,
+    /// Directory of the per-process logs; `None` discards them.
+    pub logs: Option<PathBuf>,
+    /// Seconds the world waits for every robot before tick 0.
+    pub startup_timeout: f64,
+    /// Extra environment for every process (`RUST_LOG`, say).
+    pub env: Vec<(String, String)>,
+}
+
+/// A process of the swarm as it ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ending {
+    /// `world` or `robot-<id>`.
+    pub process: String,
+    /// Its exit code; `None` when a signal ended it.
+    pub code: Option<i32>,
+    /// Whether it had to be killed because it did not end on SIGTERM in time.
+    pub forced: bool,
+    /// How long it took to end after SIGTERM (zero if it had ended already).
+    pub took: Duration,
+}
+
+/// A running swarm: its world, its robots, and its namespace.
+///
+/// Dropping it ends every process (SIGTERM, then SIGKILL) and removes the namespace's files,
+/// also when a test panics.
+#[derive(Debug)]
+pub struct RunningSwarm {
+    spec: SwarmSpec,
+    programs: Programs,
+    namespace: Namespace,
+    world: Option<Child>,
+    robots: Vec<Option<Child>>,
+    ended: Vec<Ending>,
+}
+
+impl RunningSwarm {
+    /// Starts the world, then every robot.
+    pub fn launch(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
+        let namespace = Namespace::new(&spec.swarm)?;
+        let robots = (0..spec.robots).map(|_| None).collect();
+        let mut swarm = Self {
+            spec,
+            programs,
+            namespace,
+            world: None,
+            robots,
+            ended: Vec::new(),
+        };
+        swarm.start_world()?;
+        for id in 1..=swarm.spec.robots {
+            swarm.start_robot(id)?;
+        }
+        Ok(swarm)
+    }
+
+    /// Starts only the world; robots are started one by one with [`RunningSwarm::start_robot`].
+    pub fn launch_world(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
+        let namespace = Namespace::new(&spec.swarm)?;
+        let robots = (0..spec.robots).map(|_| None).collect();
+        let mut swarm = Self {
+            spec,
+            programs,
+            namespace,
+            world: None,
+            robots,
+            ended: Vec::new(),
+        };
+        swarm.start_world()?;
+        Ok(swarm)
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &Namespace {
+        &self.namespace
+    }
+
+    /// What was started.
+    pub fn spec(&self) -> &SwarmSpec {
+        &self.spec
+    }
+
+    fn command(&self, program: &Path, process: &str) -> Result<Command, SuperviseError> {
+        let mut cmd = Command::new(program);
+        cmd.arg("--swarm")
+            .arg(&self.spec.swarm)
+            .arg("--config")
+            .arg(&self.spec.config)
+            .env(EXIT_WITH_PARENT_ENV, "1")
+            .stdin(Stdio::null());
+        for (k, v) in &self.spec.env {
+            cmd.env(k, v);
+        }
+        match &self.spec.logs {
+            Some(dir) => {
+                let path = dir.join(format!("{process}.log"));
+                let log = File::create(&path).map_err(|source| SuperviseError::Log {
+                    path: path.clone(),
+                    source,
+                })?;
+                let err = log
+                    .try_clone()
+                    .map_err(|source| SuperviseError::Log { path, source })?;
+                cmd.stdout(log).stderr(err);
+            }
+            None => {
+                cmd.stdout(Stdio::null()).stderr(Stdio::null());
+            }
+        }
+        Ok(cmd)
+    }
+
+    fn start_world(&mut self) -> Result<(), SuperviseError> {
+        let mut cmd = self.command(&self.programs.world.clone(), "world")?;
+        cmd.arg("--startup-timeout")
+            .arg(self.spec.startup_timeout.to_string());
+        if let Some(r) = &self.spec.record {
+            cmd.arg("--record").arg(r);
+        }
+        if let Some(r) = &self.spec.report {
+            cmd.arg("--report").arg(r);
+        }
+        let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
+            what: "world-proc".to_string(),
+            source,
+        })?;
+        self.world = Some(child);
+        Ok(())
+    }
+
+    /// Starts robot `id`, or starts it again after it ended.
+    pub fn start_robot(&mut self, id: u16) -> Result<(), SuperviseError> {
+        let slot = self.slot(id)?;
+        if let Some(old) = self.robots[slot].as_mut() {
+            match old.try_wait() {
+                Ok(Some(_)) => self.robots[slot] = None,
+                _ => return Err(SuperviseError::RobotRunning(id)),
+            }
+        }
+        let mut cmd = self.command(&self.programs.robot.clone(), &format!("robot-{id}"))?;
+        cmd.arg("--id").arg(id.to_string());
+        let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
+            what: format!("robot-proc --id {id}"),
+            source,
+        })?;
+        self.robots[slot] = Some(child);
+        Ok(())
+    }
+
+    fn slot(&self, id: u16) -> Result<usize, SuperviseError> {
+        if id == 0 || id > self.spec.robots {
+            return Err(SuperviseError::NoSuchRobot {
+                id,
+                robots: self.spec.robots,
+            });
+        }
+        Ok(usize::from(id - 1))
+    }
+
+    /// The pid of the world, if it runs.
+    pub fn world_pid(&self) -> Option<u32> {
+        self.world.as_ref().map(Child::id)
+    }
+
+    /// The pid of robot `id`, if it runs.
+    pub fn robot_pid(&self, id: u16) -> Option<u32> {
+        let slot = self.slot(id).ok()?;
+        self.robots[slot].as_ref().map(Child::id)
+    }
+
+    /// Sends `signal` to robot `id`.
+    pub fn signal_robot(&self, id: u16, signal: Signal) -> Result<(), SuperviseError> {
+        if let Some(pid) = self.robot_pid(id) {
+            let _ = kill(Pid::from_raw(pid as i32), signal);
+        }
+        Ok(())
+    }
+
+    /// Kills robot `id` with SIGKILL and reaps it.
+    pub fn kill_robot(&mut self, id: u16) -> Result<Option<ExitStatus>, SuperviseError> {
+        let slot = self.slot(id)?;
+        let Some(mut child) = self.robots[slot].take() else {
+            return Ok(None);
+        };
+        let _ = child.kill();
+        Ok(child.wait().ok())
+    }
+
+    /// Whether the world has exited, and how.
+    pub fn world_exited(&mut self) -> Option<ExitStatus> {
+        self.world
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// Whether robot `id` has exited, and how.
+    pub fn robot_exited(&mut self, id: u16) -> Option<ExitStatus> {
+        let slot = self.slot(id).ok()?;
+        self.robots[slot]
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// Waits up to `timeout` for the world to exit by itself.
+    pub fn wait_world(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let until = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.world_exited() {
+                return Some(s);
+            }
+            if Instant::now() >= until {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The peak resident memory of `pid` so far (VmHWM), in KiB.
+    pub fn peak_rss_kib(pid: u32) -> Option<u64> {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmHWM:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+    }
+
+    /// Ends every process: SIGTERM, then SIGKILL for any still running after `grace`. Robots
+    /// go first, so the world's recording holds their last answers. Returns how each ended.
+    pub fn shutdown(&mut self, grace: Duration) -> Vec<Ending> {
+        let mut robots: Vec<(String, Child)> = self
+            .robots
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(i, c)| c.take().map(|c| (format!("robot-{}", i + 1), c)))
+            .collect();
+        let mut endings = end_all(&mut robots, grace);
+        if let Some(world) = self.world.take() {
+            let mut world = vec![("world".to_string(), world)];
+            endings.extend(end_all(&mut world, grace));
+        }
+        self.ended.extend(endings.clone());
+        endings
+    }
+
+    /// Ends every process and removes the namespace's files; returns how each ended and how
+    /// many files were removed.
+    pub fn finish(mut self, grace: Duration) -> Result<(Vec<Ending>, usize), SuperviseError> {
+        let endings = self.shutdown(grace);
+        let removed = self.namespace.remove_files()?;
+        Ok((endings, removed))
+    }
+}
+
+/// Sends SIGTERM to every child, waits up to `grace` for all, then kills the rest.
+fn end_all(children: &mut [(String, Child)], grace: Duration) -> Vec<Ending> {
+    let asked = Instant::now();
+    let mut endings: Vec<Option<Ending>> = children.iter().map(|_| None).collect();
+    for (i, (name, child)) in children.iter_mut().enumerate() {
+        if let Ok(Some(status)) = child.try_wait() {
+            endings[i] = Some(Ending {
+                process: name.clone(),
+                code: status.code(),
+                forced: false,
+                took: Duration::ZERO,
+            });
+        } else {
+            let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM);
+        }
+    }
+    while endings.iter().any(Option::is_none) && asked.elapsed() < grace {
+        for (i, (name, child)) in children.iter_mut().enumerate() {
+            if endings[i].is_none()
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                endings[i] = Some(Ending {
+                    process: name.clone(),
+                    code: status.code(),
+                    forced: false,
+                    took: asked.elapsed(),
+                });
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    for (i, (name, child)) in children.iter_mut().enumerate() {
+        if endings[i].is_none() {
+            let _ = child.kill();
+            let status = child.wait().ok();
+            endings[i] = Some(Ending {
+                process: name.clone(),
+                code: status.and_then(|s| s.code()),
+                forced: true,
+                took: asked.elapsed(),
+            });
+        }
+    }
+    endings.into_iter().flatten().collect()
+}
+
+impl Drop for RunningSwarm {
+    fn drop(&mut self) {
+        self.shutdown(Duration::from_secs(2));
+        let _ = self.namespace.remove_files();
+    }
+}
