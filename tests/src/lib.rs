@@ -1,15 +1,22 @@
-//! The harness of the end-to-end tests: finding the workspace's programs and giving each test
-//! a directory of its own.
+//! The harness of the end-to-end tests: the workspace's programs, a directory per test, and
+//! swarms of real processes that each live in a namespace of their own and are ended, with
+//! their shared-memory files, when the test ends, also when it fails.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use ipc_types::Namespace;
+use ipc_types::messages::WorldStatus;
+use ipc_types::services::{self, Receiver, ServiceLimits};
+use swarm_config::SwarmConfig;
+use swarm_tools::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
+use world_proc::recording::{Record, read_recording};
 
 /// The directory the workspace's programs are built into (`target/debug` for `cargo test`).
 pub fn bin_dir() -> anyhow::Result<PathBuf> {
-    // a test executable lives in target/<profile>/deps/
     let exe = std::env::current_exe().context("locating the test executable")?;
     let deps = exe.parent().context("test executable has no directory")?;
     let dir = if deps.ends_with("deps") {
@@ -32,6 +39,19 @@ pub fn program(name: &str) -> anyhow::Result<Command> {
     Ok(Command::new(path))
 }
 
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A swarm id no other test of this run uses: `tag` (up to 6 characters) and a number.
+pub fn unique_swarm_id(tag: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tag: String = tag
+        .chars()
+        .filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit())
+        .take(6)
+        .collect();
+    format!("{tag}-{:x}", (std::process::id() % 0xf_ffff) * 64 + n % 64)
+}
+
 /// A fresh, empty directory for one test, removed when dropped (also when the test fails).
 pub struct Scratch {
     path: PathBuf,
@@ -40,7 +60,6 @@ pub struct Scratch {
 impl Scratch {
     /// A new directory under the system's temporary directory, named after `tag`.
     pub fn new(tag: &str) -> anyhow::Result<Self> {
-        static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let path = std::env::temp_dir().join(format!("cirba-{tag}-{}-{n}", std::process::id()));
         if path.exists() {
@@ -61,4 +80,185 @@ impl Drop for Scratch {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.path);
     }
+}
+
+/// A swarm of real processes for one test.
+///
+/// Its configuration is the defaults with a TOML overlay; its recording, report and logs go
+/// into a scratch directory. Dropping it ends every process and removes the namespace's files.
+pub struct TestSwarm {
+    // declared first, so it is dropped (processes ended) before the directory goes
+    running: RunningSwarm,
+    config: SwarmConfig,
+    dir: Scratch,
+}
+
+impl TestSwarm {
+    /// Starts a world and every robot of `overlay` (TOML laid over the defaults).
+    pub fn start(tag: &str, overlay: &str) -> anyhow::Result<Self> {
+        Self::start_with(tag, overlay, true)
+    }
+
+    /// Starts only the world; start robots with `running().start_robot(id)`.
+    pub fn start_world(tag: &str, overlay: &str) -> anyhow::Result<Self> {
+        Self::start_with(tag, overlay, false)
+    }
+
+    fn start_with(tag: &str, overlay: &str, robots: bool) -> anyhow::Result<Self> {
+        let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
+        let dir = Scratch::new(tag)?;
+        let config_path = dir.path().join("config.toml");
+        std::fs::write(&config_path, config.to_toml())?;
+        let logs = dir.path().join("logs");
+        std::fs::create_dir_all(&logs)?;
+        let spec = SwarmSpec {
+            swarm: unique_swarm_id(tag),
+            config: config_path,
+            robots: config.swarm.robots,
+            record: Some(dir.path().join("recording.bin")),
+            report: Some(dir.path().join("report.json")),
+            logs: Some(logs),
+            startup_timeout: 30.0,
+            env: vec![("RUST_LOG".to_string(), "info".to_string())],
+        };
+        let programs = Programs::in_dir(&bin_dir()?)?;
+        let running = if robots {
+            RunningSwarm::launch(programs, spec)?
+        } else {
+            RunningSwarm::launch_world(programs, spec)?
+        };
+        Ok(Self {
+            running,
+            config,
+            dir,
+        })
+    }
+
+    /// The processes.
+    pub fn running(&mut self) -> &mut RunningSwarm {
+        &mut self.running
+    }
+
+    /// The configuration every process loaded.
+    pub fn config(&self) -> &SwarmConfig {
+        &self.config
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &Namespace {
+        self.running.namespace()
+    }
+
+    /// The scratch directory (recording, report, logs).
+    pub fn dir(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// The log of `process` (`world`, `robot-2`), for failure messages.
+    pub fn log(&self, process: &str) -> String {
+        std::fs::read_to_string(self.dir.path().join("logs").join(format!("{process}.log")))
+            .unwrap_or_else(|e| format!("(no log: {e})"))
+    }
+
+    /// Every log, for failure messages.
+    pub fn logs(&self) -> String {
+        let mut out = format!("--- world\n{}", self.log("world"));
+        for id in 1..=self.config.swarm.robots {
+            out.push_str(&format!(
+                "--- robot-{id}\n{}",
+                self.log(&format!("robot-{id}"))
+            ));
+        }
+        out
+    }
+
+    /// Waits up to `timeout` for the world to end its run by itself.
+    pub fn wait_world(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        match self.running.wait_world(timeout) {
+            Some(status) if status.success() => Ok(()),
+            Some(status) => bail!("the world failed ({status}):\n{}", self.logs()),
+            None => bail!(
+                "the world did not finish within {timeout:?}:\n{}",
+                self.logs()
+            ),
+        }
+    }
+
+    /// An observer of the world's progress.
+    pub fn observer(&self) -> anyhow::Result<Observer> {
+        Observer::new(self.namespace(), self.config.swarm.robots)
+    }
+
+    /// The recording, once the world has ended.
+    pub fn recording(&self) -> anyhow::Result<Vec<Record>> {
+        Ok(read_recording(&self.dir.path().join("recording.bin"))?)
+    }
+
+    /// The recording's bytes.
+    pub fn recording_bytes(&self) -> anyhow::Result<Vec<u8>> {
+        Ok(std::fs::read(self.dir.path().join("recording.bin"))?)
+    }
+
+    /// Ends every process (SIGTERM, SIGKILL after `grace`) and removes the namespace's files.
+    pub fn finish(&mut self, grace: Duration) -> anyhow::Result<Vec<Ending>> {
+        let endings = self.running.shutdown(grace);
+        self.running.namespace().remove_files()?;
+        Ok(endings)
+    }
+}
+
+/// Reads the world's status in a swarm's namespace.
+pub struct Observer {
+    // the receiver must go before its node
+    status: Receiver<WorldStatus>,
+    _node: iceoryx2::node::Node<ipc_types::Transport>,
+    last: Option<WorldStatus>,
+}
+
+impl Observer {
+    fn new(ns: &Namespace, robots: u16) -> anyhow::Result<Self> {
+        let node = ns.create_node(&format!(
+            "observer-test-{}",
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ))?;
+        let limits = ServiceLimits::for_swarm(robots);
+        let status = services::receiver(&services::world_status(&node, &limits)?)?;
+        Ok(Self {
+            status,
+            _node: node,
+            last: None,
+        })
+    }
+
+    /// The newest status seen.
+    pub fn latest(&mut self) -> Option<WorldStatus> {
+        while let Ok(Some(s)) = self.status.receive() {
+            self.last = Some(*s);
+        }
+        self.last
+    }
+
+    /// Waits until the world has reached `tick`, up to `timeout`.
+    pub fn wait_for_tick(&mut self, tick: u64, timeout: Duration) -> anyhow::Result<WorldStatus> {
+        let until = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.latest()
+                && s.tick >= tick
+            {
+                return Ok(s);
+            }
+            if Instant::now() >= until {
+                bail!(
+                    "the world did not reach tick {tick} within {timeout:?} (last: {:?})",
+                    self.last
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// Whether process `pid` still exists.
+pub fn process_exists(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
 }
