@@ -303,6 +303,20 @@ pub struct LightSource {
     pub d0: f64,
 }
 
+/// A light the world moves during a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightMove {
+    /// Simulated time of the move, seconds.
+    pub at: f64,
+    /// Index of the light in `lights`.
+    pub light: usize,
+    /// New position, x.
+    pub x: f64,
+    /// New position, y.
+    pub y: f64,
+}
+
 /// An obstacle in the arena.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "lowercase", deny_unknown_fields)]
@@ -335,11 +349,12 @@ pub enum Obstacle {
 pub struct FormationParams {
     /// Side of the triangle, and row pitch of the wedge, metres.
     pub spacing: f64,
-    /// Heading correction per metre of cross-track slot error (0 = the paper's rule alone).
+    /// Sideways speed toward the slot per metre of cross-track error, 1/s (0 = the paper's
+    /// rule alone: the follower steers by the lead's heading).
     pub slot_gain: f64,
-    /// Bound of that correction, radians.
+    /// Bound of the follower's heading correction off the lead's heading, radians.
     pub max_slot_correction: f64,
-    /// Speed correction per metre of along-track slot error.
+    /// Speed toward the slot per metre of along-track error, 1/s.
     pub speed_gain: f64,
     /// A follower within this distance of its slot holds formation.
     pub slot_tolerance: f64,
@@ -349,6 +364,13 @@ pub struct FormationParams {
     pub lead_dwell: f64,
     /// Control ticks between decision rounds.
     pub round_ticks: u32,
+    /// Largest heading error a pivot with followers steers by, radians: it turns gently so that
+    /// the outer slots can keep up.
+    pub max_lead_turn: f64,
+    /// Slot error of the worst follower at which the lead's speed halves, metres.
+    pub lead_slowdown: f64,
+    /// Wall milliseconds a member waits for the relay or the broadcast before going on alone.
+    pub relay_timeout_ms: u64,
 }
 
 /// How the paper's figures are drawn from the model.
@@ -379,6 +401,8 @@ pub struct FigureParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwarmConfig {
+    /// Lights moved during the run.
+    pub light_moves: Vec<LightMove>,
     /// The swarm and its clock.
     pub swarm: SwarmSettings,
     /// Heartbeats and their deadline.
@@ -721,6 +745,18 @@ impl SwarmConfig {
             positive(&format!("lights[{i}].intensity"), l.intensity)?;
             positive(&format!("lights[{i}].d0"), l.d0)?;
         }
+        for (i, m) in self.light_moves.iter().enumerate() {
+            let at = format!("light_moves[{i}]");
+            non_negative(&format!("{at}.at"), m.at)?;
+            if m.light >= self.lights.len() {
+                return Err(invalid(
+                    &format!("{at}.light"),
+                    m.light,
+                    format!("names no light: there are {}", self.lights.len()),
+                ));
+            }
+            inside_arena(&at, m.x, m.y, a)?;
+        }
         for (i, o) in self.obstacles.iter().enumerate() {
             let at = format!("obstacles[{i}]");
             match *o {
@@ -761,6 +797,11 @@ impl SwarmConfig {
         non_negative("formation.lead_dwell", f.lead_dwell)?;
         if f.round_ticks == 0 {
             return Err(invalid("formation.round_ticks", 0, "must be at least 1"));
+        }
+        positive("formation.max_lead_turn", f.max_lead_turn)?;
+        positive("formation.lead_slowdown", f.lead_slowdown)?;
+        if f.relay_timeout_ms == 0 {
+            return Err(invalid("formation.relay_timeout_ms", 0, "must be positive"));
         }
 
         let fig = &self.figures;
@@ -1113,6 +1154,19 @@ mod tests {
             e.contains("liveness.deadline_ms = 40 must exceed liveness.heartbeat_ms = 50"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_light_move_must_name_a_light_inside_the_arena() {
+        let ok = SwarmConfig::from_toml(
+            "light_moves = [{ at = 5.0, light = 0, x = 2.0, y = 2.0 }]\n",
+            "t",
+        );
+        assert_eq!(ok.unwrap().light_moves.len(), 1);
+        let e = err("light_moves = [{ at = 5.0, light = 3, x = 2.0, y = 2.0 }]\n");
+        assert!(e.contains("light_moves[0].light = 3 names no light"), "{e}");
+        let e = err("light_moves = [{ at = 5.0, light = 0, x = 20.0, y = 2.0 }]\n");
+        assert!(e.contains("light_moves[0].x = 20"), "{e}");
     }
 
     #[test]
