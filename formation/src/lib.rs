@@ -7,11 +7,14 @@
 mod election;
 mod relay;
 mod roster;
+mod round;
 mod slots;
 
 pub use election::{Challenge, LeadElection, strongest};
 pub use relay::{Contribution, FoldError, GroupDecision, GroupGains, PartialSums, RelayFold};
 pub use roster::{Epoch, MemberSet, RobotId, Roster, RosterError};
+pub use round::{CallVerdict, RoundInputs, RoundOutcome, close_round};
 pub use slots::{
-    FollowerCommand, Pose2, SlotError, follower_command, slot_error, slot_offset, wrap_angle,
+    FollowerCommand, LeadState, Pose2, SlotError, follower_command, slot_error, slot_offset,
+    wrap_angle,
 };

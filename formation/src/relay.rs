@@ -22,6 +22,8 @@ pub struct Contribution {
     pub light: f64,
     /// Whether it is hungry (a hungry member lets a home call reach the group's decision).
     pub hungry: bool,
+    /// A follower's distance from its slot (0 for the pivot): the lead slows down for it.
+    pub slot_error: f64,
     /// When it added its contribution, CLOCK_MONOTONIC nanoseconds.
     pub stamp_ns: u64,
 }
@@ -42,13 +44,17 @@ pub enum FoldError {
         /// The value.
         value: f64,
     },
-    /// The mood is outside `[0, 1]`.
-    #[error("{robot} contributed mood {mood}, outside [0, 1]")]
-    MoodOutOfRange {
+    /// A value outside the range it can have.
+    #[error("{robot} contributed {field} = {value}, outside {range}")]
+    OutOfRange {
         /// Who sent it.
         robot: RobotId,
-        /// The mood.
-        mood: f64,
+        /// Which value.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// The range it must lie in.
+        range: &'static str,
     },
 }
 
@@ -61,6 +67,7 @@ impl Contribution {
             ("mood", self.mood),
             ("p_exp_call_dl", self.p_exp_call_dl),
             ("light", self.light),
+            ("slot_error", self.slot_error),
         ] {
             if !value.is_finite() {
                 return Err(FoldError::NonFinite {
@@ -71,10 +78,26 @@ impl Contribution {
             }
         }
         if !(0.0..=1.0).contains(&self.mood) {
-            return Err(FoldError::MoodOutOfRange {
+            return Err(FoldError::OutOfRange {
                 robot: self.robot,
-                mood: self.mood,
+                field: "mood",
+                value: self.mood,
+                range: "[0, 1]",
             });
+        }
+        for (field, value) in [
+            ("kp", self.kp),
+            ("kd", self.kd),
+            ("slot_error", self.slot_error),
+        ] {
+            if value < 0.0 {
+                return Err(FoldError::OutOfRange {
+                    robot: self.robot,
+                    field,
+                    value,
+                    range: "[0, inf)",
+                });
+            }
         }
         Ok(())
     }
@@ -95,6 +118,8 @@ pub struct PartialSums {
     pub p_exp_call_dl: f64,
     /// Whether any contributor is hungry.
     pub any_hungry: bool,
+    /// The largest slot error of any contributor.
+    pub worst_slot_error: f64,
 }
 
 /// The group's gains, eq. 14.
@@ -177,6 +202,7 @@ impl RelayFold {
                 mood: s.mood + c.mood,
                 p_exp_call_dl: s.p_exp_call_dl + c.p_exp_call_dl,
                 any_hungry: s.any_hungry || c.hungry,
+                worst_slot_error: s.worst_slot_error.max(c.slot_error),
             })
     }
 
@@ -225,6 +251,7 @@ mod tests {
             p_exp_call_dl: pexp,
             light: 0.0,
             hungry: true,
+            slot_error: 0.0,
             stamp_ns: 0,
         }
     }
@@ -289,7 +316,11 @@ mod tests {
         ));
         assert!(matches!(
             f.add(contribution(1, 2.5, 0.5, 1.5, 0.0)),
-            Err(FoldError::MoodOutOfRange { .. })
+            Err(FoldError::OutOfRange { field: "mood", .. })
+        ));
+        assert!(matches!(
+            f.add(contribution(1, -2.5, 0.5, 0.5, 0.0)),
+            Err(FoldError::OutOfRange { field: "kp", .. })
         ));
         assert!(f.is_empty());
         assert_eq!(f.group_gains(), None);
@@ -327,6 +358,7 @@ mod tests {
                     p_exp_call_dl: pexp,
                     light,
                     hungry: i % 2 == 0,
+                    slot_error: light / 10.0,
                     stamp_ns: i as u64,
                 })
                 .collect()

@@ -77,12 +77,23 @@ pub fn slot_error(lead: &Pose2, position: Vector2<f64>, offset: Vector2<f64>) ->
     }
 }
 
+/// What a follower knows of its lead.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LeadState {
+    /// Where it is and where it heads.
+    pub pose: Pose2,
+    /// Its forward speed.
+    pub speed: f64,
+    /// Its turn rate.
+    pub omega: f64,
+}
+
 /// What a follower steers by.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowerCommand {
     /// Heading reference: the lead's heading plus the bounded slot correction.
     pub theta_ref: f64,
-    /// Speed: the lead's, corrected by the along-track error, within `[0, max_speed]`.
+    /// Speed, within `[-max_speed, max_speed]`: negative backs into a slot left behind.
     pub speed: f64,
     /// The error it was computed from.
     pub error: SlotError,
@@ -90,27 +101,43 @@ pub struct FollowerCommand {
 
 /// The follower's rule (MODEL section 6).
 ///
-/// `theta_ref` is the lead's heading as sensed (the paper's rule), plus a correction toward the
-/// slot of `slot_gain` per metre of cross-track error, bounded by `max_slot_correction`; with
-/// `slot_gain = 0` it is the paper's rule alone. The speed closes the along-track error.
+/// `theta_ref` is the lead's heading as sensed (the paper's rule), plus a correction, bounded by
+/// `max_slot_correction`, toward the velocity that carries the follower to its slot: the slot's
+/// own velocity (the lead's speed, and its turn rate swinging the slot round) plus `slot_gain`
+/// per metre of cross-track and `speed_gain` per metre of along-track error. The speed is that
+/// velocity along the follower's own heading, so a slot left behind is backed into and the
+/// heading never flips. With `slot_gain = 0` the heading is the paper's rule alone and only
+/// the speed corrects the distance.
 pub fn follower_command(
     params: &FormationParams,
-    lead: &Pose2,
-    lead_speed: f64,
+    lead: &LeadState,
     own: &Pose2,
     offset: Vector2<f64>,
     max_speed: f64,
 ) -> FollowerCommand {
-    let error = slot_error(lead, own.position(), offset);
+    let error = slot_error(&lead.pose, own.position(), offset);
+    // the slot's velocity in the lead's frame: v along the heading, and omega x offset
+    let along = lead.speed - lead.omega * offset.y + params.speed_gain * error.along;
+    let across = if params.slot_gain > 0.0 {
+        lead.omega * offset.x + params.slot_gain * error.across
+    } else {
+        0.0
+    };
     let bound = params.max_slot_correction;
-    let correction = (params.slot_gain * error.across).clamp(-bound, bound);
-    let speed = (lead_speed + params.speed_gain * error.along).clamp(0.0, max_speed);
+    // the heading faces forward even when the slot is behind: the speed does the reversing
+    let correction = across.atan2(along.max(FORWARD_FLOOR)).clamp(-bound, bound);
+    let facing = wrap_angle(own.theta - lead.pose.theta);
+    let speed = along * facing.cos() + across * facing.sin();
     FollowerCommand {
-        theta_ref: lead.theta + correction,
-        speed,
+        theta_ref: lead.pose.theta + correction,
+        speed: speed.clamp(-max_speed, max_speed),
         error,
     }
 }
+
+/// Along-track speed, m/s, below which the heading correction is taken as if moving forward
+/// at this speed: it keeps the correction continuous as the slot passes from ahead to behind.
+const FORWARD_FLOOR: f64 = 0.05;
 
 #[cfg(test)]
 mod tests {
@@ -193,21 +220,34 @@ mod tests {
             y: 5.0,
             theta: -1.0,
         };
-        let c = follower_command(&p, &lead, 0.2, &own, slot_offset(0, 0.5), 0.3);
+        let lead = LeadState {
+            pose: lead,
+            speed: 0.2,
+            omega: 0.3,
+        };
+        let c = follower_command(&p, &lead, &own, slot_offset(0, 0.5), 0.3);
         assert_eq!(c.theta_ref, 0.7);
+    }
+
+    fn lead(x: f64, y: f64, theta: f64, speed: f64, omega: f64) -> LeadState {
+        LeadState {
+            pose: Pose2 { x, y, theta },
+            speed,
+            omega,
+        }
     }
 
     #[test]
     fn the_correction_is_bounded_and_steers_toward_the_slot() {
         let p = params();
-        let lead = Pose2::default();
-        // far to the right of its slot: correction saturates to the left (positive)
+        let l = lead(0.0, 0.0, 0.0, 0.2, 0.0);
+        // far to the right of its slot: the correction saturates to the left (positive)
         let own = Pose2 {
             x: -0.433,
             y: -5.0,
             theta: 0.0,
         };
-        let c = follower_command(&p, &lead, 0.2, &own, slot_offset(0, 0.5), 0.3);
+        let c = follower_command(&p, &l, &own, slot_offset(0, 0.5), 0.3);
         assert_eq!(c.theta_ref, p.max_slot_correction);
         // slightly left of it: a small correction to the right
         let own = Pose2 {
@@ -215,38 +255,89 @@ mod tests {
             y: 0.35,
             theta: 0.0,
         };
-        let c = follower_command(&p, &lead, 0.2, &own, slot_offset(0, 0.5), 0.3);
+        let c = follower_command(&p, &l, &own, slot_offset(0, 0.5), 0.3);
         assert!(c.theta_ref < 0.0 && c.theta_ref > -p.max_slot_correction);
     }
 
     #[test]
-    fn speed_closes_the_along_track_error_within_bounds() {
+    fn at_its_slot_behind_a_straight_lead_it_matches_the_lead() {
         let p = params();
-        let lead = Pose2::default();
-        let offset = slot_offset(0, 0.5);
-        let behind = Pose2 {
-            x: -2.0,
-            y: 0.25,
-            theta: 0.0,
-        };
-        let ahead = Pose2 {
-            x: 1.0,
-            y: 0.25,
-            theta: 0.0,
-        };
-        assert_eq!(
-            follower_command(&p, &lead, 0.2, &behind, offset, 0.3).speed,
-            0.3
-        );
-        assert_eq!(
-            follower_command(&p, &lead, 0.2, &ahead, offset, 0.3).speed,
-            0.0
-        );
-        let at = Pose2 {
+        let offset = slot_offset(1, 0.5);
+        let own = Pose2 {
             x: offset.x,
             y: offset.y,
             theta: 0.0,
         };
-        assert!((follower_command(&p, &lead, 0.2, &at, offset, 0.3).speed - 0.2).abs() < 1e-12);
+        let c = follower_command(&p, &lead(0.0, 0.0, 0.0, 0.2, 0.0), &own, offset, 0.3);
+        assert!(c.theta_ref.abs() < 1e-12);
+        assert!((c.speed - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn behind_it_speeds_up_and_ahead_it_reverses() {
+        let p = params();
+        let l = lead(0.0, 0.0, 0.0, 0.2, 0.0);
+        let offset = slot_offset(0, 0.5);
+        let behind = Pose2 {
+            x: -2.0,
+            y: offset.y,
+            theta: 0.0,
+        };
+        assert_eq!(follower_command(&p, &l, &behind, offset, 0.3).speed, 0.3);
+        let ahead = Pose2 {
+            x: 1.0,
+            y: offset.y,
+            theta: 0.0,
+        };
+        let c = follower_command(&p, &l, &ahead, offset, 0.3);
+        assert!(c.speed < 0.0, "{c:?}");
+        assert!(
+            c.theta_ref.abs() < 1e-12,
+            "the heading stays the lead's: {c:?}"
+        );
+        // the speed changes sign smoothly as the slot passes the follower
+        let speeds: Vec<f64> = (0..=20)
+            .map(|i| {
+                let own = Pose2 {
+                    x: offset.x - 0.5 + 0.05 * f64::from(i),
+                    y: offset.y,
+                    theta: 0.0,
+                };
+                follower_command(&p, &l, &own, offset, 0.3).speed
+            })
+            .collect();
+        let most = p.speed_gain * 0.05 + 1e-9;
+        assert!(
+            speeds
+                .windows(2)
+                .all(|w| w[1] <= w[0] && w[0] - w[1] <= most),
+            "{speeds:?}"
+        );
+        assert!(speeds[0] > 0.0 && speeds[20] < 0.0);
+    }
+
+    #[test]
+    fn a_turning_lead_swings_the_outer_slot_faster() {
+        let p = params();
+        // lead turning left: the right slot (outside of the turn) must go faster than the lead
+        let l = lead(0.0, 0.0, 0.0, 0.2, 0.4);
+        let right = slot_offset(1, 0.5);
+        let left = slot_offset(0, 0.5);
+        let at = |o: Vector2<f64>| Pose2 {
+            x: o.x,
+            y: o.y,
+            theta: 0.0,
+        };
+        let outer = follower_command(&p, &l, &at(right), right, 0.3);
+        let inner = follower_command(&p, &l, &at(left), left, 0.3);
+        assert!(
+            outer.speed > 0.2 && inner.speed < 0.2,
+            "{outer:?} {inner:?}"
+        );
+        // the tail swings out: slots behind a lead turning left move to its right
+        assert!(
+            outer.theta_ref < 0.0 && inner.theta_ref < 0.0,
+            "{outer:?} {inner:?}"
+        );
     }
 }

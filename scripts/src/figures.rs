@@ -110,6 +110,7 @@ pub fn gain_growth(config: &SwarmConfig, seed: u64) -> Result<Vec<GainPoint>, Fo
                 p_exp_call_dl: 0.0,
                 light: 0.0,
                 hungry: false,
+                slot_error: 0.0,
                 stamp_ns: 0,
             })?;
         }
