@@ -103,6 +103,9 @@ pub mod names {
     /// `group/heartbeat`: every robot's liveness, light and epoch.
     pub const HEARTBEAT_SERVICE: &str = "group/heartbeat";
 
+    /// `group/stats`: every member's round reports, for observers.
+    pub const STATS_SERVICE: &str = "group/stats";
+
     /// `world/status`: the world's progress, for observers.
     pub const WORLD_STATUS_SERVICE: &str = "world/status";
 

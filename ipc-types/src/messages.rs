@@ -208,6 +208,8 @@ pub struct Heartbeat {
     pub tick: u64,
     /// Its light reading.
     pub light: f64,
+    /// Group messages it dropped so far (unknown ids, non-finite values, old epochs).
+    pub dropped: u32,
     /// CLOCK_MONOTONIC when sent, nanoseconds.
     pub sent_ns: u64,
 }
@@ -231,6 +233,8 @@ pub struct ContributionEntry {
     pub p_exp_call_dl: f64,
     /// Its light reading.
     pub light: f64,
+    /// A follower's distance from its slot, 0 for the pivot.
+    pub slot_error: f64,
     /// CLOCK_MONOTONIC when it added its contribution (this hop's stamp), nanoseconds.
     pub stamp_ns: u64,
 }
@@ -307,18 +311,24 @@ pub struct GroupBroadcast {
     pub protocol: u16,
     /// The pivot (sender).
     pub pivot: u16,
-    /// The lead of the next epoch when it changes, else the pivot.
+    /// The lead from now on: the pivot of `next_epoch`.
     pub lead: u16,
     /// Entries of `roster` in use.
     pub roster_len: u16,
     /// Entries of `contributions` in use.
     pub count: u16,
-    /// [`CallDecision`] as a number.
+    /// Entries of `succession` in use.
+    pub succession_len: u16,
+    /// [`CallDecision`] of this round as a number.
     pub decision: u8,
-    /// The call decided, 0 if none.
+    /// The call decided this round, 0 if none.
     pub call: u32,
-    /// The epoch (packed).
+    /// The last call the group has decided on, 0 if none.
+    pub decided_call: u32,
+    /// The epoch the round ran in (packed).
     pub epoch: u64,
+    /// The epoch from now on (packed): a new one when the lead or the roster changed.
+    pub next_epoch: u64,
     /// The round number.
     pub round: u64,
     /// The control tick the round belongs to.
@@ -337,9 +347,13 @@ pub struct GroupBroadcast {
     pub lead_theta: f64,
     /// The lead's commanded speed.
     pub lead_speed: f64,
+    /// The lead's turn rate.
+    pub lead_omega: f64,
+    /// The worst slot error a follower reported.
+    pub worst_slot_error: f64,
     /// CLOCK_MONOTONIC when the pivot sent it, nanoseconds.
     pub sent_ns: u64,
-    /// The roster in relay order, pivot last.
+    /// The roster from now on, in relay order, pivot last.
     pub roster: [u16; MAX_ROBOTS],
     /// Who takes over if the pivot fails, most light first.
     pub succession: [u16; MAX_ROBOTS],
@@ -355,9 +369,12 @@ impl Default for GroupBroadcast {
             lead: 0,
             roster_len: 0,
             count: 0,
+            succession_len: 0,
             decision: 0,
             call: 0,
+            decided_call: 0,
             epoch: 0,
+            next_epoch: 0,
             round: 0,
             tick: 0,
             kp_g: 0.0,
@@ -367,6 +384,8 @@ impl Default for GroupBroadcast {
             lead_y: 0.0,
             lead_theta: 0.0,
             lead_speed: 0.0,
+            lead_omega: 0.0,
+            worst_slot_error: 0.0,
             sent_ns: 0,
             roster: [0; MAX_ROBOTS],
             succession: [0; MAX_ROBOTS],
@@ -394,4 +413,31 @@ pub struct WorldStatus {
     pub duration: f64,
     /// CLOCK_MONOTONIC when sent, nanoseconds.
     pub sent_ns: u64,
+}
+
+/// `group/stats`: one member's account of one decision round, for observers (the profiler).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.RoundReport")]
+pub struct RoundReport {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// The member reporting.
+    pub robot_id: u16,
+    /// Its [`Role`] in the round, as a number.
+    pub role: u8,
+    /// Members that contributed to the round.
+    pub hops: u16,
+    /// The epoch of the round (packed).
+    pub epoch: u64,
+    /// The round number.
+    pub round: u64,
+    /// Its control tick.
+    pub tick: u64,
+    /// CLOCK_MONOTONIC of the first contribution's send (the round's start), nanoseconds.
+    pub first_ns: u64,
+    /// CLOCK_MONOTONIC of the pivot's broadcast.
+    pub broadcast_ns: u64,
+    /// CLOCK_MONOTONIC of this member's receipt of the broadcast.
+    pub received_ns: u64,
 }

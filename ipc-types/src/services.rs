@@ -14,7 +14,8 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::messages::{
-    ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, RelayFrame, SensorFrame, WorldStatus,
+    ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, RelayFrame, RoundReport, SensorFrame,
+    WorldStatus,
 };
 use crate::{IpcError, Transport, names};
 
@@ -171,6 +172,21 @@ pub fn heartbeat(
         history: 1,
     };
     open_pubsub(node, limits, names::HEARTBEAT_SERVICE, shape)
+}
+
+/// `group/stats`: round reports, to observers. Deep buffers: an observer that polls every few
+/// milliseconds still sees every round of a fast lockstep run.
+pub fn stats(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+) -> Result<PubSub<RoundReport>, IpcError> {
+    let shape = PubSubShape {
+        publishers: limits.robots + 1,
+        subscribers: ServiceLimits::OBSERVERS,
+        buffer: 512,
+        history: 0,
+    };
+    open_pubsub(node, limits, names::STATS_SERVICE, shape)
 }
 
 /// `world/status`: the world's progress, to observers.

@@ -5,16 +5,19 @@
 //! passes in. The memory layers are distinct types: [`Phyletic`] is read-only once loaded;
 //! [`ConceptualMemory`] starts void and changes only through [`Learned`] records.
 
+pub mod brain;
 pub mod control;
 pub mod decision;
 pub mod memory;
 pub mod mind;
 pub mod process;
+pub mod wire;
 
+pub use brain::{Answer, Brain, BroadcastMsg, MemberRole, Output, Rejected, RelayMsg};
 pub use memory::{
     ConceptualMemory, ExecutiveMemory, Learned, PerceptualMemory, Phyletic, Place, PlaceGains,
 };
 pub use mind::{
-    Activity, Actuation, Escape, Goal, HomeOutcome, Neighbour, RobotState, Sensation, Step,
-    StepReport, WorkingMemory, phototaxis_offset, step,
+    Activity, Actuation, CallOrder, Directive, Escape, Goal, GroupRole, HomeOutcome, Neighbour,
+    RobotState, Sensation, Step, StepReport, WorkingMemory, act, perceive, phototaxis_offset, step,
 };

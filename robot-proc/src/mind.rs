@@ -7,7 +7,7 @@
 //! robot is stuck it takes the motors for `escape_time` with innate gains only, consulting no
 //! conceptual memory.
 
-use formation::{Pose2, RobotId, wrap_angle};
+use formation::{LeadState, Pose2, RobotId, follower_command, slot_offset, wrap_angle};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -123,6 +123,48 @@ pub enum Activity {
     GoHome = 2,
     /// The reflex holds the motors.
     Escape = 3,
+    /// Holding a formation slot behind the lead.
+    Follow = 4,
+}
+
+/// A robot's place in its formation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GroupRole {
+    /// The lead, with this many followers.
+    Pivot {
+        /// Followers behind it.
+        followers: usize,
+    },
+    /// A follower holding slot `slot` (0 is the first).
+    Follower {
+        /// Its slot index.
+        slot: usize,
+    },
+}
+
+/// The group's answer to a call, as the broadcast carried it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CallOrder {
+    /// The call.
+    pub call: u32,
+    /// Whether the whole formation goes home.
+    pub respond: bool,
+}
+
+/// What the group tells a member to act by (MODEL sections 4 and 6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Directive {
+    /// Pivot or follower.
+    pub role: GroupRole,
+    /// The group's gains (eq. 14): they drive the member's controller.
+    pub gains: PlaceGains,
+    /// Where the lead is, where it heads (proximity when in range, else its last report), and
+    /// how fast it moves and turns (its last report).
+    pub lead: LeadState,
+    /// The group's latest call decision.
+    pub call: Option<CallOrder>,
+    /// The worst slot error a follower reported (the pivot slows down for it).
+    pub worst_slot_error: f64,
 }
 
 /// Watches for "commanded to move but not moving".
@@ -274,9 +316,8 @@ pub fn step(
     sensation: &Sensation,
     rng: &mut impl Rng,
 ) -> (RobotState, Step) {
-    let mut learned = Vec::new();
-    perceive(phy, &mut state, sensation, rng, &mut learned);
-    let (actuation, report) = act(phy, &mut state, sensation, rng);
+    let learned = perceive(phy, &mut state, sensation, rng);
+    let (actuation, report) = act(phy, &mut state, sensation, None, rng);
     (
         state,
         Step {
@@ -292,14 +333,15 @@ fn learn(memory: &mut ConceptualMemory, change: Learned, learned: &mut Vec<Learn
     learned.push(change);
 }
 
-/// The perceptual side: places, obstacles, hunger, feeding and home outcomes.
-fn perceive(
+/// The perceptual side: places, obstacles, hunger, feeding and home outcomes. Returns what
+/// was learned (already applied to the state).
+pub fn perceive(
     phy: &Phyletic,
     state: &mut RobotState,
     s: &Sensation,
     rng: &mut impl Rng,
-    learned: &mut Vec<Learned>,
-) {
+) -> Vec<Learned> {
+    let mut learned = Vec::new();
     let RobotState {
         conceptual,
         working,
@@ -307,13 +349,13 @@ fn perceive(
     let place = phy.place_of(s.pose.x, s.pose.y);
     if working.place != Some(place) {
         let visit = visit_place(phy, conceptual, place, rng);
-        learn(conceptual, visit, learned);
+        learn(conceptual, visit, &mut learned);
         working.place = Some(place);
     }
     if s.bump
         && let Some(change) = meet_obstacle(conceptual, place)
     {
-        learn(conceptual, change, learned);
+        learn(conceptual, change, &mut learned);
     }
 
     working.energy = s.energy;
@@ -322,7 +364,7 @@ fn perceive(
     let in_light = s.light() > phy.senses().happiness_threshold;
     if in_light && !working.in_light && working.hungry {
         let change = learn_light(conceptual);
-        learn(conceptual, change, learned);
+        learn(conceptual, change, &mut learned);
     }
     working.in_light = in_light;
 
@@ -330,9 +372,10 @@ fn perceive(
         && outcome.call == call
     {
         let change = learn_call(phy, conceptual, outcome.fed);
-        learn(conceptual, change, learned);
+        learn(conceptual, change, &mut learned);
         working.goal = wander_from(&s.pose, s.time);
     }
+    learned
 }
 
 fn wander_from(pose: &Pose2, now: f64) -> Goal {
@@ -342,11 +385,13 @@ fn wander_from(pose: &Pose2, now: f64) -> Goal {
     }
 }
 
-/// The decision and executive side, with the reflex below it.
-fn act(
+/// The decision and executive side, with the reflex below it. `directive` is the group's word
+/// for a member of a formation; `None` is a robot on its own.
+pub fn act(
     phy: &Phyletic,
     state: &mut RobotState,
     s: &Sensation,
+    directive: Option<&Directive>,
     rng: &mut impl Rng,
 ) -> (Actuation, StepReport) {
     let RobotState {
@@ -356,7 +401,7 @@ fn act(
     let place = phy.place_of(s.pose.x, s.pose.y);
     let now = s.time;
 
-    // The reflex: phyletic memory only.
+    // The reflex: phyletic memory only, whatever the group says.
     if working.escape.is_some_and(|e| now >= e.until) {
         working.escape = None;
         working.stuck.reset(&s.pose, now);
@@ -396,60 +441,108 @@ fn act(
         return (actuation, report);
     }
 
-    // Decisions.
+    // Decisions: home calls by eq. 4 alone, or by the group's eq. 13.
     let mut p_sl = None;
     let mut p_rsp = None;
-    if let Some(call) = s.call
-        && working.hungry
-        && working.decided_call != Some(call)
-        && !matches!(working.goal, Goal::GoHome { .. })
-    {
-        working.decided_call = Some(call);
-        let p = p_respond(phy, conceptual, draw_mood(rng));
-        p_rsp = Some(p);
-        if acts(phy, p) {
-            working.goal = Goal::GoHome { call };
-        }
-    }
-    match working.goal {
-        Goal::GoHome { .. } => {}
-        Goal::Wander { .. } if working.hungry && now >= working.next_light_decision => {
-            working.next_light_decision = now + phy.decision().interval;
-            let p = p_search_light(phy, conceptual, draw_mood(rng));
-            p_sl = Some(p);
-            if acts(phy, p) {
-                working.goal = Goal::SeekLight;
+    let going_home = matches!(working.goal, Goal::GoHome { .. });
+    match directive {
+        Some(d) => {
+            if let Some(order) = d.call
+                && working.decided_call != Some(order.call)
+                && !going_home
+            {
+                working.decided_call = Some(order.call);
+                if order.respond && s.call == Some(order.call) {
+                    working.goal = Goal::GoHome { call: order.call };
+                }
             }
         }
-        Goal::SeekLight if !working.hungry => working.goal = wander_from(&s.pose, now),
-        _ => {}
+        None => {
+            if let Some(call) = s.call
+                && working.hungry
+                && working.decided_call != Some(call)
+                && !going_home
+            {
+                working.decided_call = Some(call);
+                let p = p_respond(phy, conceptual, draw_mood(rng));
+                p_rsp = Some(p);
+                if acts(phy, p) {
+                    working.goal = Goal::GoHome { call };
+                }
+            }
+        }
+    }
+    let following = directive.and_then(|d| match d.role {
+        GroupRole::Follower { slot } => Some((d, slot)),
+        GroupRole::Pivot { .. } => None,
+    });
+    // a follower's light seeking is its lead's; a robot on its own or leading decides by eq. 3
+    if following.is_none() {
+        match working.goal {
+            Goal::Wander { .. } if working.hungry && now >= working.next_light_decision => {
+                working.next_light_decision = now + phy.decision().interval;
+                let p = p_search_light(phy, conceptual, draw_mood(rng));
+                p_sl = Some(p);
+                if acts(phy, p) {
+                    working.goal = Goal::SeekLight;
+                }
+            }
+            Goal::SeekLight if !working.hungry => working.goal = wander_from(&s.pose, now),
+            _ => {}
+        }
     }
 
     // The executive: a heading reference and a speed for the goal.
     let m = phy.motion();
-    let (theta_ref, speed, answering_call, activity) = match &mut working.goal {
-        Goal::Wander { heading, next_turn } => {
-            if now >= *next_turn {
-                *heading = s.pose.theta + rng.random_range(-m.wander_turn..=m.wander_turn);
-                *next_turn = now + m.wander_interval;
-            }
-            (*heading, m.cruise_speed, None, Activity::Wander)
-        }
-        Goal::SeekLight => (
-            s.pose.theta + phototaxis_offset(phy, s.light_left, s.light_right),
-            m.cruise_speed,
-            None,
-            Activity::SeekLight,
-        ),
-        Goal::GoHome { call } => {
+    let (mut theta_ref, mut speed, answering_call, activity) = match (&mut working.goal, following)
+    {
+        (Goal::GoHome { call }, _) => {
             let home = phy.home();
             let (dx, dy) = (home.x - s.pose.x, home.y - s.pose.y);
             let arrived = dx.hypot(dy) <= 0.5 * home.radius;
             let speed = if arrived { 0.0 } else { m.cruise_speed };
             (dy.atan2(dx), speed, Some(*call), Activity::GoHome)
         }
+        (_, Some((d, slot))) => {
+            let c = follower_command(
+                phy.formation(),
+                &d.lead,
+                &s.pose,
+                slot_offset(slot, phy.formation().spacing),
+                m.max_speed,
+            );
+            (c.theta_ref, c.speed, None, Activity::Follow)
+        }
+        (Goal::Wander { heading, next_turn }, None) => {
+            if now >= *next_turn {
+                *heading = s.pose.theta + rng.random_range(-m.wander_turn..=m.wander_turn);
+                *next_turn = now + m.wander_interval;
+            }
+            (*heading, m.cruise_speed, None, Activity::Wander)
+        }
+        (Goal::SeekLight, None) => (
+            s.pose.theta + phototaxis_offset(phy, s.light_left, s.light_right),
+            m.cruise_speed,
+            None,
+            Activity::SeekLight,
+        ),
     };
-    let gains = conceptual.gains_at(phy, place);
+    if let Some(d) = directive
+        && let GroupRole::Pivot { followers } = d.role
+        && followers > 0
+        && activity != Activity::GoHome
+    {
+        // a lead with followers turns gently and waits for the one furthest from its slot
+        let f = phy.formation();
+        let error = wrap_angle(theta_ref - s.pose.theta).clamp(-f.max_lead_turn, f.max_lead_turn);
+        theta_ref = s.pose.theta + error;
+        // slower, never stopped: a follower ahead of its slot waits for the slot to reach it
+        speed /= 1.0 + d.worst_slot_error / f.lead_slowdown;
+    }
+    let gains = match directive {
+        Some(d) => d.gains,
+        None => conceptual.gains_at(phy, place),
+    };
     let actuation = Actuation {
         torque: pd_torque(gains, wrap_angle(theta_ref), s.pose.theta, s.omega),
         speed: speed.clamp(-m.max_speed, m.max_speed),

@@ -1,15 +1,20 @@
-//! A robot's process: the pure cognition behind iceoryx2 ports.
+//! A robot's process: its [`Brain`] behind iceoryx2 ports.
 //!
 //! One shape, like iceoryx2's examples: claim the robot's name, build a node and its ports,
-//! then sleep in a WaitSet on the robot's one wake event. Each sensor frame runs one
-//! perception-action cycle and is answered with an actuation; a heartbeat says the robot lives.
+//! then sleep in a WaitSet on the robot's one wake event. After every wake it drains every
+//! subscriber (broadcasts, relays, sensor frames) into the brain and carries out what the
+//! brain asks: relay to the next hop, broadcast, answer the world. Group messages that do not
+//! check out are dropped and counted; the count travels in the robot's heartbeat.
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use formation::{Pose2, RobotId};
+use formation::RobotId;
+use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use ipc_types::messages::{
-    ActuationFrame, Heartbeat, MAX_NEIGHBOURS, PROTOCOL_VERSION, Role, SensorFrame, Status,
+    ActuationFrame, GroupBroadcast, Heartbeat, PROTOCOL_VERSION, RelayFrame, RoundReport,
+    SensorFrame, Status,
 };
 use ipc_types::process::monotonic_ns;
 use ipc_types::services::{
@@ -19,10 +24,15 @@ use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use swarm_config::{MoodSource, SwarmConfig, derive_seed};
-use tracing::{debug, info};
+use tracing::{debug, info, warn};
 
-use crate::memory::{ConceptualMemory, Phyletic};
-use crate::mind::{HomeOutcome, Neighbour, RobotState, Sensation, Step, step};
+use crate::brain::{Brain, MemberRole, Output, Rejected};
+use crate::memory::ConceptualMemory;
+use crate::mind::RobotState;
+use crate::wire::{
+    actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, round_report,
+    sensation_of,
+};
 
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(10);
@@ -43,7 +53,7 @@ pub struct RobotOptions {
 pub struct RobotRun {
     /// Sensor frames answered.
     pub frames: u64,
-    /// Frames dropped as malformed or of another protocol.
+    /// Messages dropped because they did not check out.
     pub dropped: u64,
     /// What it learned.
     pub memory: ConceptualMemory,
@@ -65,150 +75,150 @@ pub enum RobotError {
     Ipc(#[from] IpcError),
 }
 
-/// What the robot perceives of a sensor frame.
-pub fn sensation_of(frame: &SensorFrame) -> Sensation {
-    let count = usize::from(frame.neighbour_count).min(MAX_NEIGHBOURS);
-    Sensation {
-        time: frame.sim_time,
-        pose: Pose2 {
-            x: frame.x,
-            y: frame.y,
-            theta: frame.theta,
-        },
-        omega: frame.omega,
-        light_left: frame.light_left,
-        light_right: frame.light_right,
-        energy: frame.energy,
-        bump: frame.bump,
-        call: (frame.call != 0).then_some(frame.call),
-        outcome: (frame.outcome_call != 0).then_some(HomeOutcome {
-            call: frame.outcome_call,
-            fed: frame.outcome_fed,
-        }),
-        neighbours: frame.neighbours[..count]
-            .iter()
-            .filter_map(|n| {
-                Some(Neighbour {
-                    robot: RobotId::new(n.robot_id).ok()?,
-                    dx: n.dx,
-                    dy: n.dy,
-                    theta: n.theta,
-                })
-            })
-            .collect(),
-    }
+/// The brain of robot `id` with a seeded (or, when asked, OS-entropy) generator.
+pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState) -> Brain {
+    let rng = match config.swarm.mood_source {
+        MoodSource::Seeded => {
+            ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, u64::from(id.get())))
+        }
+        MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>(),
+    };
+    Brain::new(id, config, state, rng)
 }
 
-/// The actuation frame answering `tick`, with what the robot decided for the recording.
-pub fn actuation_frame(
-    id: u16,
-    tick: u64,
-    phy: &Phyletic,
-    state: &RobotState,
-    step: &Step,
-    role: Role,
-) -> ActuationFrame {
-    let r = &step.report;
-    let own = state.conceptual.gains_at(phy, r.place);
-    ActuationFrame {
-        protocol: PROTOCOL_VERSION,
-        robot_id: id,
-        activity: r.activity as u8,
-        role: role as u8,
-        hungry: r.hungry,
-        has_p_sl: r.p_sl.is_some(),
-        has_p_rsp: r.p_rsp.is_some(),
-        answering_call: step.actuation.answering_call.unwrap_or(0),
-        place_ix: r.place.ix,
-        place_iy: r.place.iy,
-        place_visits: state.conceptual.visits(r.place),
-        learned: step.learned.len() as u32,
-        tick,
-        epoch: 0,
-        round: 0,
-        torque: step.actuation.torque,
-        speed: step.actuation.speed,
-        kp: r.gains.kp,
-        kd: r.gains.kd,
-        own_kp: own.kp,
-        own_kd: own.kd,
-        p_exp_light: state.conceptual.p_exp_light(),
-        p_exp_call: state.conceptual.p_exp_call(),
-        p_sl: r.p_sl.unwrap_or(0.0),
-        p_rsp: r.p_rsp.unwrap_or(0.0),
-        sent_ns: 0,
-    }
-}
-
-/// The robot's ports.
-struct Ports {
+/// The robot's ports; those toward other robots open when first needed.
+struct Ports<'n> {
+    node: &'n Node<Transport>,
+    limits: ServiceLimits,
     sensors: Receiver<SensorFrame>,
     actuation: Sender<ActuationFrame>,
     world: WakeNotifier,
     heartbeat: Sender<Heartbeat>,
-    listener: WakeListener,
+    relay_in: Receiver<RelayFrame>,
+    broadcast_in: Receiver<GroupBroadcast>,
+    stats: Sender<RoundReport>,
+    relay_out: HashMap<u16, Sender<RelayFrame>>,
+    broadcast_out: Option<Sender<GroupBroadcast>>,
+    wake_robot: HashMap<u16, WakeNotifier>,
+}
+
+impl Ports<'_> {
+    fn notify_robot(&mut self, robot: u16) -> Result<(), IpcError> {
+        if !self.wake_robot.contains_key(&robot) {
+            let service = services::wake(self.node, &self.limits, &robot_process(robot))?;
+            self.wake_robot.insert(robot, services::notifier(&service)?);
+        }
+        if let Some(n) = self.wake_robot.get(&robot) {
+            let _ = n.notify();
+        }
+        Ok(())
+    }
+
+    fn relay_to(&mut self, robot: u16, frame: RelayFrame) -> Result<(), IpcError> {
+        if !self.relay_out.contains_key(&robot) {
+            let service = services::relay(self.node, &self.limits, robot)?;
+            self.relay_out.insert(robot, services::sender(&service)?);
+        }
+        if let Some(s) = self.relay_out.get(&robot) {
+            let _ = s.send_copy(frame);
+        }
+        self.notify_robot(robot)
+    }
+
+    fn broadcast(&mut self, frame: GroupBroadcast) -> Result<(), IpcError> {
+        if self.broadcast_out.is_none() {
+            let service = services::broadcast(self.node, &self.limits)?;
+            self.broadcast_out = Some(services::sender(&service)?);
+        }
+        if let Some(s) = &self.broadcast_out {
+            let _ = s.send_copy(frame);
+        }
+        Ok(())
+    }
 }
 
 /// Runs robot `options.id` until SIGINT or SIGTERM.
 pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let config = &options.config;
-    let id = options.id;
-    if id == 0 || id > config.swarm.robots {
+    let robots = config.swarm.robots;
+    let Some(id) = (options.id <= robots)
+        .then(|| RobotId::new(options.id).ok())
+        .flatten()
+    else {
         return Err(RobotError::IdOutOfRange {
-            id,
-            robots: config.swarm.robots,
+            id: options.id,
+            robots,
         });
-    }
-    let name = robot_process(id);
+    };
+    let name = robot_process(id.get());
     let ns = Namespace::new(&options.swarm)?;
     let _lock = ns.lock_process(&name)?;
     let node = ns.create_node(&name)?;
-    let limits = ServiceLimits::for_swarm(config.swarm.robots);
-    let ports = Ports {
-        sensors: services::receiver(&services::sensors(&node, &limits, id)?)?,
-        actuation: services::sender(&services::actuation(&node, &limits, id)?)?,
+    let limits = ServiceLimits::for_swarm(robots);
+    let mut ports = Ports {
+        node: &node,
+        limits,
+        sensors: services::receiver(&services::sensors(&node, &limits, id.get())?)?,
+        actuation: services::sender(&services::actuation(&node, &limits, id.get())?)?,
         world: services::notifier(&services::wake(&node, &limits, WORLD_PROCESS)?)?,
         heartbeat: services::sender(&services::heartbeat(&node, &limits)?)?,
-        listener: services::listener(&services::wake(&node, &limits, &name)?)?,
+        relay_in: services::receiver(&services::relay(&node, &limits, id.get())?)?,
+        broadcast_in: services::receiver(&services::broadcast(&node, &limits)?)?,
+        stats: services::sender(&services::stats(&node, &limits)?)?,
+        relay_out: HashMap::new(),
+        broadcast_out: None,
+        wake_robot: HashMap::new(),
     };
+    let listener: WakeListener = services::listener(&services::wake(&node, &limits, &name)?)?;
     let waitset = WaitSetBuilder::new()
         .create::<Transport>()
         .map_err(|e| IpcError::port("create waitset of", &name, e))?;
     let _attached = waitset
-        .attach_notification(&ports.listener)
+        .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", &name, e))?;
 
-    let phy = Phyletic::from_config(config);
-    let mut state = RobotState::newborn();
-    let mut rng = match config.swarm.mood_source {
-        MoodSource::Seeded => {
-            ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, u64::from(id)))
-        }
-        MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>(),
-    };
+    let mut brain = brain_for(config, id, RobotState::newborn());
     let heartbeat_period = Duration::from_millis(config.liveness.heartbeat_ms);
-    let incarnation = monotonic_ns();
+    let relay_timeout = Duration::from_millis(config.formation.relay_timeout_ms);
     let mut beat = Beat {
-        id,
-        incarnation,
+        id: id.get(),
+        incarnation: monotonic_ns(),
         seq: 0,
         last: None,
+        status: Status::Joining,
     };
     let mut last_light = 0.0;
     let mut last_tick = 0;
     let mut frames = 0u64;
     let mut dropped = 0u64;
-    info!(id, swarm = %options.swarm, "robot up");
-    beat.send(&ports.heartbeat, Status::Joining, last_light, last_tick);
+    let mut waiting_since: Option<Instant> = None;
+    info!(id = id.get(), swarm = %options.swarm, "robot up");
+    beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
     loop {
-        if wait_for_wake(&waitset, &ports.listener, WAIT_SLICE)? == Wake::Stop {
+        let slice = match waiting_since {
+            Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
+            None => WAIT_SLICE,
+        };
+        if wait_for_wake(&waitset, &listener, slice)? == Wake::Stop {
             break;
+        }
+        let mut outputs = Vec::new();
+        while let Ok(Some(sample)) = ports.broadcast_in.receive() {
+            let result =
+                broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, monotonic_ns()));
+            drop(sample);
+            take(result, &mut outputs, &mut dropped, "broadcast");
+        }
+        while let Ok(Some(sample)) = ports.relay_in.receive() {
+            let result = relay_msg(&sample, robots).and_then(|m| brain.on_relay(m, monotonic_ns()));
+            drop(sample);
+            take(result, &mut outputs, &mut dropped, "relay");
         }
         while let Ok(Some(sample)) = ports.sensors.receive() {
             let frame = *sample;
             drop(sample);
-            if frame.protocol != PROTOCOL_VERSION || frame.robot_id != id {
+            if frame.protocol != PROTOCOL_VERSION || frame.robot_id != id.get() {
                 dropped += 1;
                 debug!(
                     protocol = frame.protocol,
@@ -219,32 +229,109 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             }
             let sensation = sensation_of(&frame);
             last_light = sensation.light();
-            let (next, outcome) = step(&phy, std::mem::take(&mut state), &sensation, &mut rng);
-            state = next;
-            let mut answer = actuation_frame(id, frame.tick, &phy, &state, &outcome, Role::Solo);
-            answer.sent_ns = monotonic_ns();
-            if ports.actuation.send_copy(answer).is_ok() {
-                let _ = ports.world.notify();
-            }
             last_tick = frame.tick;
             frames += 1;
+            outputs.extend(brain.on_frame(frame.tick, sensation, monotonic_ns()));
+        }
+        carry_out(&mut ports, &brain, outputs)?;
+        if brain.waiting() {
+            let since = *waiting_since.get_or_insert_with(Instant::now);
+            if since.elapsed() >= relay_timeout {
+                debug!(
+                    tick = last_tick,
+                    "no relay or broadcast in time: going on without it"
+                );
+                let outputs = brain.on_timeout(monotonic_ns());
+                carry_out(&mut ports, &brain, outputs)?;
+                waiting_since = brain.waiting().then(Instant::now);
+            }
+        } else {
+            waiting_since = None;
         }
         if beat.due(heartbeat_period) {
-            beat.send(&ports.heartbeat, Status::Joining, last_light, last_tick);
+            beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
         }
     }
-    beat.send(&ports.heartbeat, Status::Leaving, last_light, last_tick);
+    beat.status = Status::Leaving;
+    beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
+    let c = brain.counters();
     info!(
-        id,
+        id = id.get(),
         frames,
-        p_exp_light = state.conceptual.p_exp_light(),
+        rounds = c.rounds,
+        round_timeouts = c.timeouts,
+        dropped,
+        p_exp_light = brain.state().conceptual.p_exp_light(),
         "robot stopped"
     );
     Ok(RobotRun {
         frames,
         dropped,
-        memory: state.conceptual,
+        memory: brain.state().conceptual.clone(),
     })
+}
+
+/// Takes a message's outputs, or counts it as dropped.
+fn take(
+    result: Result<Vec<Output>, Rejected>,
+    outputs: &mut Vec<Output>,
+    dropped: &mut u64,
+    what: &str,
+) {
+    match result {
+        Ok(o) => outputs.extend(o),
+        Err(why) => {
+            *dropped += 1;
+            if *dropped <= 10 || dropped.is_power_of_two() {
+                warn!(%why, dropped = *dropped, "dropped a {what}");
+            }
+        }
+    }
+}
+
+/// Does what the brain asked.
+fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) -> Result<(), IpcError> {
+    let me = brain.id().get();
+    for output in outputs {
+        match output {
+            Output::Relay(m) => ports.relay_to(m.to.get(), relay_frame(&m))?,
+            Output::Broadcast(m) => {
+                let mut frame = broadcast_frame(&m);
+                frame.sent_ns = monotonic_ns();
+                ports.broadcast(frame)?;
+                let mut told = formation::MemberSet::EMPTY;
+                for r in m
+                    .outcome
+                    .next
+                    .order()
+                    .iter()
+                    .chain(m.fold.contributions().iter().map(|c| &c.robot))
+                {
+                    if r.get() != me && told.insert(*r) {
+                        ports.notify_robot(r.get())?;
+                    }
+                }
+            }
+            Output::Applied(m, received_ns) => {
+                let role = if m.pivot == brain.id() {
+                    MemberRole::Pivot
+                } else {
+                    MemberRole::Follower
+                };
+                let _ = ports
+                    .stats
+                    .send_copy(round_report(me, role, &m, received_ns));
+            }
+            Output::Answer(a) => {
+                let mut frame = actuation_frame(me, &a);
+                frame.sent_ns = monotonic_ns();
+                if ports.actuation.send_copy(frame).is_ok() {
+                    let _ = ports.world.notify();
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The robot's heartbeat.
@@ -253,6 +340,7 @@ struct Beat {
     incarnation: u64,
     seq: u64,
     last: Option<Instant>,
+    status: Status,
 }
 
 impl Beat {
@@ -260,9 +348,14 @@ impl Beat {
         self.last.is_none_or(|t| t.elapsed() >= period)
     }
 
-    fn send(&mut self, to: &Sender<Heartbeat>, status: Status, light: f64, tick: u64) {
+    fn send(&mut self, to: &Sender<Heartbeat>, brain: &Brain, light: f64, tick: u64, dropped: u64) {
         self.seq += 1;
         self.last = Some(Instant::now());
+        let status = match (self.status, brain.role()) {
+            (Status::Leaving, _) => Status::Leaving,
+            (_, MemberRole::Solo) if brain.group().roster.len() > 1 => Status::Joining,
+            _ => Status::Member,
+        };
         let _ = to.send_copy(Heartbeat {
             protocol: PROTOCOL_VERSION,
             robot_id: self.id,
@@ -270,9 +363,10 @@ impl Beat {
             pid: std::process::id(),
             seq: self.seq,
             incarnation: self.incarnation,
-            epoch: 0,
+            epoch: brain.group().roster.epoch().to_wire(),
             tick,
             light,
+            dropped: u32::try_from(dropped).unwrap_or(u32::MAX),
             sent_ns: monotonic_ns(),
         });
     }

@@ -1,0 +1,630 @@
+//! A robot in a swarm, as a state machine without I/O: sensor frames, relays, broadcasts and
+//! timeouts go in; relays, broadcasts and answers to the world come out.
+//!
+//! The process shell moves these messages over iceoryx2; the in-process simulator moves them
+//! by hand. Both run the same code, so a lockstep run of processes and a simulation give the
+//! same recording.
+//!
+//! A decision round runs every `round_ticks` ticks (MODEL section 6): the first member adds
+//! its contribution and sends the fold to the next; each hop adds its own and forwards; the
+//! pivot adds its own, closes the round (eq. 13, 14, the lead election) and broadcasts. Every
+//! member answers the world for the round's tick only once it has the broadcast, so in
+//! lockstep every member applies a round at the tick it started.
+
+use formation::{
+    CallVerdict, Contribution, Epoch, FoldError, GroupGains, LeadElection, LeadState, Pose2,
+    RelayFold, RobotId, Roster, RoundInputs, RoundOutcome, close_round, slot_error, slot_offset,
+};
+use rand::rngs::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use swarm_config::SwarmConfig;
+
+use crate::decision::draw_mood;
+use crate::memory::{Learned, Phyletic, PlaceGains};
+use crate::mind::{
+    Actuation, CallOrder, Directive, GroupRole, RobotState, Sensation, StepReport, act, perceive,
+};
+
+/// A member's role in a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MemberRole {
+    /// Alone: no relay, it decides by itself.
+    Solo,
+    /// A follower.
+    Follower,
+    /// The pivot.
+    Pivot,
+}
+
+/// The fold of a round on its way from one hop to the next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RelayMsg {
+    /// The epoch the round runs in.
+    pub epoch: Epoch,
+    /// The round number.
+    pub round: u64,
+    /// The round's control tick.
+    pub tick: u64,
+    /// The sender.
+    pub from: RobotId,
+    /// The receiver.
+    pub to: RobotId,
+    /// The contributions so far.
+    pub fold: RelayFold,
+}
+
+/// The pivot's result of a round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BroadcastMsg {
+    /// The epoch the round ran in.
+    pub epoch: Epoch,
+    /// The round number.
+    pub round: u64,
+    /// The round's control tick.
+    pub tick: u64,
+    /// The pivot that sends it.
+    pub pivot: RobotId,
+    /// What it decided.
+    pub outcome: RoundOutcome,
+    /// Every contribution, with its hop's stamp.
+    pub fold: RelayFold,
+    /// The pivot's own pose.
+    pub lead_pose: Pose2,
+    /// The pivot's commanded speed.
+    pub lead_speed: f64,
+    /// The pivot's turn rate.
+    pub lead_omega: f64,
+    /// When it was sent, CLOCK_MONOTONIC nanoseconds.
+    pub sent_ns: u64,
+}
+
+/// A robot's answer to one tick, with what it decided.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    /// The tick answered.
+    pub tick: u64,
+    /// The command.
+    pub actuation: Actuation,
+    /// What was decided.
+    pub report: StepReport,
+    /// What was learned this tick.
+    pub learned: Vec<Learned>,
+    /// Its role.
+    pub role: MemberRole,
+    /// Its epoch.
+    pub epoch: Epoch,
+    /// The last round it applied.
+    pub round: u64,
+    /// Its own gains at its place (the controller may be using the group's).
+    pub own_gains: PlaceGains,
+    /// Visits to its place so far.
+    pub place_visits: u32,
+    /// `P_exp_light`.
+    pub p_exp_light: f64,
+    /// `P_exp_call`.
+    pub p_exp_call: f64,
+}
+
+/// What the brain asks its transport to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Send the fold to the next hop.
+    Relay(RelayMsg),
+    /// Broadcast a round's result to every member.
+    Broadcast(BroadcastMsg),
+    /// A broadcast was applied (for round reports): `(msg, received_ns)`.
+    Applied(Box<BroadcastMsg>, u64),
+    /// Answer the world.
+    Answer(Answer),
+}
+
+/// Why a group message was dropped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejected {
+    /// It belongs to an epoch this robot has left behind.
+    #[error("old epoch {got} (this robot is in {have})")]
+    OldEpoch {
+        /// The message's epoch.
+        got: Epoch,
+        /// This robot's.
+        have: Epoch,
+    },
+    /// It belongs to an epoch this robot has not heard of.
+    #[error("unknown epoch {got} (this robot is in {have})")]
+    NewerEpoch {
+        /// The message's epoch.
+        got: Epoch,
+        /// This robot's.
+        have: Epoch,
+    },
+    /// It names a robot that is not in the roster.
+    #[error("robot {0} is not in the roster")]
+    UnknownRobot(u16),
+    /// It comes from a robot that is not this one's predecessor, or is not for this robot.
+    #[error("relay from {from} to {to} does not fit the roster")]
+    WrongHop {
+        /// The sender it names.
+        from: u16,
+        /// The receiver it names.
+        to: u16,
+    },
+    /// A value it carries is not one a robot can have.
+    #[error(transparent)]
+    Malformed(#[from] FoldError),
+    /// Its round is over.
+    #[error("round {0} is over")]
+    Stale(u64),
+    /// It is not from this epoch's pivot.
+    #[error("broadcast from {0}, who is not the pivot")]
+    NotThePivot(u16),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    AwaitRelay,
+    AwaitBroadcast,
+}
+
+#[derive(Debug, Clone)]
+struct PendingTick {
+    tick: u64,
+    round: u64,
+    sensation: Sensation,
+    learned: Vec<Learned>,
+    contribution: Contribution,
+    phase: Phase,
+}
+
+/// What a member knows of its group.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroupView {
+    /// The roster of its epoch.
+    pub roster: Roster,
+    /// The last group gains applied.
+    pub gains: Option<GroupGains>,
+    /// The last call the group decided on.
+    pub decided_call: u32,
+    /// The latest call verdict.
+    pub verdict: Option<CallVerdict>,
+    /// The lead's pose as it last reported it.
+    pub lead_pose: Pose2,
+    /// The lead's speed as it last reported it.
+    pub lead_speed: f64,
+    /// The lead's turn rate as it last reported it.
+    pub lead_omega: f64,
+    /// The worst slot error of the last round.
+    pub worst_slot_error: f64,
+    /// The last round applied.
+    pub applied_round: Option<u64>,
+}
+
+/// Counts of what happened to group messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BrainCounters {
+    /// Rounds that completed (broadcast applied in time).
+    pub rounds: u64,
+    /// Rounds this member went on without (a relay or broadcast timed out).
+    pub timeouts: u64,
+}
+
+/// One robot's mind and its place in the swarm.
+#[derive(Debug)]
+pub struct Brain {
+    id: RobotId,
+    phy: Phyletic,
+    round_ticks: u64,
+    state: RobotState,
+    rng: ChaCha8Rng,
+    group: GroupView,
+    election: LeadElection,
+    pending: Option<PendingTick>,
+    early: Vec<RelayMsg>,
+    counters: BrainCounters,
+}
+
+/// Relays that arrive before their tick's frame are kept, up to this many.
+const EARLY_RELAYS: usize = 8;
+
+impl Brain {
+    /// Robot `id` of a swarm configured by `config`, newly born or restored with `state`,
+    /// drawing every random number from `rng`.
+    ///
+    /// Every member starts in epoch 1 with every configured robot in the roster and the
+    /// highest id as pivot: for three robots, the paper's Robot1 -> Robot2 -> Robot3.
+    pub fn new(id: RobotId, config: &SwarmConfig, state: RobotState, rng: ChaCha8Rng) -> Self {
+        let robots = config.swarm.robots.max(1);
+        let pivot = RobotId::new(robots).unwrap_or(id);
+        let epoch = Epoch { number: 1, pivot };
+        let roster = Roster::new(epoch, RobotId::all(robots).collect())
+            .or_else(|_| {
+                Roster::new(
+                    Epoch {
+                        number: 1,
+                        pivot: id,
+                    },
+                    [id].into_iter().collect(),
+                )
+            })
+            .expect("a roster of one robot is always valid");
+        Self {
+            id,
+            phy: Phyletic::from_config(config),
+            round_ticks: u64::from(config.formation.round_ticks.max(1)),
+            state,
+            rng,
+            group: GroupView {
+                roster,
+                gains: None,
+                decided_call: 0,
+                verdict: None,
+                lead_pose: Pose2::default(),
+                lead_speed: 0.0,
+                lead_omega: 0.0,
+                worst_slot_error: 0.0,
+                applied_round: None,
+            },
+            election: LeadElection::new(pivot),
+            pending: None,
+            early: Vec::new(),
+            counters: BrainCounters::default(),
+        }
+    }
+
+    /// This robot's id.
+    pub fn id(&self) -> RobotId {
+        self.id
+    }
+
+    /// Its state (memory layers).
+    pub fn state(&self) -> &RobotState {
+        &self.state
+    }
+
+    /// What it knows of its group.
+    pub fn group(&self) -> &GroupView {
+        &self.group
+    }
+
+    /// Its counters.
+    pub fn counters(&self) -> BrainCounters {
+        self.counters
+    }
+
+    /// Whether it is waiting for a relay or a broadcast to finish a tick.
+    pub fn waiting(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// Its role now.
+    pub fn role(&self) -> MemberRole {
+        let r = &self.group.roster;
+        if r.len() <= 1 || !r.contains(self.id) {
+            MemberRole::Solo
+        } else if r.pivot() == self.id {
+            MemberRole::Pivot
+        } else {
+            MemberRole::Follower
+        }
+    }
+
+    /// A sensor frame for `tick` arrived at `now_ns`.
+    pub fn on_frame(&mut self, tick: u64, sensation: Sensation, now_ns: u64) -> Vec<Output> {
+        let mut out = Vec::new();
+        // a tick still waiting (real time can outrun a round) is answered with what is known
+        if let Some(p) = self.pending.take() {
+            out.push(self.answer(p.tick, &p.sensation, p.learned));
+        }
+        let learned = perceive(&self.phy, &mut self.state, &sensation, &mut self.rng);
+        let round_due = tick.is_multiple_of(self.round_ticks);
+        if self.role() == MemberRole::Solo || !round_due {
+            out.push(self.answer(tick, &sensation, learned));
+            return out;
+        }
+        let contribution = self.contribution(&sensation, now_ns);
+        self.pending = Some(PendingTick {
+            tick,
+            round: tick / self.round_ticks,
+            sensation,
+            learned,
+            contribution,
+            phase: Phase::AwaitRelay,
+        });
+        if self.group.roster.first() == self.id {
+            let mut fold = RelayFold::new();
+            // our own contribution was checked when it was made
+            let _ = fold.add(contribution);
+            out.extend(self.forward(fold, now_ns));
+        } else if let Some(at) = self.early.iter().position(|m| {
+            m.epoch == self.group.roster.epoch() && m.round == tick / self.round_ticks
+        }) {
+            let msg = self.early.remove(at);
+            out.extend(self.take_relay(msg, now_ns));
+        }
+        out
+    }
+
+    /// A relay arrived at `now_ns`.
+    pub fn on_relay(&mut self, msg: RelayMsg, now_ns: u64) -> Result<Vec<Output>, Rejected> {
+        let roster = &self.group.roster;
+        let have = roster.epoch();
+        if msg.epoch < have {
+            return Err(Rejected::OldEpoch {
+                got: msg.epoch,
+                have,
+            });
+        }
+        if msg.epoch > have {
+            return Err(Rejected::NewerEpoch {
+                got: msg.epoch,
+                have,
+            });
+        }
+        if msg.to != self.id || roster.previous_hop(self.id) != Some(msg.from) {
+            return Err(Rejected::WrongHop {
+                from: msg.from.get(),
+                to: msg.to.get(),
+            });
+        }
+        if let Some(c) = msg
+            .fold
+            .contributions()
+            .iter()
+            .find(|c| !roster.contains(c.robot))
+        {
+            return Err(Rejected::UnknownRobot(c.robot.get()));
+        }
+        match &self.pending {
+            Some(p) if p.round == msg.round && p.phase == Phase::AwaitRelay => {
+                Ok(self.take_relay(msg, now_ns))
+            }
+            Some(p) if msg.round <= p.round => Err(Rejected::Stale(msg.round)),
+            None if self.group.applied_round.is_some_and(|r| msg.round <= r) => {
+                Err(Rejected::Stale(msg.round))
+            }
+            _ => {
+                if self.early.len() >= EARLY_RELAYS {
+                    self.early.remove(0);
+                }
+                self.early.push(msg);
+                Ok(Vec::new())
+            }
+        }
+    }
+
+    /// A broadcast arrived at `now_ns`.
+    pub fn on_broadcast(
+        &mut self,
+        msg: BroadcastMsg,
+        now_ns: u64,
+    ) -> Result<Vec<Output>, Rejected> {
+        if msg.pivot == self.id {
+            // our own, back through the service: already applied
+            return Ok(Vec::new());
+        }
+        let have = self.group.roster.epoch();
+        if msg.epoch < have {
+            return Err(Rejected::OldEpoch {
+                got: msg.epoch,
+                have,
+            });
+        }
+        if msg.epoch > have {
+            return Err(Rejected::NewerEpoch {
+                got: msg.epoch,
+                have,
+            });
+        }
+        if msg.pivot != self.group.roster.pivot() {
+            return Err(Rejected::NotThePivot(msg.pivot.get()));
+        }
+        if self.group.applied_round.is_some_and(|r| msg.round <= r) {
+            return Err(Rejected::Stale(msg.round));
+        }
+        Ok(self.apply(msg, now_ns))
+    }
+
+    /// The relay or broadcast this robot waits for has not come in time: go on without it.
+    pub fn on_timeout(&mut self, now_ns: u64) -> Vec<Output> {
+        let Some(p) = self.pending.take() else {
+            return Vec::new();
+        };
+        self.counters.timeouts += 1;
+        match p.phase {
+            Phase::AwaitRelay => {
+                // start the fold afresh: those after us still get a round
+                let mut fold = RelayFold::new();
+                let _ = fold.add(p.contribution);
+                self.pending = Some(p);
+                self.forward(fold, now_ns)
+            }
+            Phase::AwaitBroadcast => vec![self.answer(p.tick, &p.sensation, p.learned)],
+        }
+    }
+
+    fn take_relay(&mut self, msg: RelayMsg, now_ns: u64) -> Vec<Output> {
+        let Some(p) = self.pending.as_ref() else {
+            return Vec::new();
+        };
+        let mut fold = msg.fold;
+        if fold.add(p.contribution).is_err() {
+            // someone contributed in our name: start over with ours alone
+            fold = RelayFold::new();
+            let _ = fold.add(p.contribution);
+        }
+        self.forward(fold, now_ns)
+    }
+
+    /// Sends the fold on, or closes the round when this robot is the pivot.
+    fn forward(&mut self, fold: RelayFold, now_ns: u64) -> Vec<Output> {
+        let Some(p) = self.pending.as_mut() else {
+            return Vec::new();
+        };
+        p.phase = Phase::AwaitBroadcast;
+        let roster = &self.group.roster;
+        if let Some(next) = roster.next_hop(self.id) {
+            return vec![Output::Relay(RelayMsg {
+                epoch: roster.epoch(),
+                round: p.round,
+                tick: p.tick,
+                from: self.id,
+                to: next,
+                fold,
+            })];
+        }
+        let (round, tick) = (p.round, p.tick);
+        let inputs = RoundInputs {
+            roster,
+            fold: &fold,
+            members: roster.members(),
+            now: p.sensation.time,
+            open_call: p.sensation.call,
+            decided_call: self.group.decided_call,
+        };
+        let Some(outcome) = close_round(
+            self.phy.formation(),
+            self.phy.decision(),
+            &mut self.election,
+            &inputs,
+        ) else {
+            return Vec::new();
+        };
+        let msg = BroadcastMsg {
+            epoch: roster.epoch(),
+            round,
+            tick,
+            pivot: self.id,
+            outcome,
+            fold,
+            lead_pose: p.sensation.pose,
+            lead_speed: self.state.working.last_speed,
+            lead_omega: p.sensation.omega,
+            sent_ns: now_ns,
+        };
+        let mut out = vec![Output::Broadcast(msg.clone())];
+        out.extend(self.apply(msg, now_ns));
+        out
+    }
+
+    /// Takes a round's result: the group's gains and call decision, the roster from now on.
+    fn apply(&mut self, msg: BroadcastMsg, now_ns: u64) -> Vec<Output> {
+        let g = &mut self.group;
+        g.gains = Some(msg.outcome.gains);
+        g.decided_call = msg.outcome.decided_call;
+        if msg.outcome.verdict.is_some() {
+            g.verdict = msg.outcome.verdict;
+        }
+        g.lead_pose = msg.lead_pose;
+        g.lead_speed = msg.lead_speed;
+        g.lead_omega = msg.lead_omega;
+        g.worst_slot_error = msg.outcome.worst_slot_error;
+        g.applied_round = Some(msg.round);
+        let became_pivot = msg.outcome.next.pivot() == self.id && g.roster.pivot() != self.id;
+        g.roster = msg.outcome.next.clone();
+        if became_pivot {
+            self.election = LeadElection::new(self.id);
+        }
+        self.early.retain(|m| m.round > msg.round);
+        let mut out = vec![Output::Applied(Box::new(msg.clone()), now_ns)];
+        if let Some(p) = self.pending.take_if(|p| p.round == msg.round) {
+            self.counters.rounds += 1;
+            out.push(self.answer(p.tick, &p.sensation, p.learned));
+        }
+        out
+    }
+
+    fn directive(&self, s: &Sensation) -> Option<Directive> {
+        let roster = &self.group.roster;
+        let role = match self.role() {
+            MemberRole::Solo => return None,
+            MemberRole::Pivot => GroupRole::Pivot {
+                followers: roster.len() - 1,
+            },
+            MemberRole::Follower => GroupRole::Follower {
+                slot: roster.slot_index(self.id)?,
+            },
+        };
+        let place = self.phy.place_of(s.pose.x, s.pose.y);
+        let gains = match self.group.gains {
+            Some(g) => PlaceGains { kp: g.kp, kd: g.kd },
+            None => self.state.conceptual.gains_at(&self.phy, place),
+        };
+        // the paper's followers monitor the lead by proximity; its own report is the fallback
+        let pose = s
+            .neighbours
+            .iter()
+            .find(|n| n.robot == roster.pivot())
+            .map_or(self.group.lead_pose, |n| Pose2 {
+                x: s.pose.x + n.dx,
+                y: s.pose.y + n.dy,
+                theta: n.theta,
+            });
+        Some(Directive {
+            role,
+            gains,
+            lead: LeadState {
+                pose,
+                speed: self.group.lead_speed,
+                omega: self.group.lead_omega,
+            },
+            call: self.group.verdict.map(|v| CallOrder {
+                call: v.call,
+                respond: v.respond,
+            }),
+            worst_slot_error: self.group.worst_slot_error,
+        })
+    }
+
+    fn contribution(&mut self, s: &Sensation, now_ns: u64) -> Contribution {
+        let place = self.phy.place_of(s.pose.x, s.pose.y);
+        let own = self.state.conceptual.gains_at(&self.phy, place);
+        let slot_error = match self.directive(s) {
+            Some(Directive {
+                role: GroupRole::Follower { slot },
+                lead,
+                ..
+            }) => slot_error(
+                &lead.pose,
+                s.pose.position(),
+                slot_offset(slot, self.phy.formation().spacing),
+            )
+            .distance(),
+            _ => 0.0,
+        };
+        Contribution {
+            robot: self.id,
+            kp: own.kp,
+            kd: own.kd,
+            mood: draw_mood(&mut self.rng),
+            p_exp_call_dl: self.state.conceptual.p_exp_call() * self.phy.decision().learning_rate,
+            light: s.light(),
+            hungry: self.state.working.hungry,
+            slot_error,
+            stamp_ns: now_ns,
+        }
+    }
+
+    fn answer(&mut self, tick: u64, s: &Sensation, learned: Vec<Learned>) -> Output {
+        let directive = self.directive(s);
+        let (actuation, report) = act(
+            &self.phy,
+            &mut self.state,
+            s,
+            directive.as_ref(),
+            &mut self.rng,
+        );
+        let c = &self.state.conceptual;
+        Output::Answer(Answer {
+            tick,
+            actuation,
+            report,
+            learned,
+            role: self.role(),
+            epoch: self.group.roster.epoch(),
+            round: self.group.applied_round.unwrap_or(0),
+            own_gains: c.gains_at(&self.phy, report.place),
+            place_visits: c.visits(report.place),
+            p_exp_light: c.p_exp_light(),
+            p_exp_call: c.p_exp_call(),
+        })
+    }
+}
