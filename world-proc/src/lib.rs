@@ -8,6 +8,7 @@ pub mod arena;
 pub mod plant;
 pub mod process;
 pub mod recording;
+pub mod runner;
 pub mod stats;
 pub mod world;
 

@@ -1,4 +1,4 @@
-//! The world's process: the pure [`World`] behind iceoryx2 ports, and its clock.
+//! The world's process: the pure [`WorldRunner`] behind iceoryx2 ports, and its clock.
 //!
 //! One shape, like iceoryx2's examples: build a node and its ports, then loop on a signal-aware
 //! wait. In lockstep, tick `t+1` starts only when every present robot has answered tick `t`, or
@@ -9,28 +9,19 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::messages::{
-    ActuationFrame, Heartbeat, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, SensorFrame,
-    WorldStatus,
-};
+use ipc_types::messages::{ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, WorldStatus};
 use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
-use rand::SeedableRng;
-use rand::rngs::ChaCha8Rng;
-use swarm_config::{ClockMode, SwarmConfig, derive_seed};
+use swarm_config::{ClockMode, SwarmConfig};
 use tracing::{info, warn};
 
-use crate::recording::{
-    ActuationRecord, FrameRecord, Record, Recorder, RecordingError, TickRecord,
-};
-use crate::stats::{RunStats, RunSummary};
-use crate::world::{Command, Reading, World};
+use crate::recording::{Record, Recorder, RecordingError};
+use crate::runner::WorldRunner;
+use crate::stats::RunSummary;
 
-/// Seed stream of the world's generator (robots use their ids, 1..=64).
-const WORLD_STREAM: u64 = 0;
 /// How often the world looks for dead robots while it runs.
 const LIVENESS_PERIOD: Duration = Duration::from_millis(20);
 /// Longest single wait: a lost wake-up costs at most this much.
@@ -102,98 +93,6 @@ struct RobotLink {
     heard: bool,
 }
 
-/// The wire frame of `reading` for robot `id`.
-pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
-    let mut neighbours = [NeighbourEntry::default(); MAX_NEIGHBOURS];
-    for (slot, n) in neighbours.iter_mut().zip(&reading.neighbours) {
-        *slot = NeighbourEntry {
-            robot_id: n.index as u16 + 1,
-            dx: n.dx,
-            dy: n.dy,
-            theta: n.theta,
-        };
-    }
-    let (outcome_call, outcome_fed) = reading.outcome.unwrap_or((0, false));
-    SensorFrame {
-        protocol: PROTOCOL_VERSION,
-        robot_id: id,
-        neighbour_count: reading.neighbours.len().min(MAX_NEIGHBOURS) as u16,
-        bump: reading.bump,
-        fed_by_light: reading.fed_by_light,
-        call: reading.call.unwrap_or(0),
-        outcome_call,
-        outcome_fed,
-        tick: reading.tick,
-        sim_time: reading.time,
-        x: reading.state.x,
-        y: reading.state.y,
-        theta: reading.state.theta,
-        omega: reading.state.omega,
-        light_left: reading.light_left,
-        light_right: reading.light_right,
-        energy: reading.energy,
-        sent_ns: 0,
-        neighbours,
-    }
-}
-
-/// The recorded content of a frame (everything but its stamp).
-pub fn frame_record(f: &SensorFrame) -> FrameRecord {
-    FrameRecord {
-        robot: f.robot_id,
-        x: f.x,
-        y: f.y,
-        theta: f.theta,
-        omega: f.omega,
-        light_left: f.light_left,
-        light_right: f.light_right,
-        energy: f.energy,
-        bump: f.bump,
-        fed_by_light: f.fed_by_light,
-        call: f.call,
-        outcome: (f.outcome_call != 0).then_some((f.outcome_call, f.outcome_fed)),
-        neighbours: f.neighbours[..usize::from(f.neighbour_count).min(MAX_NEIGHBOURS)]
-            .iter()
-            .map(|n| (n.robot_id, n.dx, n.dy, n.theta))
-            .collect(),
-    }
-}
-
-/// The recorded content of an actuation (everything but its stamp).
-pub fn actuation_record(a: &ActuationFrame) -> ActuationRecord {
-    ActuationRecord {
-        robot: a.robot_id,
-        torque: a.torque,
-        speed: a.speed,
-        answering_call: a.answering_call,
-        activity: a.activity,
-        role: a.role,
-        hungry: a.hungry,
-        place: (a.place_ix, a.place_iy),
-        place_visits: a.place_visits,
-        learned: a.learned,
-        epoch: a.epoch,
-        round: a.round,
-        kp: a.kp,
-        kd: a.kd,
-        own_kp: a.own_kp,
-        own_kd: a.own_kd,
-        p_exp_light: a.p_exp_light,
-        p_exp_call: a.p_exp_call,
-        p_sl: a.has_p_sl.then_some(a.p_sl),
-        p_rsp: a.has_p_rsp.then_some(a.p_rsp),
-    }
-}
-
-/// The command an actuation asks for, if its numbers are ones a body can take.
-fn command_of(a: &ActuationFrame) -> Option<Command> {
-    (a.torque.is_finite() && a.speed.is_finite()).then_some(Command {
-        torque: a.torque,
-        speed: a.speed,
-        answering_call: (a.answering_call != 0).then_some(a.answering_call),
-    })
-}
-
 /// Runs the world until the configured duration has passed or SIGINT/SIGTERM arrives.
 pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let config = &options.config;
@@ -224,25 +123,17 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", WORLD_PROCESS, e))?;
 
-    let mut world = World::new(config);
-    let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, WORLD_STREAM));
+    let mut runner = WorldRunner::new(config);
     let mut recorder = match &options.record {
         Some(path) => {
             let mut r = Recorder::create(path)?;
-            r.write(&Record::Header {
-                format: crate::recording::FORMAT_VERSION,
-                protocol: PROTOCOL_VERSION,
-                seed: config.swarm.seed,
-                robots,
-                control_hz: config.swarm.control_hz,
-                config_toml: config.to_toml(),
-            })?;
+            r.write(&WorldRunner::header(config))?;
             Some(r)
         }
         None => None,
     };
-    let mut stats = RunStats::new(robots);
-    let publish_status = |world: &World, running: bool| {
+    let publish_status = |runner: &WorldRunner, running: bool| {
+        let world = runner.world();
         let _ = status.send_copy(WorldStatus {
             protocol: PROTOCOL_VERSION,
             robots_present: world.bodies().iter().filter(|b| b.present).count() as u16,
@@ -260,7 +151,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let mut stopped_by_signal = false;
     loop {
         drain_heartbeats(&heartbeats, &mut links);
-        publish_status(&world, true);
+        publish_status(&runner, true);
         if links.iter().all(|l| l.heard) {
             break;
         }
@@ -278,130 +169,90 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         }
     }
 
+    let lockstep = config.swarm.clock == ClockMode::Lockstep;
     let deadline = Duration::from_millis(config.swarm.answer_deadline_ms);
     let tick_period = Duration::from_secs_f64(config.control_dt());
     let start = Instant::now();
     let mut last_liveness = Instant::now();
     let mut last_status = Instant::now();
     while !stopped_by_signal
-        && (config.swarm.duration <= 0.0 || world.time() < config.swarm.duration - 1e-9)
+        && (config.swarm.duration <= 0.0 || runner.world().time() < config.swarm.duration - 1e-9)
     {
-        let tick = world.tick();
+        let tick = runner.world().tick();
         // joins: a robot that heartbeats takes part from this tick on
         drain_heartbeats(&heartbeats, &mut links);
-        for (i, l) in links.iter().enumerate() {
-            if l.heard && !world.bodies()[i].present {
+        for l in &links {
+            if l.heard && !runner.present(l.id) {
                 info!(robot = l.id, tick, "robot joins");
-                world.set_present(i, true);
+                runner.set_present(l.id, true);
             }
         }
         if last_liveness.elapsed() >= LIVENESS_PERIOD {
             last_liveness = Instant::now();
-            remove_dead(&ns, &mut links, &mut world, tick)?;
+            remove_dead(&ns, &mut links, &mut runner, tick)?;
         }
 
-        let mut frames = Vec::new();
         let mut pending = Vec::new();
-        for (i, l) in links.iter().enumerate() {
-            if !world.bodies()[i].present {
-                continue;
-            }
-            let Some(reading) = world.sense(i, &mut rng) else {
-                continue;
-            };
-            let mut frame = sensor_frame(l.id, &reading);
-            frames.push(frame_record(&frame));
+        for mut frame in runner.frames() {
+            let l = &links[usize::from(frame.robot_id) - 1];
             frame.sent_ns = monotonic_ns();
             if l.frames.send_copy(frame).is_ok() {
                 let _ = l.wake.notify();
-                pending.push(i);
+                pending.push(l.id);
             }
         }
 
-        let mut actuations = Vec::new();
-        match config.swarm.clock {
-            ClockMode::Lockstep => {
-                let asked = Instant::now();
-                while !pending.is_empty() {
-                    take_answers(
-                        &links,
-                        &mut pending,
-                        tick,
-                        &mut world,
-                        &mut actuations,
-                        true,
-                    );
-                    if pending.is_empty() {
-                        break;
-                    }
-                    if asked.elapsed() >= deadline {
-                        for &i in &pending {
-                            warn!(
-                                robot = links[i].id,
-                                tick, "no answer within the deadline: holding it still"
-                            );
-                            world.set_present(i, false);
-                            links[i].heard = false;
-                        }
-                        break;
-                    }
-                    if last_liveness.elapsed() >= LIVENESS_PERIOD {
-                        last_liveness = Instant::now();
-                        remove_dead(&ns, &mut links, &mut world, tick)?;
-                        pending.retain(|&i| world.bodies()[i].present);
-                    }
-                    let left = deadline.saturating_sub(asked.elapsed()).min(WAIT_SLICE);
-                    if wait_for_wake(&waitset, &listener, left)? == Wake::Stop {
-                        stopped_by_signal = true;
-                        break;
-                    }
+        let asked = Instant::now();
+        let due = start + tick_period.mul_f64((tick + 1) as f64);
+        loop {
+            take_answers(&links, &mut pending, &mut runner, lockstep);
+            let now = Instant::now();
+            if lockstep {
+                if pending.is_empty() {
+                    break;
                 }
+                if asked.elapsed() >= deadline {
+                    for &id in &pending {
+                        warn!(
+                            robot = id,
+                            tick, "no answer within the deadline: holding it still"
+                        );
+                        runner.set_present(id, false);
+                        links[usize::from(id) - 1].heard = false;
+                    }
+                    break;
+                }
+                if last_liveness.elapsed() >= LIVENESS_PERIOD {
+                    last_liveness = Instant::now();
+                    remove_dead(&ns, &mut links, &mut runner, tick)?;
+                    pending.retain(|&id| runner.present(id));
+                }
+            } else if now >= due {
+                break;
             }
-            ClockMode::Realtime => {
-                let due = start + tick_period.mul_f64((tick + 1) as f64);
-                loop {
-                    take_answers(
-                        &links,
-                        &mut pending,
-                        tick,
-                        &mut world,
-                        &mut actuations,
-                        false,
-                    );
-                    let now = Instant::now();
-                    if now >= due {
-                        break;
-                    }
-                    if wait_for_wake(&waitset, &listener, (due - now).min(WAIT_SLICE))?
-                        == Wake::Stop
-                    {
-                        stopped_by_signal = true;
-                        break;
-                    }
-                }
+            let left = if lockstep {
+                deadline.saturating_sub(asked.elapsed())
+            } else {
+                due.saturating_duration_since(now)
+            };
+            if wait_for_wake(&waitset, &listener, left.min(WAIT_SLICE))? == Wake::Stop {
+                stopped_by_signal = true;
+                break;
             }
         }
-        actuations.sort_by_key(|a: &ActuationRecord| a.robot);
 
-        let events = world.advance(&mut rng);
-        let record = TickRecord {
-            tick,
-            time: tick as f64 / config.swarm.control_hz,
-            frames,
-            actuations,
-            events,
-        };
-        stats.observe(&record);
+        let record = runner.advance();
         if let Some(r) = recorder.as_mut() {
             r.write(&Record::Tick(record))?;
         }
         if last_status.elapsed() >= STATUS_PERIOD {
             last_status = Instant::now();
-            publish_status(&world, true);
+            publish_status(&runner, true);
         }
     }
     let wall = start.elapsed();
-    publish_status(&world, false);
+    publish_status(&runner, false);
+    let world = runner.world();
     if let Some(r) = recorder.as_mut() {
         r.write(&Record::End {
             ticks: world.tick(),
@@ -416,7 +267,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         "world stopped"
     );
     Ok(WorldRun {
-        summary: stats.summary(),
+        summary: runner.stats().summary(),
         wall,
         stopped_by_signal,
     })
@@ -434,39 +285,21 @@ fn drain_heartbeats(heartbeats: &Receiver<Heartbeat>, links: &mut [RobotLink]) {
     }
 }
 
-/// Takes the answers that have arrived. In lockstep only an answer to `tick` counts; in real
-/// time the newest command is applied whatever tick it answered.
+/// Takes the answers that have arrived; a robot whose answer was taken is no longer pending.
 fn take_answers(
     links: &[RobotLink],
-    pending: &mut Vec<usize>,
-    tick: u64,
-    world: &mut World,
-    actuations: &mut Vec<ActuationRecord>,
+    pending: &mut Vec<u16>,
+    runner: &mut WorldRunner,
     lockstep: bool,
 ) {
-    for (i, l) in links.iter().enumerate() {
-        let mut newest = None;
+    for l in links {
         while let Ok(Some(sample)) = l.actuations.receive() {
             let a = *sample;
-            if a.protocol != PROTOCOL_VERSION || a.robot_id != l.id {
-                continue;
-            }
-            if (lockstep && a.tick == tick) || (!lockstep && a.tick <= tick) {
-                newest = Some(a);
+            drop(sample);
+            if a.robot_id == l.id && runner.answer(&a, lockstep) {
+                pending.retain(|&p| p != l.id);
             }
         }
-        let Some(a) = newest else {
-            continue;
-        };
-        if !world.bodies()[i].present {
-            continue;
-        }
-        if let Some(cmd) = command_of(&a) {
-            world.command(i, cmd);
-        }
-        actuations.retain(|r: &ActuationRecord| r.robot != l.id);
-        actuations.push(actuation_record(&a));
-        pending.retain(|&p| p != i);
     }
 }
 
@@ -474,7 +307,7 @@ fn take_answers(
 fn remove_dead(
     ns: &Namespace,
     links: &mut [RobotLink],
-    world: &mut World,
+    runner: &mut WorldRunner,
     tick: u64,
 ) -> Result<(), WorldError> {
     let nodes = ns.nodes()?;
@@ -483,8 +316,8 @@ fn remove_dead(
             info!(node = %name, "cleaned the stale resources of a dead process");
         }
     }
-    for (i, l) in links.iter_mut().enumerate() {
-        if !world.bodies()[i].present {
+    for l in links.iter_mut() {
+        if !runner.present(l.id) {
             continue;
         }
         let alive = nodes
@@ -492,7 +325,7 @@ fn remove_dead(
             .any(|n| n.alive && n.name.as_deref().and_then(robot_of_process) == Some(l.id));
         if !alive {
             warn!(robot = l.id, tick, "robot is gone: holding its body still");
-            world.set_present(i, false);
+            runner.set_present(l.id, false);
             l.heard = false;
         }
     }

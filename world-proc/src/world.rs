@@ -6,7 +6,9 @@
 use nalgebra::Vector2;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
-use swarm_config::{CallParams, EnergyParams, HomeBase, PlantParams, SenseParams, SwarmConfig};
+use swarm_config::{
+    CallParams, EnergyParams, HomeBase, LightMove, PlantParams, SenseParams, SwarmConfig,
+};
 
 use crate::arena::{Arena, separate_bodies};
 use crate::plant::{BodyState, rk4_substep};
@@ -90,6 +92,15 @@ pub enum WorldEvent {
     CallRaised {
         /// Its id (1, 2, ...).
         call: u32,
+    },
+    /// A light moved, as the schedule said.
+    LightMoved {
+        /// Index of the light.
+        light: usize,
+        /// New position, x.
+        x: f64,
+        /// New position, y.
+        y: f64,
     },
     /// A robot that answered `call` came home.
     HomeReward {
@@ -177,6 +188,7 @@ pub struct World {
     substeps: u32,
     tick: u64,
     bodies: Vec<Body>,
+    light_moves: Vec<LightMove>,
 }
 
 impl World {
@@ -208,6 +220,11 @@ impl World {
             substeps: config.substeps(),
             tick: 0,
             bodies,
+            light_moves: {
+                let mut moves = config.light_moves.clone();
+                moves.sort_by(|a, b| a.at.total_cmp(&b.at));
+                moves
+            },
         }
     }
 
@@ -372,6 +389,18 @@ impl World {
         let raised = self.calls.raised_by(now);
         if raised > raised_before {
             events.push(WorldEvent::CallRaised { call: raised });
+        }
+        while self.light_moves.first().is_some_and(|m| m.at <= now + 1e-9) {
+            let m = self.light_moves.remove(0);
+            if let Some(l) = self.arena.lights.get_mut(m.light) {
+                l.x = m.x;
+                l.y = m.y;
+                events.push(WorldEvent::LightMoved {
+                    light: m.light,
+                    x: m.x,
+                    y: m.y,
+                });
+            }
         }
         let (home, p_reward, meal, max) = (
             Vector2::new(self.home.x, self.home.y),
@@ -609,6 +638,25 @@ mod tests {
         assert!(w.bodies()[0].bump && w.bodies()[1].bump);
         let (a, b) = (w.bodies()[0].state, w.bodies()[1].state);
         assert!((a.x - b.x).hypot(a.y - b.y) >= 0.2 - 1e-9);
+    }
+
+    #[test]
+    fn lights_move_on_schedule() {
+        let mut w = present_world("light_moves = [{ at = 0.05, light = 0, x = 2.0, y = 3.0 }]\n");
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for _ in 0..4 {
+            assert!(w.advance(&mut rng).is_empty());
+        }
+        let events = w.advance(&mut rng);
+        assert_eq!(
+            events,
+            vec![WorldEvent::LightMoved {
+                light: 0,
+                x: 2.0,
+                y: 3.0
+            }]
+        );
+        assert_eq!((w.arena().lights[0].x, w.arena().lights[0].y), (2.0, 3.0));
     }
 
     #[test]

@@ -1,0 +1,241 @@
+//! The world's work for one tick, without I/O: the frames to send, the answers to take, the
+//! step of physics and the record of it all. The world process and the in-process simulator
+//! both drive a [`WorldRunner`], so they produce the same recording.
+
+use ipc_types::messages::{
+    ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, SensorFrame,
+};
+use rand::SeedableRng;
+use rand::rngs::ChaCha8Rng;
+use swarm_config::{SwarmConfig, derive_seed};
+
+use crate::recording::{ActuationRecord, FORMAT_VERSION, FrameRecord, Record, TickRecord};
+use crate::stats::RunStats;
+use crate::world::{Command, Reading, World};
+
+/// Seed stream of the world's generator (robots use their ids, 1..=64).
+const WORLD_STREAM: u64 = 0;
+
+/// The wire frame of `reading` for robot `id`.
+pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
+    let mut neighbours = [NeighbourEntry::default(); MAX_NEIGHBOURS];
+    for (slot, n) in neighbours.iter_mut().zip(&reading.neighbours) {
+        *slot = NeighbourEntry {
+            robot_id: n.index as u16 + 1,
+            dx: n.dx,
+            dy: n.dy,
+            theta: n.theta,
+        };
+    }
+    let (outcome_call, outcome_fed) = reading.outcome.unwrap_or((0, false));
+    SensorFrame {
+        protocol: PROTOCOL_VERSION,
+        robot_id: id,
+        neighbour_count: reading.neighbours.len().min(MAX_NEIGHBOURS) as u16,
+        bump: reading.bump,
+        fed_by_light: reading.fed_by_light,
+        call: reading.call.unwrap_or(0),
+        outcome_call,
+        outcome_fed,
+        tick: reading.tick,
+        sim_time: reading.time,
+        x: reading.state.x,
+        y: reading.state.y,
+        theta: reading.state.theta,
+        omega: reading.state.omega,
+        light_left: reading.light_left,
+        light_right: reading.light_right,
+        energy: reading.energy,
+        sent_ns: 0,
+        neighbours,
+    }
+}
+
+/// The recorded content of a frame (everything but its stamp).
+pub fn frame_record(f: &SensorFrame) -> FrameRecord {
+    FrameRecord {
+        robot: f.robot_id,
+        x: f.x,
+        y: f.y,
+        theta: f.theta,
+        omega: f.omega,
+        light_left: f.light_left,
+        light_right: f.light_right,
+        energy: f.energy,
+        bump: f.bump,
+        fed_by_light: f.fed_by_light,
+        call: f.call,
+        outcome: (f.outcome_call != 0).then_some((f.outcome_call, f.outcome_fed)),
+        neighbours: f.neighbours[..usize::from(f.neighbour_count).min(MAX_NEIGHBOURS)]
+            .iter()
+            .map(|n| (n.robot_id, n.dx, n.dy, n.theta))
+            .collect(),
+    }
+}
+
+/// The recorded content of an actuation (everything but its stamp).
+pub fn actuation_record(a: &ActuationFrame) -> ActuationRecord {
+    ActuationRecord {
+        robot: a.robot_id,
+        torque: a.torque,
+        speed: a.speed,
+        answering_call: a.answering_call,
+        activity: a.activity,
+        role: a.role,
+        hungry: a.hungry,
+        place: (a.place_ix, a.place_iy),
+        place_visits: a.place_visits,
+        learned: a.learned,
+        epoch: a.epoch,
+        round: a.round,
+        kp: a.kp,
+        kd: a.kd,
+        own_kp: a.own_kp,
+        own_kd: a.own_kd,
+        p_exp_light: a.p_exp_light,
+        p_exp_call: a.p_exp_call,
+        p_sl: a.has_p_sl.then_some(a.p_sl),
+        p_rsp: a.has_p_rsp.then_some(a.p_rsp),
+    }
+}
+
+/// The command an actuation asks for, if its numbers are ones a body can take.
+fn command_of(a: &ActuationFrame) -> Option<Command> {
+    (a.torque.is_finite() && a.speed.is_finite()).then_some(Command {
+        torque: a.torque,
+        speed: a.speed,
+        answering_call: (a.answering_call != 0).then_some(a.answering_call),
+    })
+}
+
+/// The world and what it is doing in the current tick.
+#[derive(Debug)]
+pub struct WorldRunner {
+    world: World,
+    rng: ChaCha8Rng,
+    stats: RunStats,
+    control_hz: f64,
+    frames: Vec<FrameRecord>,
+    actuations: Vec<ActuationRecord>,
+    asked: Vec<bool>,
+}
+
+impl WorldRunner {
+    /// The world of `config` at tick 0, with its generator seeded from `swarm.seed`.
+    pub fn new(config: &SwarmConfig) -> Self {
+        let robots = usize::from(config.swarm.robots);
+        Self {
+            world: World::new(config),
+            rng: ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, WORLD_STREAM)),
+            stats: RunStats::new(config.swarm.robots),
+            control_hz: config.swarm.control_hz,
+            frames: Vec::new(),
+            actuations: Vec::new(),
+            asked: vec![false; robots],
+        }
+    }
+
+    /// The first record of a recording of this run.
+    pub fn header(config: &SwarmConfig) -> Record {
+        Record::Header {
+            format: FORMAT_VERSION,
+            protocol: PROTOCOL_VERSION,
+            seed: config.swarm.seed,
+            robots: config.swarm.robots,
+            control_hz: config.swarm.control_hz,
+            config_toml: config.to_toml(),
+        }
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Marks robot `id` present or gone (a gone robot holds still and gets no frame).
+    pub fn set_present(&mut self, id: u16, present: bool) {
+        self.world
+            .set_present(usize::from(id).wrapping_sub(1), present);
+    }
+
+    /// Whether robot `id` takes part.
+    pub fn present(&self, id: u16) -> bool {
+        self.world
+            .bodies()
+            .get(usize::from(id).wrapping_sub(1))
+            .is_some_and(|b| b.present)
+    }
+
+    /// Starts the current tick: the frame of every present robot, by id (each is recorded).
+    pub fn frames(&mut self) -> Vec<SensorFrame> {
+        self.frames.clear();
+        self.actuations.clear();
+        let mut out = Vec::new();
+        for i in 0..self.world.bodies().len() {
+            self.asked[i] = false;
+            if !self.world.bodies()[i].present {
+                continue;
+            }
+            let Some(reading) = self.world.sense(i, &mut self.rng) else {
+                continue;
+            };
+            let frame = sensor_frame(i as u16 + 1, &reading);
+            self.frames.push(frame_record(&frame));
+            self.asked[i] = true;
+            out.push(frame);
+        }
+        out
+    }
+
+    /// Takes a robot's answer. In lockstep only an answer to the current tick counts; in real
+    /// time the newest command holds whatever tick it answered. Returns whether it was taken.
+    pub fn answer(&mut self, a: &ActuationFrame, lockstep: bool) -> bool {
+        let tick = self.world.tick();
+        let i = usize::from(a.robot_id).wrapping_sub(1);
+        let fits = if lockstep {
+            a.tick == tick
+        } else {
+            a.tick <= tick
+        };
+        if a.protocol != PROTOCOL_VERSION || !fits || !self.present(a.robot_id) {
+            return false;
+        }
+        let Some(cmd) = command_of(a) else {
+            return false;
+        };
+        self.world.command(i, cmd);
+        self.actuations.retain(|r| r.robot != a.robot_id);
+        self.actuations.push(actuation_record(a));
+        true
+    }
+
+    /// Whether robot `id` was sent a frame this tick.
+    pub fn asked(&self, id: u16) -> bool {
+        self.asked
+            .get(usize::from(id).wrapping_sub(1))
+            .copied()
+            .unwrap_or(false)
+    }
+
+    /// Ends the tick: physics, feeding, calls; returns its record (also counted in the stats).
+    pub fn advance(&mut self) -> TickRecord {
+        let tick = self.world.tick();
+        let events = self.world.advance(&mut self.rng);
+        let mut actuations = std::mem::take(&mut self.actuations);
+        actuations.sort_by_key(|a| a.robot);
+        let record = TickRecord {
+            tick,
+            time: tick as f64 / self.control_hz,
+            frames: std::mem::take(&mut self.frames),
+            actuations,
+            events,
+        };
+        self.stats.observe(&record);
+        record
+    }
+
+    /// What the robots have done so far.
+    pub fn stats(&self) -> &RunStats {
+        &self.stats
+    }
+}
