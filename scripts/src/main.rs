@@ -7,7 +7,9 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use swarm_config::SwarmConfig;
 use swarm_tools::figures::FigureData;
-use swarm_tools::launch::{LaunchOptions, bench_launch, launch, print_launch_summary};
+use swarm_tools::launch::{
+    LaunchOptions, bench_launch, launch, print_launch_summary, resolve_config,
+};
 use swarm_tools::paper::{FigureSummary, print_figure_summary, write_figures};
 
 #[derive(Parser)]
@@ -51,6 +53,29 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Simulate a swarm in this one process, in lockstep: the same world and robots as a
+    /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
+    /// summary.json into DIR and prints what the robots did and how well the formation held.
+    Simulate {
+        /// Number of robots.
+        #[arg(long)]
+        robots: Option<u16>,
+        /// Seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated seconds.
+        #[arg(long, value_name = "SIM_SECONDS")]
+        duration: Option<f64>,
+        /// Configuration laid over the defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/simulated")]
+        out: PathBuf,
+        /// Seconds after which the formation counts as settled, for the slot statistics.
+        #[arg(long, default_value_t = 20.0)]
+        settle: f64,
     },
     /// Launch the default swarm several times and report the median real-time factor and each
     /// process's peak memory.
@@ -122,6 +147,24 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (out, summary) = launch(&options)?;
             print_launch_summary(&out, &summary);
             Ok(())
+        }
+        Command::Simulate {
+            robots,
+            seed,
+            duration,
+            config,
+            out,
+            settle,
+        } => {
+            let options = LaunchOptions {
+                config,
+                robots,
+                seed,
+                duration,
+                ..LaunchOptions::default()
+            };
+            let config = resolve_config(&options)?;
+            swarm_tools::sim::simulate_command(&config, &out, settle)
         }
         Command::BenchLaunch {
             runs,
