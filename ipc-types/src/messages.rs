@@ -130,6 +130,10 @@ pub struct ActuationFrame {
     pub place_visits: u32,
     /// Changes of conceptual memory made this tick.
     pub learned: u32,
+    /// The call of the group's latest verdict, 0 if none.
+    pub group_call: u32,
+    /// Whether that verdict sent the formation home.
+    pub group_respond: bool,
     /// The tick answered.
     pub tick: u64,
     /// Its epoch (packed), 0 when solo.
@@ -156,6 +160,8 @@ pub struct ActuationFrame {
     pub p_sl: f64,
     /// `P_rsp` of a home-call decision this tick.
     pub p_rsp: f64,
+    /// The group's `P_rsp` (eq. 13) of its latest verdict.
+    pub group_p_rsp: f64,
     /// CLOCK_MONOTONIC when sent, nanoseconds.
     pub sent_ns: u64,
 }

@@ -103,6 +103,8 @@ pub struct Answer {
     pub p_exp_light: f64,
     /// `P_exp_call`.
     pub p_exp_call: f64,
+    /// The group's latest call verdict, as this member applied it.
+    pub verdict: Option<CallVerdict>,
 }
 
 /// What the brain asks its transport to do.
@@ -433,7 +435,10 @@ impl Brain {
             Phase::AwaitRelay => {
                 // start the fold afresh: those after us still get a round
                 let mut fold = RelayFold::new();
-                let _ = fold.add(p.contribution);
+                let _ = fold.add(Contribution {
+                    stamp_ns: now_ns,
+                    ..p.contribution
+                });
                 self.pending = Some(p);
                 self.forward(fold, now_ns)
             }
@@ -445,11 +450,16 @@ impl Brain {
         let Some(p) = self.pending.as_ref() else {
             return Vec::new();
         };
+        // a hop's stamp is when it adds its contribution and passes the fold on
+        let ours = Contribution {
+            stamp_ns: now_ns,
+            ..p.contribution
+        };
         let mut fold = msg.fold;
-        if fold.add(p.contribution).is_err() {
+        if fold.add(ours).is_err() {
             // someone contributed in our name: start over with ours alone
             fold = RelayFold::new();
-            let _ = fold.add(p.contribution);
+            let _ = fold.add(ours);
         }
         self.forward(fold, now_ns)
     }
@@ -625,6 +635,9 @@ impl Brain {
             place_visits: c.visits(report.place),
             p_exp_light: c.p_exp_light(),
             p_exp_call: c.p_exp_call(),
+            verdict: (self.role() != MemberRole::Solo)
+                .then_some(self.group.verdict)
+                .flatten(),
         })
     }
 }

@@ -76,6 +76,8 @@ pub fn actuation_frame(id: u16, a: &Answer) -> ActuationFrame {
         place_iy: r.place.iy,
         place_visits: a.place_visits,
         learned: a.learned.len() as u32,
+        group_call: a.verdict.map_or(0, |v| v.call),
+        group_respond: a.verdict.is_some_and(|v| v.respond),
         tick: a.tick,
         epoch: if a.role == MemberRole::Solo {
             0
@@ -93,6 +95,7 @@ pub fn actuation_frame(id: u16, a: &Answer) -> ActuationFrame {
         p_exp_call: a.p_exp_call,
         p_sl: r.p_sl.unwrap_or(0.0),
         p_rsp: r.p_rsp.unwrap_or(0.0),
+        group_p_rsp: a.verdict.map_or(0.0, |v| v.p_rsp),
         sent_ns: 0,
     }
 }

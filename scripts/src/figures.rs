@@ -213,6 +213,142 @@ pub fn responses_for(
         .collect()
 }
 
+/// Why figures could not be drawn from a recording.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FromRunError {
+    /// No place was visited by every robot.
+    #[error("no place was visited by every one of the {robots} robots")]
+    NoCommonPlace {
+        /// Robots in the recording.
+        robots: usize,
+    },
+    /// The run is too short for the visits Fig. 4 asks for.
+    #[error(
+        "the robots visited their most-visited place at most {have} times each; Fig. 4 needs {need} (run longer, or near the light)"
+    )]
+    TooFewVisits {
+        /// Visits every robot made.
+        have: u32,
+        /// Visits asked for (`figures.response_visits`).
+        need: u32,
+    },
+    /// A recorded gain was not finite.
+    #[error(transparent)]
+    Fold(#[from] FoldError),
+}
+
+/// Gains after each visit, by place, by robot.
+type GainsByVisit = std::collections::BTreeMap<u32, PlaceGains>;
+type GainsByPlace = std::collections::BTreeMap<(i32, i32), GainsByVisit>;
+
+/// Fig. 3 from a run: the place, its points, and the visits every robot made there.
+pub type RunGains = ((i32, i32), Vec<GainPoint>, u32);
+
+/// Fig. 3 from a recording: each robot's own gains after each of its visits to the place all of
+/// them visited most, and the group's mean (eq. 14, formed by the same fold the pivot uses).
+///
+/// Returns the place, the points, and the visits every robot made there.
+pub fn gains_from_run(
+    config: &SwarmConfig,
+    records: &[world_proc::recording::Record],
+) -> Result<RunGains, FromRunError> {
+    use std::collections::BTreeMap;
+    // per robot, per place: the gains after visit n
+    let mut series: BTreeMap<u16, GainsByPlace> = BTreeMap::new();
+    for r in records {
+        let world_proc::recording::Record::Tick(t) = r else {
+            continue;
+        };
+        for a in &t.actuations {
+            series
+                .entry(a.robot)
+                .or_default()
+                .entry(a.place)
+                .or_default()
+                .entry(a.place_visits)
+                .or_insert(PlaceGains {
+                    kp: a.own_kp,
+                    kd: a.own_kd,
+                });
+        }
+    }
+    let robots = series.len();
+    let visits_of = |robot: &GainsByPlace, place| {
+        robot
+            .get(&place)
+            .and_then(|v| v.keys().next_back().copied())
+            .unwrap_or(0)
+    };
+    let places: std::collections::BTreeSet<(i32, i32)> =
+        series.values().flat_map(|p| p.keys().copied()).collect();
+    let best = places
+        .into_iter()
+        .map(|place| {
+            let least = series
+                .values()
+                .map(|r| visits_of(r, place))
+                .min()
+                .unwrap_or(0);
+            let total: u32 = series.values().map(|r| visits_of(r, place)).sum();
+            (place, least, total)
+        })
+        .filter(|&(_, least, _)| least > 0)
+        .max_by_key(|&(place, least, total)| (least, total, std::cmp::Reverse(place)));
+    let Some((place, visits, _)) = best else {
+        return Err(FromRunError::NoCommonPlace { robots });
+    };
+    let g = &config.gains;
+    let mut points = Vec::new();
+    for visit in 0..=visits {
+        let mut fold = RelayFold::new();
+        for (&robot, places) in &series {
+            let gains = if visit == 0 {
+                PlaceGains {
+                    kp: g.kp0,
+                    kd: g.kd0,
+                }
+            } else {
+                // a visit the recording missed (its first tick) takes the gains it last knew
+                places
+                    .get(&place)
+                    .and_then(|v| v.range(..=visit).next_back().map(|(_, g)| *g))
+                    .unwrap_or(PlaceGains {
+                        kp: g.kp0,
+                        kd: g.kd0,
+                    })
+            };
+            points.push(GainPoint {
+                visit,
+                series: format!("robot{robot}"),
+                kp: gains.kp,
+                kd: gains.kd,
+            });
+            if let Ok(id) = RobotId::new(robot) {
+                fold.add(Contribution {
+                    robot: id,
+                    kp: gains.kp,
+                    kd: gains.kd,
+                    mood: 0.5,
+                    p_exp_call_dl: 0.0,
+                    light: 0.0,
+                    hungry: false,
+                    slot_error: 0.0,
+                    stamp_ns: 0,
+                })?;
+            }
+        }
+        if let Some(gg) = fold.group_gains() {
+            points.push(GainPoint {
+                visit,
+                series: "group".to_string(),
+                kp: gg.kp,
+                kd: gg.kd,
+            });
+        }
+    }
+    Ok((place, points, visits))
+}
+
 /// The three figures' data for one seed.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FigureData {
@@ -236,6 +372,34 @@ impl FigureData {
             responses: heading_responses(config, &gains),
             gains,
         })
+    }
+
+    /// Figs. 3 and 4 from a recording (Fig. 2 stays empty): gains learned at the place every
+    /// robot visited most, and the heading responses their group's gains give.
+    pub fn from_run(
+        config: &SwarmConfig,
+        records: &[world_proc::recording::Record],
+    ) -> Result<(Self, (i32, i32)), FromRunError> {
+        let (place, gains, visits) = gains_from_run(config, records)?;
+        let need = config
+            .figures
+            .response_visits
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(1);
+        if visits < need {
+            return Err(FromRunError::TooFewVisits { have: visits, need });
+        }
+        Ok((
+            Self {
+                seed: config.swarm.seed,
+                probability: Vec::new(),
+                responses: heading_responses(config, &gains),
+                gains,
+            },
+            place,
+        ))
     }
 
     /// Fig. 2's data as CSV: `trial,p_sl,p_rsp`.

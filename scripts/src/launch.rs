@@ -14,6 +14,7 @@ use world_proc::recording::{Record, read_recording};
 use world_proc::stats::{RobotSummary, RunStats};
 
 use crate::plot::write_trajectory;
+use crate::rounds::{Percentiles, RoundTracker};
 use crate::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 
 /// What to launch.
@@ -81,6 +82,43 @@ pub struct LaunchSummary {
     pub processes: Vec<ProcessReport>,
     /// Files of the namespace removed at the end.
     pub namespace_files_removed: usize,
+    /// The decision rounds the observer saw complete.
+    pub rounds: RoundsSummary,
+    /// Every epoch: `(first tick seen, epoch number, pivot)`.
+    pub epochs: Vec<(u64, u32, u16)>,
+}
+
+/// The decision rounds of a launch, as their members reported them.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct RoundsSummary {
+    /// Rounds every member reported.
+    pub complete: usize,
+    /// Rounds some member's report never reached the observer.
+    pub incomplete: usize,
+    /// From the first member's send to the last member's receipt of the broadcast, µs.
+    pub end_to_end_us: Option<Percentiles>,
+    /// From the first member's send to the pivot's broadcast, µs.
+    pub relay_us: Option<Percentiles>,
+}
+
+impl RoundsSummary {
+    /// The summary of what `tracker` gathered.
+    pub fn of(tracker: &RoundTracker) -> Self {
+        let us = |f: fn(&crate::rounds::RoundTiming) -> u64| {
+            let v: Vec<f64> = tracker
+                .complete()
+                .iter()
+                .map(|r| f(r) as f64 / 1e3)
+                .collect();
+            Percentiles::of(&v)
+        };
+        Self {
+            complete: tracker.complete().len(),
+            incomplete: tracker.incomplete(),
+            end_to_end_us: us(|r| r.end_to_end_ns()),
+            relay_us: us(|r| r.relay_ns()),
+        }
+    }
 }
 
 /// A fresh swarm id: short enough for iceoryx2's socket paths.
@@ -155,6 +193,8 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let node = ns.create_node("observer-launch")?;
     let limits = ServiceLimits::for_swarm(config.swarm.robots);
     let status = services::receiver(&services::world_status(&node, &limits)?)?;
+    let stats = services::receiver(&services::stats(&node, &limits)?)?;
+    let mut tracker = RoundTracker::new();
 
     let mut running = RunningSwarm::launch(programs, spec)?;
     let progress = Progress::new(config.swarm.duration, options.quiet);
@@ -167,6 +207,9 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     loop {
         while let Ok(Some(s)) = status.receive() {
             progress.show(s.sim_time, s.robots_present);
+        }
+        while let Ok(Some(r)) = stats.receive() {
+            tracker.observe(&r);
         }
         if last_peaks.elapsed() >= Duration::from_millis(200) {
             last_peaks = Instant::now();
@@ -185,13 +228,17 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
             break;
         }
         // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
-        if node.wait(Duration::from_millis(50)).is_err() {
+        if node.wait(Duration::from_millis(20)).is_err() {
             interrupted = true;
             break;
         }
     }
     progress.finish();
     let endings = running.shutdown(Duration::from_secs(3));
+    while let Ok(Some(r)) = stats.receive() {
+        tracker.observe(&r);
+    }
+    drop(stats);
     drop(status);
     drop(node);
     let removed = running.namespace().remove_files()?;
@@ -232,6 +279,11 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         per_robot: run.robots,
         processes,
         namespace_files_removed: removed,
+        rounds: RoundsSummary::of(&tracker),
+        epochs: crate::analysis::epochs(&records)
+            .into_iter()
+            .map(|(tick, e)| (tick, e.number, e.pivot.get()))
+            .collect(),
     };
     let json = serde_json::to_string_pretty(&summary)?;
     std::fs::write(out.join("summary.json"), json)?;
@@ -257,7 +309,7 @@ pub fn paths_of(records: &[Record]) -> Vec<(u16, Vec<(f64, f64)>)> {
 
 /// Prints the summary as a table.
 pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
-    println!(
+    say!(
         "swarm {} ({} robots, {}, seed {}): {} ticks, {:.1} simulated s in {:.2} wall s, real-time factor {:.1}{}",
         s.swarm,
         s.robots,
@@ -269,7 +321,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         s.real_time_factor,
         if s.interrupted { " (interrupted)" } else { "" }
     );
-    println!(
+    say!(
         "robot  fed (light+home)  calls answered  P_exp_light  P_exp_call  kp, kd at most-visited place   final pose (x, y, theta)"
     );
     for r in &s.per_robot {
@@ -279,7 +331,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             }
             _ => "-".to_string(),
         };
-        println!(
+        say!(
             "{:5}  {:4} ({:2}+{:2})     {:14}  {:11.1}  {:10.1}  {:30}  ({:.2}, {:.2}, {:+.2})",
             r.robot,
             r.times_fed,
@@ -294,9 +346,35 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             r.final_pose.2
         );
     }
-    println!("process     peak RSS   exit");
+    let r = &s.rounds;
+    match (&r.end_to_end_us, &r.relay_us) {
+        (Some(e2e), Some(relay)) => say!(
+            "decision rounds: {} complete ({} not fully reported); end to end p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs (relay alone p50 {:.0} µs)",
+            r.complete,
+            r.incomplete,
+            e2e.p50,
+            e2e.p99,
+            e2e.max,
+            relay.p50
+        ),
+        _ => say!("decision rounds: none (a lone robot decides alone)"),
+    }
+    let leads: Vec<String> = s
+        .epochs
+        .iter()
+        .map(|(tick, n, pivot)| {
+            format!(
+                "epoch {n}: robot-{pivot} from {:.2} s",
+                *tick as f64 / 100.0
+            )
+        })
+        .collect();
+    if !leads.is_empty() {
+        say!("leads: {}", leads.join("; "));
+    }
+    say!("process     peak RSS   exit");
     for p in &s.processes {
-        println!(
+        say!(
             "{:10}  {:>7}  {}",
             p.process,
             p.peak_rss_kib
@@ -308,7 +386,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             }
         );
     }
-    println!("\nwritten into {}:", out.display());
+    say!("\nwritten into {}:", out.display());
     for f in [
         "summary.json",
         "recording.bin",
@@ -316,7 +394,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         "config.toml",
         "logs/",
     ] {
-        println!("  {f}");
+        say!("  {f}");
     }
 }
 
@@ -411,9 +489,11 @@ pub fn bench_launch(options: &LaunchOptions, runs: u32, out: &Path) -> anyhow::R
         o.out = Some(out.join(format!("run-{i}")));
         o.quiet = true;
         let (_, s) = launch(&o)?;
-        println!(
+        say!(
             "run {i}: {} ticks in {:.3} wall s, real-time factor {:.1}",
-            s.ticks, s.wall_s, s.real_time_factor
+            s.ticks,
+            s.wall_s,
+            s.real_time_factor
         );
         factors.push(s.real_time_factor);
         for p in &s.processes {
@@ -430,13 +510,13 @@ pub fn bench_launch(options: &LaunchOptions, runs: u32, out: &Path) -> anyhow::R
         (lo, hi)
     };
     let (lo, hi) = spread(&factors);
-    println!(
+    say!(
         "real-time factor: median {:.1} (min {lo:.1}, max {hi:.1}) over {runs} runs",
         median(&mut factors).unwrap_or(0.0)
     );
-    println!("peak resident memory, median over the runs:");
+    say!("peak resident memory, median over the runs:");
     for (name, mut v) in rss {
-        println!(
+        say!(
             "  {name:10} {:6.1} MiB",
             median(&mut v).unwrap_or(0.0) / 1024.0
         );

@@ -1,10 +1,21 @@
 //! Tools over a CIRBA swarm: launching it as real processes, supervising them, and drawing
 //! the paper's figures from the model.
 
+/// Prints a line on stdout, and gives up quietly when the reader has gone (`swarm ... | head`):
+/// a closed pipe is not an error of the swarm's.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 pub mod analysis;
 pub mod figures;
 pub mod launch;
 pub mod paper;
 pub mod plot;
+pub mod rounds;
 pub mod sim;
 pub mod supervise;

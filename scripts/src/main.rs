@@ -11,6 +11,7 @@ use swarm_tools::launch::{
     LaunchOptions, bench_launch, launch, print_launch_summary, resolve_config,
 };
 use swarm_tools::paper::{FigureSummary, print_figure_summary, write_figures};
+use swarm_tools::say;
 
 #[derive(Parser)]
 #[command(
@@ -101,12 +102,17 @@ enum Command {
         /// Seed of every random draw (default: swarm.seed of the configuration).
         #[arg(long)]
         seed: Option<u64>,
-        /// Directory to write into; created if missing.
-        #[arg(long, default_value = "figures")]
-        out: PathBuf,
+        /// Directory to write into; created if missing (default: ./figures, or DIR/figures
+        /// with --from-run).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Configuration laid over the defaults (config/swarm.toml).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Also draw Figs. 3 and 4 from the recording of the run in DIR (a launch's run
+        /// directory), beside the model's, with that run's configuration and seed.
+        #[arg(long, value_name = "DIR")]
+        from_run: Option<PathBuf>,
     },
 }
 
@@ -181,16 +187,40 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             bench_launch(&options, runs, &out)
         }
-        Command::Figures { seed, out, config } => {
-            let config = SwarmConfig::load_or_default(config.as_deref())?;
+        Command::Figures {
+            seed,
+            out,
+            config,
+            from_run,
+        } => {
+            let run = match &from_run {
+                Some(dir) => Some(swarm_tools::paper::read_run(dir)?),
+                None => None,
+            };
+            let config = match (&run, config) {
+                (Some((run_config, _)), None) => run_config.clone(),
+                (_, path) => SwarmConfig::load_or_default(path.as_deref())?,
+            };
+            let out = out.unwrap_or_else(|| match &from_run {
+                Some(dir) => dir.join("figures"),
+                None => PathBuf::from("figures"),
+            });
             let seed = seed.unwrap_or(config.swarm.seed);
             let data =
                 FigureData::from_model(&config, seed).context("drawing the figures' data")?;
-            let files = write_figures(&data, &out, "", "from the model")?;
+            let mut files = write_figures(&data, &out, "", "from the model")?;
             print_figure_summary(&FigureSummary::of(&data));
-            println!("\nwritten:");
+            if let (Some((_, records)), Some(dir)) = (&run, &from_run) {
+                let (run_data, place) = FigureData::from_run(&config, records)
+                    .with_context(|| format!("drawing the figures of {}", dir.display()))?;
+                let source = format!("run {} (place {place:?})", dir.display());
+                files.extend(write_figures(&run_data, &out, "run_", &source)?);
+                say!("\nFrom the run, at the place every robot visited most, {place:?}:");
+                print_figure_summary(&FigureSummary::of(&run_data));
+            }
+            say!("\nwritten:");
             for f in files {
-                println!("  {}", f.display());
+                say!("  {}", f.display());
             }
             Ok(())
         }

@@ -26,6 +26,25 @@ pub enum FigureError {
     Plot(#[from] PlotError),
 }
 
+/// The configuration and recording of the run in `dir` (a launch's run directory); the
+/// configuration is the one in the recording's header, which every process loaded.
+pub fn read_run(
+    dir: &Path,
+) -> anyhow::Result<(
+    swarm_config::SwarmConfig,
+    Vec<world_proc::recording::Record>,
+)> {
+    use anyhow::Context as _;
+    let path = dir.join("recording.bin");
+    let records = world_proc::recording::read_recording(&path)?;
+    let Some(world_proc::recording::Record::Header { config_toml, .. }) = records.first() else {
+        anyhow::bail!("{} has no header", path.display());
+    };
+    let config = swarm_config::SwarmConfig::from_toml(config_toml, &path.display().to_string())
+        .with_context(|| format!("the configuration in {}", path.display()))?;
+    Ok((config, records))
+}
+
 /// Key numbers of the three figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FigureSummary {
@@ -143,7 +162,9 @@ pub fn write_figures(
         files.push(path);
         Ok(())
     };
-    csv("fig2_probability", data.fig2_csv())?;
+    if !data.probability.is_empty() {
+        csv("fig2_probability", data.fig2_csv())?;
+    }
     csv("fig3_gains", data.fig3_csv())?;
     csv("fig4_heading", data.fig4_csv())?;
 
@@ -302,23 +323,25 @@ fn response_panel(responses: &[HeadingResponse]) -> Panel {
 /// Prints the key numbers of the figures.
 pub fn print_figure_summary(s: &FigureSummary) {
     let opt = |v: Option<u32>| v.map_or("never".to_string(), |v| v.to_string());
-    println!("Figures from the model, seed {}", s.seed);
-    println!(
-        "Fig. 2  first 10 trials: mean P_sl {:.3}, mean P_rsp {:.3}; P_sl first 1 at trial {}, P_rsp at trial {}; {} dips of P_rsp after",
-        s.p_sl_first10,
-        s.p_rsp_first10,
-        opt(s.p_sl_first_one),
-        opt(s.p_rsp_first_one),
-        s.p_rsp_dips
-    );
-    println!("Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):");
-    for ((name, kp, kd), (_, fkp, fkd)) in s.gains_after_40.iter().zip(&s.fluctuation) {
-        println!("          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}");
+    say!("Figures, seed {}", s.seed);
+    if s.p_sl_first_one.is_some() || s.p_sl_first10 > 0.0 {
+        say!(
+            "Fig. 2  first 10 trials: mean P_sl {:.3}, mean P_rsp {:.3}; P_sl first 1 at trial {}, P_rsp at trial {}; {} dips of P_rsp after",
+            s.p_sl_first10,
+            s.p_rsp_first10,
+            opt(s.p_sl_first_one),
+            opt(s.p_rsp_first_one),
+            s.p_rsp_dips
+        );
     }
-    println!("Fig. 4  visit  kp     kd     2% settling  overshoot");
+    say!("Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):");
+    for ((name, kp, kd), (_, fkp, fkd)) in s.gains_after_40.iter().zip(&s.fluctuation) {
+        say!("          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}");
+    }
+    say!("Fig. 4  visit  kp     kd     2% settling  overshoot");
     for (visit, kp, kd, ts, os) in &s.responses {
         let ts = ts.map_or("not settled".to_string(), |t| format!("{t:.2} s"));
-        println!(
+        say!(
             "        {visit:5}  {kp:5.2}  {kd:5.2}  {ts:>11}  {:8.1}%",
             os * 100.0
         );

@@ -164,12 +164,13 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
         config,
         &crate::launch::paths_of(&records),
     )?;
-    println!(
+    say!(
         "simulated {} robots for {:.1} s in {wall:.2} wall s",
-        config.swarm.robots, summary.sim_time
+        config.swarm.robots,
+        summary.sim_time
     );
     for r in &summary.robots {
-        println!(
+        say!(
             "robot {:2}: fed {:3} (light {}, home {}), calls {}, P_exp_light {:.0}, P_exp_call {:.0}, moved {:.1} m",
             r.robot,
             r.times_fed,
@@ -194,7 +195,7 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
             .filter(|&&e| e <= config.formation.slot_tolerance)
             .count() as f64
             / errors.len() as f64;
-        println!(
+        say!(
             "slot error after {settle} s: p50 {:.3} m, p95 {:.3} m, max {:.3} m; {:.1}% within {} m",
             at(0.5),
             at(0.95),
@@ -204,9 +205,9 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
         );
     }
     for (tick, e) in crate::analysis::epochs(&records) {
-        println!("tick {tick:6}: {e}");
+        say!("tick {tick:6}: {e}");
     }
-    println!("written into {}", out.display());
+    say!("written into {}", out.display());
     Ok(())
 }
 

@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use ipc_types::Namespace;
-use ipc_types::messages::WorldStatus;
-use ipc_types::services::{self, Receiver, ServiceLimits};
+use ipc_types::messages::{GroupBroadcast, Heartbeat, RelayFrame, WorldStatus};
+use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
 use swarm_config::SwarmConfig;
 use swarm_tools::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use world_proc::recording::{Record, read_recording};
@@ -207,27 +207,88 @@ impl TestSwarm {
     }
 }
 
-/// Reads the world's status in a swarm's namespace.
+/// Reads a swarm's namespace as an observer: the world's status, the pivot's broadcasts, the
+/// robots' heartbeats; and can send group messages as a foreign process would.
 pub struct Observer {
-    // the receiver must go before its node
+    // the ports must go before their node
     status: Receiver<WorldStatus>,
-    _node: iceoryx2::node::Node<ipc_types::Transport>,
+    broadcasts: Receiver<GroupBroadcast>,
+    heartbeats: Receiver<Heartbeat>,
+    // kept for the observer's life: a sample whose publisher is gone before the subscriber
+    // connected to it is lost
+    relay_out: std::collections::HashMap<u16, Sender<RelayFrame>>,
+    broadcast_out: Option<Sender<GroupBroadcast>>,
+    limits: ServiceLimits,
+    node: iceoryx2::node::Node<ipc_types::Transport>,
     last: Option<WorldStatus>,
 }
 
 impl Observer {
     fn new(ns: &Namespace, robots: u16) -> anyhow::Result<Self> {
-        let node = ns.create_node(&format!(
-            "observer-test-{}",
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ))?;
+        let name = format!("observer-test-{}", COUNTER.fetch_add(1, Ordering::Relaxed));
+        let node = ns.create_node(&name)?;
         let limits = ServiceLimits::for_swarm(robots);
-        let status = services::receiver(&services::world_status(&node, &limits)?)?;
         Ok(Self {
-            status,
-            _node: node,
+            status: services::receiver(&services::world_status(&node, &limits)?)?,
+            broadcasts: services::receiver(&services::broadcast(&node, &limits)?)?,
+            heartbeats: services::receiver(&services::heartbeat(&node, &limits)?)?,
+            relay_out: std::collections::HashMap::new(),
+            broadcast_out: None,
+            limits,
+            node,
             last: None,
         })
+    }
+
+    /// The broadcasts that arrived since the last call (a subscriber keeps only the newest few).
+    pub fn broadcasts(&mut self) -> Vec<GroupBroadcast> {
+        let mut out = Vec::new();
+        while let Ok(Some(b)) = self.broadcasts.receive() {
+            out.push(*b);
+        }
+        out
+    }
+
+    /// The heartbeats that arrived since the last call.
+    pub fn heartbeats(&mut self) -> Vec<Heartbeat> {
+        let mut out = Vec::new();
+        while let Ok(Some(h)) = self.heartbeats.receive() {
+            out.push(*h);
+        }
+        out
+    }
+
+    /// Sends `frame` on robot `to`'s relay service and wakes it, as its predecessor would.
+    pub fn send_relay(&mut self, to: u16, frame: RelayFrame) -> anyhow::Result<()> {
+        if !self.relay_out.contains_key(&to) {
+            let sender = services::sender(&services::relay(&self.node, &self.limits, to)?)?;
+            self.relay_out.insert(to, sender);
+        }
+        if let Some(sender) = self.relay_out.get(&to) {
+            sender.send_copy(frame)?;
+        }
+        self.wake(to)
+    }
+
+    /// Broadcasts `frame` to the group and wakes every robot, as a pivot would.
+    pub fn send_broadcast(&mut self, frame: GroupBroadcast, robots: u16) -> anyhow::Result<()> {
+        if self.broadcast_out.is_none() {
+            let sender = services::sender(&services::broadcast(&self.node, &self.limits)?)?;
+            self.broadcast_out = Some(sender);
+        }
+        if let Some(sender) = &self.broadcast_out {
+            sender.send_copy(frame)?;
+        }
+        for id in 1..=robots {
+            self.wake(id)?;
+        }
+        Ok(())
+    }
+
+    fn wake(&self, robot: u16) -> anyhow::Result<()> {
+        let service = services::wake(&self.node, &self.limits, &ipc_types::robot_process(robot))?;
+        let _ = services::notifier(&service)?.notify();
+        Ok(())
     }
 
     /// The newest status seen.

@@ -16,7 +16,7 @@ use crate::world::WorldEvent;
 /// The first bytes of a recording.
 pub const MAGIC: &[u8; 8] = b"CIRBAREC";
 /// Version of the recording format.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 /// Largest record a reader accepts: a guard against reading garbage as a length.
 const MAX_RECORD: u32 = 64 << 20;
 
@@ -94,6 +94,8 @@ pub struct ActuationRecord {
     pub p_sl: Option<f64>,
     /// `P_rsp` of a decision this tick.
     pub p_rsp: Option<f64>,
+    /// The group's latest call verdict as this member applied it: `(call, respond, P_rsp)`.
+    pub group_verdict: Option<(u32, bool, f64)>,
 }
 
 /// One control tick.

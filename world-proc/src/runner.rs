@@ -96,6 +96,11 @@ pub fn actuation_record(a: &ActuationFrame) -> ActuationRecord {
         p_exp_call: a.p_exp_call,
         p_sl: a.has_p_sl.then_some(a.p_sl),
         p_rsp: a.has_p_rsp.then_some(a.p_rsp),
+        group_verdict: (a.group_call != 0).then_some((
+            a.group_call,
+            a.group_respond,
+            a.group_p_rsp,
+        )),
     }
 }
 

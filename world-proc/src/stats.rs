@@ -223,6 +223,7 @@ mod tests {
             p_exp_call: 2.0,
             p_sl: None,
             p_rsp: None,
+            group_verdict: None,
         }
     }
 

@@ -1,0 +1,175 @@
+//! Decision rounds as their members report them: when a round started (the first member's
+//! send), when the pivot broadcast, and when the last member had the result.
+
+use std::collections::HashMap;
+
+use ipc_types::messages::RoundReport;
+use serde::Serialize;
+
+/// One round, once every contributor has reported it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct RoundTiming {
+    /// The epoch (packed).
+    pub epoch: u64,
+    /// The round number.
+    pub round: u64,
+    /// Members that contributed.
+    pub hops: u16,
+    /// CLOCK_MONOTONIC of the first member's send, nanoseconds.
+    pub first_ns: u64,
+    /// CLOCK_MONOTONIC of the pivot's broadcast.
+    pub broadcast_ns: u64,
+    /// CLOCK_MONOTONIC of the last member's receipt of the broadcast.
+    pub last_received_ns: u64,
+}
+
+impl RoundTiming {
+    /// From the first member's send to the last member's receipt, nanoseconds.
+    pub fn end_to_end_ns(&self) -> u64 {
+        self.last_received_ns.saturating_sub(self.first_ns)
+    }
+
+    /// From the first member's send to the pivot's broadcast: the relay.
+    pub fn relay_ns(&self) -> u64 {
+        self.broadcast_ns.saturating_sub(self.first_ns)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Partial {
+    hops: u16,
+    reports: u16,
+    first_ns: u64,
+    broadcast_ns: u64,
+    last_received_ns: u64,
+}
+
+/// Gathers round reports into rounds.
+#[derive(Debug, Default)]
+pub struct RoundTracker {
+    open: HashMap<(u64, u64), Partial>,
+    done: Vec<RoundTiming>,
+}
+
+impl RoundTracker {
+    /// An empty tracker.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Takes one member's report.
+    pub fn observe(&mut self, r: &RoundReport) {
+        let key = (r.epoch, r.round);
+        let p = self.open.entry(key).or_insert(Partial {
+            hops: r.hops,
+            reports: 0,
+            first_ns: r.first_ns,
+            broadcast_ns: r.broadcast_ns,
+            last_received_ns: 0,
+        });
+        p.reports += 1;
+        p.last_received_ns = p.last_received_ns.max(r.received_ns);
+        if p.reports >= p.hops {
+            let p = *p;
+            self.open.remove(&key);
+            self.done.push(RoundTiming {
+                epoch: key.0,
+                round: key.1,
+                hops: p.hops,
+                first_ns: p.first_ns,
+                broadcast_ns: p.broadcast_ns,
+                last_received_ns: p.last_received_ns,
+            });
+        }
+    }
+
+    /// Rounds every contributor reported, in the order they completed.
+    pub fn complete(&self) -> &[RoundTiming] {
+        &self.done
+    }
+
+    /// Rounds some member never reported (its report was lost, or it left).
+    pub fn incomplete(&self) -> usize {
+        self.open.len()
+    }
+}
+
+/// Percentiles of a sample, in the sample's unit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Percentiles {
+    /// Values in the sample.
+    pub count: usize,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// The percentiles of `values` (nearest rank); `None` for an empty sample.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        Some(Self {
+            count: v.len(),
+            p50: at(0.5),
+            p90: at(0.9),
+            p99: at(0.99),
+            p999: at(0.999),
+            max: v[v.len() - 1],
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(robot: u16, round: u64, received_ns: u64) -> RoundReport {
+        RoundReport {
+            robot_id: robot,
+            hops: 3,
+            epoch: 7,
+            round,
+            first_ns: 1_000,
+            broadcast_ns: 5_000,
+            received_ns,
+            ..RoundReport::default()
+        }
+    }
+
+    #[test]
+    fn a_round_completes_when_every_member_reported() {
+        let mut t = RoundTracker::new();
+        t.observe(&report(3, 1, 5_000));
+        t.observe(&report(1, 1, 9_000));
+        assert!(t.complete().is_empty());
+        t.observe(&report(2, 1, 7_000));
+        let r = t.complete()[0];
+        assert_eq!((r.end_to_end_ns(), r.relay_ns()), (8_000, 4_000));
+        t.observe(&report(1, 2, 9_000));
+        assert_eq!(t.incomplete(), 1);
+    }
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        let p = Percentiles::of(&v).unwrap();
+        assert_eq!(
+            (p.p50, p.p90, p.p99, p.max, p.count),
+            (50.0, 90.0, 99.0, 100.0, 100)
+        );
+        assert_eq!(Percentiles::of(&[]), None);
+        assert_eq!(Percentiles::of(&[3.0]).unwrap().p999, 3.0);
+    }
+}
