@@ -90,13 +90,28 @@ fn every_process_exits_0_within_a_second_of_sigterm() -> anyhow::Result<()> {
     let endings = swarm.finish(Duration::from_secs(5))?;
     assert_eq!(endings.len(), 4, "{endings:?}");
     for e in &endings {
-        assert_eq!(e.code, Some(0), "{} exited with {:?}", e.process, e.code);
-        assert!(!e.forced, "{} had to be killed", e.process);
+        // on failure, say how every process ended and what the offending one last logged
+        let why = || {
+            let log = swarm.log(&e.process);
+            let lines: Vec<&str> = log.lines().collect();
+            let tail = lines[lines.len().saturating_sub(15)..].join("\n");
+            format!("{endings:?}\n--- {} log:\n{tail}", e.process)
+        };
+        assert_eq!(
+            e.code,
+            Some(0),
+            "{} exited with {:?}: {}",
+            e.process,
+            e.code,
+            why()
+        );
+        assert!(!e.forced, "{} had to be killed: {}", e.process, why());
         assert!(
             e.took < Duration::from_secs(1),
-            "{} took {:?}",
+            "{} took {:?}: {}",
             e.process,
-            e.took
+            e.took,
+            why()
         );
     }
     Ok(())
