@@ -233,7 +233,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             frames += 1;
             outputs.extend(brain.on_frame(frame.tick, sensation, monotonic_ns()));
         }
-        carry_out(&mut ports, &brain, outputs)?;
+        carry_out(&mut ports, &brain, outputs);
         if brain.waiting() {
             let since = *waiting_since.get_or_insert_with(Instant::now);
             if since.elapsed() >= relay_timeout {
@@ -242,7 +242,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                     "no relay or broadcast in time: going on without it"
                 );
                 let outputs = brain.on_timeout(monotonic_ns());
-                carry_out(&mut ports, &brain, outputs)?;
+                carry_out(&mut ports, &brain, outputs);
                 waiting_since = brain.waiting().then(Instant::now);
             }
         } else {
@@ -289,28 +289,28 @@ fn take(
     }
 }
 
-/// Does what the brain asked.
-fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) -> Result<(), IpcError> {
+/// Does what the brain asked. Failing to reach a peer (its services gone while it dies or
+/// shuts down) is logged, never fatal: the swarm goes on without that message.
+fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) {
     let me = brain.id().get();
     for output in outputs {
-        match output {
-            Output::Relay(m) => ports.relay_to(m.to.get(), relay_frame(&m))?,
+        let reached = match output {
+            Output::Relay(m) => ports.relay_to(m.to.get(), relay_frame(&m)),
             Output::Broadcast(m) => {
                 let mut frame = broadcast_frame(&m);
                 frame.sent_ns = monotonic_ns();
-                ports.broadcast(frame)?;
+                let sent = ports.broadcast(frame);
                 let mut told = formation::MemberSet::EMPTY;
-                for r in m
-                    .outcome
-                    .next
-                    .order()
-                    .iter()
-                    .chain(m.fold.contributions().iter().map(|c| &c.robot))
-                {
-                    if r.get() != me && told.insert(*r) {
-                        ports.notify_robot(r.get())?;
+                let members = m.outcome.next.order().iter();
+                let contributors = m.fold.contributions().iter().map(|c| &c.robot);
+                sent.and_then(|()| {
+                    for r in members.chain(contributors) {
+                        if r.get() != me && told.insert(*r) {
+                            ports.notify_robot(r.get())?;
+                        }
                     }
-                }
+                    Ok(())
+                })
             }
             Output::Applied(m, received_ns) => {
                 let role = if m.pivot == brain.id() {
@@ -318,9 +318,8 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) -> Resu
                 } else {
                     MemberRole::Follower
                 };
-                let _ = ports
-                    .stats
-                    .send_copy(round_report(me, role, &m, received_ns));
+                let _ = ports.stats.send_copy(round_report(me, role, &m, received_ns));
+                Ok(())
             }
             Output::Answer(a) => {
                 let mut frame = actuation_frame(me, &a);
@@ -328,10 +327,13 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) -> Resu
                 if ports.actuation.send_copy(frame).is_ok() {
                     let _ = ports.world.notify();
                 }
+                Ok(())
             }
+        };
+        if let Err(e) = reached {
+            warn!(%e, "could not reach a peer; going on without it");
         }
     }
-    Ok(())
 }
 
 /// The robot's heartbeat.
