@@ -345,22 +345,20 @@ impl Brain {
         out
     }
 
+    /// Refuses a message of an epoch other than this robot's.
+    fn check_epoch(&self, got: Epoch) -> Result<(), Rejected> {
+        let have = self.group.roster.epoch();
+        match got.cmp(&have) {
+            std::cmp::Ordering::Less => Err(Rejected::OldEpoch { got, have }),
+            std::cmp::Ordering::Greater => Err(Rejected::NewerEpoch { got, have }),
+            std::cmp::Ordering::Equal => Ok(()),
+        }
+    }
+
     /// A relay arrived at `now_ns`.
     pub fn on_relay(&mut self, msg: RelayMsg, now_ns: u64) -> Result<Vec<Output>, Rejected> {
+        self.check_epoch(msg.epoch)?;
         let roster = &self.group.roster;
-        let have = roster.epoch();
-        if msg.epoch < have {
-            return Err(Rejected::OldEpoch {
-                got: msg.epoch,
-                have,
-            });
-        }
-        if msg.epoch > have {
-            return Err(Rejected::NewerEpoch {
-                got: msg.epoch,
-                have,
-            });
-        }
         if msg.to != self.id || roster.previous_hop(self.id) != Some(msg.from) {
             return Err(Rejected::WrongHop {
                 from: msg.from.get(),
@@ -403,19 +401,7 @@ impl Brain {
             // our own, back through the service: already applied
             return Ok(Vec::new());
         }
-        let have = self.group.roster.epoch();
-        if msg.epoch < have {
-            return Err(Rejected::OldEpoch {
-                got: msg.epoch,
-                have,
-            });
-        }
-        if msg.epoch > have {
-            return Err(Rejected::NewerEpoch {
-                got: msg.epoch,
-                have,
-            });
-        }
+        self.check_epoch(msg.epoch)?;
         if msg.pivot != self.group.roster.pivot() {
             return Err(Rejected::NotThePivot(msg.pivot.get()));
         }

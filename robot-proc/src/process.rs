@@ -318,7 +318,9 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) {
                 } else {
                     MemberRole::Follower
                 };
-                let _ = ports.stats.send_copy(round_report(me, role, &m, received_ns));
+                let _ = ports
+                    .stats
+                    .send_copy(round_report(me, role, &m, received_ns));
                 Ok(())
             }
             Output::Answer(a) => {

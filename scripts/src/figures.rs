@@ -20,6 +20,21 @@ const FIG2_STREAM: u64 = 2;
 /// Seed streams of Fig. 3's robots start after this.
 const FIG3_STREAM_BASE: u64 = 300;
 
+/// A contribution that carries only gains: what eq. 14 averages.
+fn gains_only(robot: RobotId, g: PlaceGains) -> Contribution {
+    Contribution {
+        robot,
+        kp: g.kp,
+        kd: g.kd,
+        mood: 0.5,
+        p_exp_call_dl: 0.0,
+        light: 0.0,
+        hungry: false,
+        slot_error: 0.0,
+        stamp_ns: 0,
+    }
+}
+
 /// One trial of Fig. 2.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ProbabilityTrial {
@@ -102,17 +117,7 @@ pub fn gain_growth(config: &SwarmConfig, seed: u64) -> Result<Vec<GainPoint>, Fo
                 kp: g.kp,
                 kd: g.kd,
             });
-            fold.add(Contribution {
-                robot: *robot,
-                kp: g.kp,
-                kd: g.kd,
-                mood: 0.5,
-                p_exp_call_dl: 0.0,
-                light: 0.0,
-                hungry: false,
-                slot_error: 0.0,
-                stamp_ns: 0,
-            })?;
+            fold.add(gains_only(*robot, g))?;
         }
         if let Some(g) = fold.group_gains() {
             points.push(GainPoint {
@@ -324,17 +329,7 @@ pub fn gains_from_run(
                 kd: gains.kd,
             });
             if let Ok(id) = RobotId::new(robot) {
-                fold.add(Contribution {
-                    robot: id,
-                    kp: gains.kp,
-                    kd: gains.kd,
-                    mood: 0.5,
-                    p_exp_call_dl: 0.0,
-                    light: 0.0,
-                    hungry: false,
-                    slot_error: 0.0,
-                    stamp_ns: 0,
-                })?;
+                fold.add(gains_only(id, gains))?;
             }
         }
         if let Some(gg) = fold.group_gains() {

@@ -321,31 +321,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         s.real_time_factor,
         if s.interrupted { " (interrupted)" } else { "" }
     );
-    say!(
-        "robot  fed (light+home)  calls answered  P_exp_light  P_exp_call  kp, kd at most-visited place   final pose (x, y, theta)"
-    );
-    for r in &s.per_robot {
-        let place = match (r.most_visited, r.gains_at_most_visited) {
-            (Some(((ix, iy), n)), Some((kp, kd))) => {
-                format!("{kp:.2}, {kd:.2} ({n} visits to ({ix},{iy}))")
-            }
-            _ => "-".to_string(),
-        };
-        say!(
-            "{:5}  {:4} ({:2}+{:2})     {:14}  {:11.1}  {:10.1}  {:30}  ({:.2}, {:.2}, {:+.2})",
-            r.robot,
-            r.times_fed,
-            r.light_feedings,
-            r.home_meals,
-            r.calls_answered,
-            r.p_exp_light,
-            r.p_exp_call,
-            place,
-            r.final_pose.0,
-            r.final_pose.1,
-            r.final_pose.2
-        );
-    }
+    print_robot_table(&s.per_robot);
     let r = &s.rounds;
     match (&r.end_to_end_us, &r.relay_us) {
         (Some(e2e), Some(relay)) => say!(
@@ -395,6 +371,35 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         "logs/",
     ] {
         say!("  {f}");
+    }
+}
+
+/// Prints what each robot did, one line a robot.
+pub fn print_robot_table(robots: &[RobotSummary]) {
+    say!(
+        "robot  fed (light+home)  calls answered  P_exp_light  P_exp_call  kp, kd at most-visited place   final pose (x, y, theta)"
+    );
+    for r in robots {
+        let place = match (r.most_visited, r.gains_at_most_visited) {
+            (Some(((ix, iy), n)), Some((kp, kd))) => {
+                format!("{kp:.2}, {kd:.2} ({n} visits to ({ix},{iy}))")
+            }
+            _ => "-".to_string(),
+        };
+        say!(
+            "{:5}  {:4} ({:2}+{:2})     {:14}  {:11.1}  {:10.1}  {:30}  ({:.2}, {:.2}, {:+.2})",
+            r.robot,
+            r.times_fed,
+            r.light_feedings,
+            r.home_meals,
+            r.calls_answered,
+            r.p_exp_light,
+            r.p_exp_call,
+            place,
+            r.final_pose.0,
+            r.final_pose.1,
+            r.final_pose.2
+        );
     }
 }
 

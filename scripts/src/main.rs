@@ -3,15 +3,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Context;
-use clap::{Parser, Subcommand};
-use swarm_config::SwarmConfig;
-use swarm_tools::figures::FigureData;
+use clap::{Args, Parser, Subcommand};
 use swarm_tools::launch::{
     LaunchOptions, bench_launch, launch, print_launch_summary, resolve_config,
 };
-use swarm_tools::paper::{FigureSummary, print_figure_summary, write_figures};
-use swarm_tools::say;
+use swarm_tools::paper::figures_command;
+use swarm_tools::sim::simulate_command;
 
 #[derive(Parser)]
 #[command(
@@ -23,6 +20,35 @@ struct Cli {
     command: Command,
 }
 
+/// What a swarm is made of, for the commands that run one.
+#[derive(Args, Clone)]
+struct SwarmArgs {
+    /// Number of robots (default: swarm.robots of the configuration, 3).
+    #[arg(long)]
+    robots: Option<u16>,
+    /// Seed of the world and, derived per robot, of every robot.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated seconds to run; 0 runs until Ctrl-C.
+    #[arg(long, value_name = "SIM_SECONDS")]
+    duration: Option<f64>,
+    /// Configuration laid over the defaults (config/swarm.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl SwarmArgs {
+    fn options(self) -> LaunchOptions {
+        LaunchOptions {
+            config: self.config,
+            robots: self.robots,
+            seed: self.seed,
+            duration: self.duration,
+            ..LaunchOptions::default()
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Launch a swarm: the world and N robots as processes in a fresh namespace. Shows progress,
@@ -30,18 +56,8 @@ enum Command {
     /// writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into the run
     /// directory.
     Launch {
-        /// Number of robots (default: swarm.robots of the configuration, 3).
-        #[arg(long)]
-        robots: Option<u16>,
-        /// Seed of the world and, derived per robot, of every robot.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Simulated seconds to run; 0 runs until Ctrl-C.
-        #[arg(long, value_name = "SIM_SECONDS")]
-        duration: Option<f64>,
-        /// Configuration laid over the defaults (config/swarm.toml).
-        #[arg(long)]
-        config: Option<PathBuf>,
+        #[command(flatten)]
+        swarm: SwarmArgs,
         /// Pace ticks to the wall clock instead of lockstep.
         #[arg(long)]
         realtime: bool,
@@ -49,8 +65,8 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Swarm id, the namespace (default: a fresh one).
-        #[arg(long)]
-        swarm: Option<String>,
+        #[arg(long = "swarm")]
+        id: Option<String>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -59,18 +75,8 @@ enum Command {
     /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
     /// summary.json into DIR and prints what the robots did and how well the formation held.
     Simulate {
-        /// Number of robots.
-        #[arg(long)]
-        robots: Option<u16>,
-        /// Seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Simulated seconds.
-        #[arg(long, value_name = "SIM_SECONDS")]
-        duration: Option<f64>,
-        /// Configuration laid over the defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
+        #[command(flatten)]
+        swarm: SwarmArgs,
         /// Output directory.
         #[arg(long, default_value = "runs/simulated")]
         out: PathBuf,
@@ -78,21 +84,14 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         settle: f64,
     },
-    /// Launch the default swarm several times and report the median real-time factor and each
-    /// process's peak memory.
+    /// Launch a swarm several times and report the median real-time factor and each process's
+    /// peak memory.
     BenchLaunch {
+        #[command(flatten)]
+        swarm: SwarmArgs,
         /// Launches to make.
         #[arg(long, default_value_t = 5)]
         runs: u32,
-        /// Number of robots.
-        #[arg(long)]
-        robots: Option<u16>,
-        /// Simulated seconds of each run.
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Configuration laid over the defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
         /// Directory of the runs.
         #[arg(long, default_value = "runs/bench-launch")]
         out: PathBuf,
@@ -130,99 +129,33 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Launch {
-            robots,
-            seed,
-            duration,
-            config,
+            swarm,
             realtime,
             out,
-            swarm,
+            id,
             quiet,
         } => {
             let options = LaunchOptions {
-                config,
-                robots,
-                seed,
-                duration,
                 realtime,
                 out,
-                swarm,
-                programs: None,
+                swarm: id,
                 quiet,
+                ..swarm.options()
             };
             let (out, summary) = launch(&options)?;
             print_launch_summary(&out, &summary);
             Ok(())
         }
-        Command::Simulate {
-            robots,
-            seed,
-            duration,
-            config,
-            out,
-            settle,
-        } => {
-            let options = LaunchOptions {
-                config,
-                robots,
-                seed,
-                duration,
-                ..LaunchOptions::default()
-            };
-            let config = resolve_config(&options)?;
-            swarm_tools::sim::simulate_command(&config, &out, settle)
+        Command::Simulate { swarm, out, settle } => {
+            let config = resolve_config(&swarm.options())?;
+            simulate_command(&config, &out, settle)
         }
-        Command::BenchLaunch {
-            runs,
-            robots,
-            duration,
-            config,
-            out,
-        } => {
-            let options = LaunchOptions {
-                config,
-                robots,
-                duration,
-                ..LaunchOptions::default()
-            };
-            bench_launch(&options, runs, &out)
-        }
+        Command::BenchLaunch { swarm, runs, out } => bench_launch(&swarm.options(), runs, &out),
         Command::Figures {
             seed,
             out,
             config,
             from_run,
-        } => {
-            let run = match &from_run {
-                Some(dir) => Some(swarm_tools::paper::read_run(dir)?),
-                None => None,
-            };
-            let config = match (&run, config) {
-                (Some((run_config, _)), None) => run_config.clone(),
-                (_, path) => SwarmConfig::load_or_default(path.as_deref())?,
-            };
-            let out = out.unwrap_or_else(|| match &from_run {
-                Some(dir) => dir.join("figures"),
-                None => PathBuf::from("figures"),
-            });
-            let seed = seed.unwrap_or(config.swarm.seed);
-            let data =
-                FigureData::from_model(&config, seed).context("drawing the figures' data")?;
-            let mut files = write_figures(&data, &out, "", "from the model")?;
-            print_figure_summary(&FigureSummary::of(&data));
-            if let (Some((_, records)), Some(dir)) = (&run, &from_run) {
-                let (run_data, place) = FigureData::from_run(&config, records)
-                    .with_context(|| format!("drawing the figures of {}", dir.display()))?;
-                let source = format!("run {} (place {place:?})", dir.display());
-                files.extend(write_figures(&run_data, &out, "run_", &source)?);
-                say!("\nFrom the run, at the place every robot visited most, {place:?}:");
-                print_figure_summary(&FigureSummary::of(&run_data));
-            }
-            say!("\nwritten:");
-            for f in files {
-                say!("  {}", f.display());
-            }
-            Ok(())
-        }
+        } => figures_command(seed, out, config, from_run),
     }
 }

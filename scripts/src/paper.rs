@@ -347,3 +347,43 @@ pub fn print_figure_summary(s: &FigureSummary) {
         );
     }
 }
+
+/// `swarm figures`: the model's figures for `seed` (default: the configuration's) into `out`,
+/// and with `from_run`, Figs. 3 and 4 from that run's recording beside them.
+pub fn figures_command(
+    seed: Option<u64>,
+    out: Option<std::path::PathBuf>,
+    config: Option<std::path::PathBuf>,
+    from_run: Option<std::path::PathBuf>,
+) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let run = match &from_run {
+        Some(dir) => Some(read_run(dir)?),
+        None => None,
+    };
+    let config = match (&run, config) {
+        (Some((run_config, _)), None) => run_config.clone(),
+        (_, path) => swarm_config::SwarmConfig::load_or_default(path.as_deref())?,
+    };
+    let out = out.unwrap_or_else(|| match &from_run {
+        Some(dir) => dir.join("figures"),
+        None => std::path::PathBuf::from("figures"),
+    });
+    let seed = seed.unwrap_or(config.swarm.seed);
+    let data = FigureData::from_model(&config, seed).context("drawing the figures' data")?;
+    let mut files = write_figures(&data, &out, "", "from the model")?;
+    print_figure_summary(&FigureSummary::of(&data));
+    if let (Some((_, records)), Some(dir)) = (&run, &from_run) {
+        let (run_data, place) = FigureData::from_run(&config, records)
+            .with_context(|| format!("drawing the figures of {}", dir.display()))?;
+        let source = format!("run {} (place {place:?})", dir.display());
+        files.extend(write_figures(&run_data, &out, "run_", &source)?);
+        say!("\nFrom the run, at the place every robot visited most, {place:?}:");
+        print_figure_summary(&FigureSummary::of(&run_data));
+    }
+    say!("\nwritten:");
+    for f in files {
+        say!("  {}", f.display());
+    }
+    Ok(())
+}

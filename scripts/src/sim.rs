@@ -169,19 +169,7 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
         config.swarm.robots,
         summary.sim_time
     );
-    for r in &summary.robots {
-        say!(
-            "robot {:2}: fed {:3} (light {}, home {}), calls {}, P_exp_light {:.0}, P_exp_call {:.0}, moved {:.1} m",
-            r.robot,
-            r.times_fed,
-            r.light_feedings,
-            r.home_meals,
-            r.calls_answered,
-            r.p_exp_light,
-            r.p_exp_call,
-            r.distance
-        );
-    }
+    crate::launch::print_robot_table(&summary.robots);
     let mut errors: Vec<f64> = crate::analysis::slot_errors(&records, config.formation.spacing)
         .into_iter()
         .filter(|s| s.time >= settle)

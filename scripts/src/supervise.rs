@@ -143,17 +143,7 @@ pub struct RunningSwarm {
 impl RunningSwarm {
     /// Starts the world, then every robot.
     pub fn launch(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
-        let namespace = Namespace::new(&spec.swarm)?;
-        let robots = (0..spec.robots).map(|_| None).collect();
-        let mut swarm = Self {
-            spec,
-            programs,
-            namespace,
-            world: None,
-            robots,
-            ended: Vec::new(),
-        };
-        swarm.start_world()?;
+        let mut swarm = Self::launch_world(programs, spec)?;
         for id in 1..=swarm.spec.robots {
             swarm.start_robot(id)?;
         }
