@@ -377,3 +377,28 @@ fn real_time_paces_ticks_to_the_wall_clock() -> anyhow::Result<()> {
     swarm.finish(Duration::from_secs(2))?;
     Ok(())
 }
+
+#[test]
+fn a_lockstep_world_without_robots_waits_and_still_ends_on_sigterm() -> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("empty", "[swarm]\nduration = 0.0\n")?;
+    let mut observer = swarm.observer()?;
+    observer.wait_for_tick(100, Duration::from_secs(60))?;
+    for id in 1..=3 {
+        swarm.running().kill_robot(id)?;
+    }
+    // once the world has seen them gone, its clock stands still
+    std::thread::sleep(Duration::from_millis(300));
+    let before = observer.wait_for_tick(0, Duration::from_secs(5))?.tick;
+    std::thread::sleep(Duration::from_millis(500));
+    let after = observer.wait_for_tick(0, Duration::from_secs(5))?.tick;
+    assert_eq!(before, after, "a lockstep world with no robot ran on");
+    drop(observer);
+    let endings = swarm.finish(Duration::from_secs(5))?;
+    let world = endings
+        .iter()
+        .find(|e| e.process == "world")
+        .context("the world")?;
+    assert_eq!(world.code, Some(0), "{endings:?}");
+    assert!(world.took < Duration::from_secs(1), "{endings:?}");
+    Ok(())
+}

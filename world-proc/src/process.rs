@@ -175,6 +175,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let start = Instant::now();
     let mut last_liveness = Instant::now();
     let mut last_status = Instant::now();
+    let mut waited = false;
     while !stopped_by_signal
         && (config.swarm.duration <= 0.0 || runner.world().time() < config.swarm.duration - 1e-9)
     {
@@ -191,6 +192,24 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             last_liveness = Instant::now();
             remove_dead(&ns, &mut links, &mut runner, tick)?;
         }
+        if lockstep && links.iter().all(|l| !runner.present(l.id)) {
+            // nobody to step with: time stands still until a robot comes (back)
+            if wait_for_wake(&waitset, &listener, Duration::from_millis(20))? == Wake::Stop {
+                stopped_by_signal = true;
+            }
+            if last_status.elapsed() >= STATUS_PERIOD {
+                last_status = Instant::now();
+                publish_status(&runner, true);
+            }
+            continue;
+        }
+        // iceoryx2 reports SIGINT and SIGTERM from its waits only: a tick whose answers were
+        // all in before the world looked must still ask
+        if !waited && wait_for_wake(&waitset, &listener, Duration::ZERO)? == Wake::Stop {
+            stopped_by_signal = true;
+            break;
+        }
+        waited = false;
 
         let mut pending = Vec::new();
         for mut frame in runner.frames() {
@@ -235,6 +254,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             } else {
                 due.saturating_duration_since(now)
             };
+            waited = true;
             if wait_for_wake(&waitset, &listener, left.min(WAIT_SLICE))? == Wake::Stop {
                 stopped_by_signal = true;
                 break;
