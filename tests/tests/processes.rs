@@ -348,11 +348,17 @@ fn a_stopped_and_resumed_robot_is_not_mistaken_for_ctrl_c() -> anyhow::Result<()
     std::thread::sleep(Duration::from_millis(300));
     assert!(
         swarm.running().robot_exited(1).is_none(),
-        "robot 1 exited after SIGCONT"
+        "robot 1 exited after SIGCONT:
+{}",
+        swarm.log("robot-1")
     );
     drop(observer);
     let endings = swarm.finish(Duration::from_secs(2))?;
-    assert!(endings.iter().all(|e| e.code == Some(0)), "{endings:?}");
+    assert!(
+        endings.iter().all(|e| e.code == Some(0)),
+        "{endings:?}\n{}",
+        swarm.logs()
+    );
     Ok(())
 }
 
