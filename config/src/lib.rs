@@ -131,6 +131,14 @@ pub struct LivenessParams {
     pub deadline_ms: u64,
 }
 
+/// How conceptual memory is kept.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryParams {
+    /// Journal records between snapshots.
+    pub compact_every: u32,
+}
+
 /// The robot's body, eq. 5 and 7.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -407,6 +415,8 @@ pub struct SwarmConfig {
     pub swarm: SwarmSettings,
     /// Heartbeats and their deadline.
     pub liveness: LivenessParams,
+    /// Keeping what is learned.
+    pub memory: MemoryParams,
     /// The body.
     pub plant: PlantParams,
     /// Gains per place.
@@ -558,6 +568,10 @@ impl SwarmConfig {
                     l.heartbeat_ms
                 ),
             ));
+        }
+
+        if self.memory.compact_every == 0 {
+            return Err(invalid("memory.compact_every", 0, "must be at least 1"));
         }
 
         let p = &self.plant;
