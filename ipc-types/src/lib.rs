@@ -106,6 +106,9 @@ pub mod names {
     /// `group/stats`: every member's round reports, for observers.
     pub const STATS_SERVICE: &str = "group/stats";
 
+    /// `world/notes`: what was done to the swarm from outside, for the recording.
+    pub const NOTES_SERVICE: &str = "world/notes";
+
     /// `world/status`: the world's progress, for observers.
     pub const WORLD_STATUS_SERVICE: &str = "world/status";
 

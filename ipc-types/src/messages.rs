@@ -216,6 +216,10 @@ pub struct Heartbeat {
     pub light: f64,
     /// Group messages it dropped so far (unknown ids, non-finite values, old epochs).
     pub dropped: u32,
+    /// The last change of conceptual memory it journaled (0: none, or no journal).
+    pub learned_seq: u64,
+    /// A digest of its conceptual memory (FNV-1a of its encoding).
+    pub memory_digest: u64,
     /// CLOCK_MONOTONIC when sent, nanoseconds.
     pub sent_ns: u64,
 }
@@ -325,6 +329,8 @@ pub struct GroupBroadcast {
     pub count: u16,
     /// Entries of `succession` in use.
     pub succession_len: u16,
+    /// What it announces: 0 a round's result, 1 a change of roster between rounds.
+    pub kind: u8,
     /// [`CallDecision`] of this round as a number.
     pub decision: u8,
     /// The call decided this round, 0 if none.
@@ -376,6 +382,7 @@ impl Default for GroupBroadcast {
             roster_len: 0,
             count: 0,
             succession_len: 0,
+            kind: 0,
             decision: 0,
             call: 0,
             decided_call: 0,
@@ -446,4 +453,63 @@ pub struct RoundReport {
     pub broadcast_ns: u64,
     /// CLOCK_MONOTONIC of this member's receipt of the broadcast.
     pub received_ns: u64,
+}
+
+/// Longest text a note carries.
+pub const NOTE_LEN: usize = 120;
+
+/// `world/notes`: something done to the swarm from outside (a fault injected, a robot
+/// restarted), for the world to write into its recording at the tick it learns of it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cirba.Note")]
+pub struct Note {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u16,
+    /// Bytes of `text` in use.
+    pub len: u16,
+    /// CLOCK_MONOTONIC when it happened, nanoseconds.
+    pub at_ns: u64,
+    /// What happened, UTF-8.
+    pub text: [u8; NOTE_LEN],
+}
+
+impl Note {
+    /// A note saying `text` (cut to [`NOTE_LEN`] bytes at a character boundary).
+    pub fn new(text: &str, at_ns: u64) -> Self {
+        let mut end = text.len().min(NOTE_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut buf = [0u8; NOTE_LEN];
+        buf[..end].copy_from_slice(&text.as_bytes()[..end]);
+        Self {
+            protocol: PROTOCOL_VERSION,
+            len: end as u16,
+            at_ns,
+            text: buf,
+        }
+    }
+
+    /// The text.
+    pub fn text(&self) -> String {
+        let len = usize::from(self.len).min(NOTE_LEN);
+        String::from_utf8_lossy(&self.text[..len]).into_owned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn notes_keep_their_text_and_cut_long_ones_at_a_character() {
+        assert_eq!(
+            Note::new("kill robot-2 at 12.5 s", 1).text(),
+            "kill robot-2 at 12.5 s"
+        );
+        let long = "é".repeat(100);
+        let n = Note::new(&long, 1);
+        assert!(n.text().len() <= NOTE_LEN && n.text().chars().all(|c| c == 'é'));
+    }
 }

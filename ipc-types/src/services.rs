@@ -14,8 +14,8 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::messages::{
-    ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, RelayFrame, RoundReport, SensorFrame,
-    WorldStatus,
+    ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, Note, RelayFrame, RoundReport,
+    SensorFrame, WorldStatus,
 };
 use crate::{IpcError, Transport, names};
 
@@ -35,6 +35,9 @@ pub type WakeListener = Listener<Transport>;
 /// The one event id senders notify with: "something for you". Receivers drain every
 /// subscriber after a wake, so one id is enough, and the listener has few counters to drain.
 pub const WAKE: EventId = EventId::new(1);
+/// Emitted by iceoryx2 to a wake event's listener when a process that held a notifier on it
+/// has died and its stale resources are removed: a peer is gone, look who.
+pub const PEER_GONE: EventId = EventId::new(2);
 const EVENT_ID_MAX: usize = 2;
 
 /// The limits of every service of a swarm of `robots` robots.
@@ -189,6 +192,17 @@ pub fn stats(
     open_pubsub(node, limits, names::STATS_SERVICE, shape)
 }
 
+/// `world/notes`: notes from observers (the launcher, a fault injector) to the world.
+pub fn notes(node: &Node<Transport>, limits: &ServiceLimits) -> Result<PubSub<Note>, IpcError> {
+    let shape = PubSubShape {
+        publishers: ServiceLimits::OBSERVERS,
+        subscribers: 1 + ServiceLimits::OBSERVERS,
+        buffer: 64,
+        history: 0,
+    };
+    open_pubsub(node, limits, names::NOTES_SERVICE, shape)
+}
+
 /// `world/status`: the world's progress, to observers.
 pub fn world_status(
     node: &Node<Transport>,
@@ -217,6 +231,7 @@ pub fn wake(
         .max_listeners(2)
         .max_nodes(limits.nodes())
         .event_id_max_value(EVENT_ID_MAX)
+        .notifier_dead_event(PEER_GONE)
         .open_or_create()
         .map_err(|e| IpcError::port("open event service", &name, e))
 }
@@ -264,6 +279,9 @@ pub fn listener(service: &Event) -> Result<WakeListener, IpcError> {
 pub enum Wake {
     /// A notification arrived.
     Woken,
+    /// iceoryx2 reported that a process holding a notifier on this wake event died (its
+    /// resources have been removed): list the nodes to learn who.
+    PeerGone,
     /// The timeout passed (or a signal other than SIGINT/SIGTERM interrupted the wait).
     TimedOut,
     /// SIGINT or SIGTERM: the process should end.
@@ -295,9 +313,11 @@ pub fn wait_for_wake(
             timeout,
         )
         .map_err(|e| IpcError::port("wait on", &listener.id().value().to_string(), e))?;
-    let _ = listener.try_wait(|_| {});
+    let mut gone = false;
+    let _ = listener.try_wait(|a| gone |= a.id == PEER_GONE);
     Ok(match result {
         WaitSetRunResult::TerminationRequest => Wake::Stop,
+        _ if gone => Wake::PeerGone,
         _ if fired => Wake::Woken,
         _ => Wake::TimedOut,
     })

@@ -12,8 +12,9 @@
 //! lockstep every member applies a round at the tick it started.
 
 use formation::{
-    CallVerdict, Contribution, Epoch, FoldError, GroupGains, LeadElection, LeadState, Pose2,
-    RelayFold, RobotId, Roster, RoundInputs, RoundOutcome, close_round, slot_error, slot_offset,
+    CallVerdict, Contribution, Epoch, FoldError, GroupGains, LeadElection, LeadState, MemberSet,
+    Pose2, RelayFold, RobotId, Roster, RoundInputs, RoundOutcome, close_round, slot_error,
+    slot_offset,
 };
 use rand::rngs::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -53,10 +54,21 @@ pub struct RelayMsg {
     pub fold: RelayFold,
 }
 
-/// The pivot's result of a round.
+/// What a broadcast announces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BroadcastKind {
+    /// The result of a decision round (and the roster from now on).
+    Round,
+    /// A change of roster between rounds: a member gone or joining, or a new pivot taking over.
+    Roster,
+}
+
+/// The pivot's result of a round, or its change of roster.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BroadcastMsg {
-    /// The epoch the round ran in.
+    /// A round's result or a roster change.
+    pub kind: BroadcastKind,
+    /// The epoch the round ran in (for a roster change: the epoch it ends).
     pub epoch: Epoch,
     /// The round number.
     pub round: u64,
@@ -198,6 +210,8 @@ pub struct GroupView {
     pub worst_slot_error: f64,
     /// The last round applied.
     pub applied_round: Option<u64>,
+    /// Who takes over if the pivot fails, in order (the last broadcast's).
+    pub succession: Vec<RobotId>,
 }
 
 /// Counts of what happened to group messages.
@@ -207,6 +221,23 @@ pub struct BrainCounters {
     pub rounds: u64,
     /// Rounds this member went on without (a relay or broadcast timed out).
     pub timeouts: u64,
+    /// Rounds cut short because the roster changed while they ran.
+    pub cut_short: u64,
+    /// Roster changes this robot announced as pivot.
+    pub roster_changes: u64,
+    /// Times this robot took over from a pivot found gone.
+    pub takeovers: u64,
+}
+
+/// What a robot knows of another's liveness.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Peer {
+    /// When its last heartbeat arrived (CLOCK_MONOTONIC ns).
+    heard_ns: Option<u64>,
+    /// Whether it says it waits to join a roster.
+    joining: bool,
+    /// Whether its node is alive, as last listed; `None` before the first listing.
+    alive: Option<bool>,
 }
 
 /// One robot's mind and its place in the swarm.
@@ -222,32 +253,47 @@ pub struct Brain {
     pending: Option<PendingTick>,
     early: Vec<RelayMsg>,
     counters: BrainCounters,
+    /// Not in any roster yet: restarted with memory, or left out of one.
+    joining: bool,
+    peers: Vec<Peer>,
+    deadline_ns: u64,
+    /// Members' lights in the last closed round, for a roster change's succession.
+    last_lights: Vec<(RobotId, f64)>,
+    /// The last sensation, for a roster change's lead report.
+    last_pose: Pose2,
 }
 
 /// Relays that arrive before their tick's frame are kept, up to this many.
 const EARLY_RELAYS: usize = 8;
 
 impl Brain {
-    /// Robot `id` of a swarm configured by `config`, newly born or restored with `state`,
-    /// drawing every random number from `rng`.
+    /// Robot `id` of a swarm configured by `config`, drawing every random number from `rng`.
     ///
-    /// Every member starts in epoch 1 with every configured robot in the roster and the
-    /// highest id as pivot: for three robots, the paper's Robot1 -> Robot2 -> Robot3.
+    /// A robot born with void memory starts in epoch 1 with every configured robot in the
+    /// roster and the highest id as pivot: for three robots, the paper's Robot1 -> Robot2 ->
+    /// Robot3. A robot restarted with what it had learned joins whatever epoch the swarm is
+    /// in: it acts alone until a pivot takes it into its roster.
     pub fn new(id: RobotId, config: &SwarmConfig, state: RobotState, rng: ChaCha8Rng) -> Self {
         let robots = config.swarm.robots.max(1);
+        let joining = !state.conceptual.is_void() && robots > 1;
+        let alone = || {
+            Roster::new(
+                Epoch {
+                    number: 0,
+                    pivot: id,
+                },
+                [id].into_iter().collect(),
+            )
+            .expect("a roster of one robot is always valid")
+        };
         let pivot = RobotId::new(robots).unwrap_or(id);
-        let epoch = Epoch { number: 1, pivot };
-        let roster = Roster::new(epoch, RobotId::all(robots).collect())
-            .or_else(|_| {
-                Roster::new(
-                    Epoch {
-                        number: 1,
-                        pivot: id,
-                    },
-                    [id].into_iter().collect(),
-                )
-            })
-            .expect("a roster of one robot is always valid");
+        let roster = if joining {
+            alone()
+        } else {
+            Roster::new(Epoch { number: 1, pivot }, RobotId::all(robots).collect())
+                .unwrap_or_else(|_| alone())
+        };
+        let pivot = roster.pivot();
         Self {
             id,
             phy: Phyletic::from_config(config),
@@ -264,12 +310,167 @@ impl Brain {
                 lead_omega: 0.0,
                 worst_slot_error: 0.0,
                 applied_round: None,
+                succession: Vec::new(),
             },
             election: LeadElection::new(pivot),
             pending: None,
             early: Vec::new(),
             counters: BrainCounters::default(),
+            joining,
+            peers: vec![Peer::default(); usize::from(robots)],
+            deadline_ns: config.liveness.deadline_ms.saturating_mul(1_000_000),
+            last_lights: Vec::new(),
+            last_pose: Pose2::default(),
         }
+    }
+
+    /// Whether it waits to be taken into a roster.
+    pub fn joining(&self) -> bool {
+        self.joining
+    }
+
+    fn peer(&mut self, robot: RobotId) -> Option<&mut Peer> {
+        self.peers.get_mut(robot.index())
+    }
+
+    /// A heartbeat of `robot` arrived at `now_ns`; `joining` is whether it waits for a roster.
+    pub fn on_heartbeat(&mut self, robot: RobotId, joining: bool, now_ns: u64) {
+        if let Some(p) = self.peer(robot) {
+            p.heard_ns = Some(now_ns);
+            p.joining = joining;
+        }
+    }
+
+    /// The robots whose nodes are alive, as iceoryx2 lists them.
+    pub fn on_liveness(&mut self, alive: MemberSet) {
+        for (i, p) in self.peers.iter_mut().enumerate() {
+            p.alive = Some(RobotId::new(i as u16 + 1).is_ok_and(|id| alive.contains(id)));
+        }
+    }
+
+    /// Whether `robot` is gone: its process died, or it has been silent past the deadline.
+    fn gone(&self, robot: RobotId, now_ns: u64) -> bool {
+        let Some(p) = self.peers.get(robot.index()) else {
+            return true;
+        };
+        let dead = p.alive == Some(false);
+        let silent = p
+            .heard_ns
+            .is_some_and(|t| now_ns.saturating_sub(t) > self.deadline_ns);
+        dead || silent
+    }
+
+    /// Looks for members gone and robots waiting to join: a pivot changes its roster in a new
+    /// epoch; a follower whose pivot is gone takes over if it is first in the succession.
+    pub fn on_poll(&mut self, now_ns: u64) -> Vec<Output> {
+        if self.joining {
+            return Vec::new();
+        }
+        let roster = self.group.roster.clone();
+        let gone: Vec<RobotId> = roster
+            .order()
+            .iter()
+            .copied()
+            .filter(|&r| r != self.id && self.gone(r, now_ns))
+            .collect();
+        match self.role() {
+            MemberRole::Pivot => {
+                let joiners: Vec<RobotId> = self
+                    .peers
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, p)| RobotId::new(i as u16 + 1).ok().map(|id| (id, *p)))
+                    .filter(|(id, p)| p.joining && !roster.contains(*id) && !self.gone(*id, now_ns))
+                    .map(|(id, _)| id)
+                    .collect();
+                if gone.is_empty() && joiners.is_empty() {
+                    return Vec::new();
+                }
+                let mut members = roster.members();
+                for g in &gone {
+                    members.remove(*g);
+                }
+                for j in &joiners {
+                    members.insert(*j);
+                }
+                self.change_roster(members, now_ns)
+            }
+            MemberRole::Follower => {
+                let pivot = roster.pivot();
+                if !gone.contains(&pivot) {
+                    return Vec::new();
+                }
+                // the first living robot of the succession (then of the roster) takes over
+                let heir = self
+                    .group
+                    .succession
+                    .iter()
+                    .chain(roster.followers())
+                    .copied()
+                    .find(|&r| r != pivot && !gone.contains(&r));
+                if heir != Some(self.id) {
+                    return Vec::new();
+                }
+                let mut members = roster.members();
+                for g in &gone {
+                    members.remove(*g);
+                }
+                self.counters.takeovers += 1;
+                self.change_roster(members, now_ns)
+            }
+            MemberRole::Solo => Vec::new(),
+        }
+    }
+
+    /// Announces the roster `members` with this robot as pivot, in a new epoch.
+    fn change_roster(&mut self, mut members: MemberSet, now_ns: u64) -> Vec<Output> {
+        members.insert(self.id);
+        let current = self.group.roster.epoch();
+        let Ok(next) = Roster::new(current.next(self.id), members) else {
+            return Vec::new();
+        };
+        let mut succession: Vec<(RobotId, f64)> = self
+            .last_lights
+            .iter()
+            .copied()
+            .filter(|(r, _)| *r != self.id && members.contains(*r))
+            .collect();
+        succession.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        let mut succession: Vec<RobotId> = succession.into_iter().map(|(r, _)| r).collect();
+        for r in next.followers() {
+            if !succession.contains(r) {
+                succession.push(*r);
+            }
+        }
+        let gains = self.group.gains.unwrap_or_else(|| {
+            let place = self.phy.place_of(self.last_pose.x, self.last_pose.y);
+            let g = self.state.conceptual.gains_at(&self.phy, place);
+            GroupGains { kp: g.kp, kd: g.kd }
+        });
+        self.counters.roster_changes += 1;
+        let msg = BroadcastMsg {
+            kind: BroadcastKind::Roster,
+            epoch: current,
+            round: self.group.applied_round.unwrap_or(0),
+            tick: self.pending.as_ref().map_or(0, |p| p.tick),
+            pivot: self.id,
+            outcome: RoundOutcome {
+                gains,
+                verdict: None,
+                decided_call: self.group.decided_call,
+                next,
+                succession,
+                worst_slot_error: self.group.worst_slot_error,
+            },
+            fold: RelayFold::new(),
+            lead_pose: self.last_pose,
+            lead_speed: self.state.working.last_speed,
+            lead_omega: 0.0,
+            sent_ns: now_ns,
+        };
+        let mut out = vec![Output::Broadcast(msg.clone())];
+        out.extend(self.apply(msg, now_ns));
+        out
     }
 
     /// This robot's id.
@@ -300,7 +501,7 @@ impl Brain {
     /// Its role now.
     pub fn role(&self) -> MemberRole {
         let r = &self.group.roster;
-        if r.len() <= 1 || !r.contains(self.id) {
+        if self.joining || r.len() <= 1 || !r.contains(self.id) {
             MemberRole::Solo
         } else if r.pivot() == self.id {
             MemberRole::Pivot
@@ -317,6 +518,7 @@ impl Brain {
             out.push(self.answer(p.tick, &p.sensation, p.learned));
         }
         let learned = perceive(&self.phy, &mut self.state, &sensation, &mut self.rng);
+        self.last_pose = sensation.pose;
         let round_due = tick.is_multiple_of(self.round_ticks);
         if self.role() == MemberRole::Solo || !round_due {
             out.push(self.answer(tick, &sensation, learned));
@@ -401,11 +603,25 @@ impl Brain {
             // our own, back through the service: already applied
             return Ok(Vec::new());
         }
-        self.check_epoch(msg.epoch)?;
-        if msg.pivot != self.group.roster.pivot() {
+        let have = self.group.roster.epoch();
+        let next = msg.outcome.next.epoch();
+        // a round is the word of its epoch's pivot; a roster change may also come from the
+        // robot taking over, in the epoch it announces
+        let from_its_pivot = msg.pivot == msg.epoch.pivot;
+        let takes_over =
+            msg.kind == BroadcastKind::Roster && msg.pivot == next.pivot && next > msg.epoch;
+        if !from_its_pivot && !takes_over {
             return Err(Rejected::NotThePivot(msg.pivot.get()));
         }
-        if self.group.applied_round.is_some_and(|r| msg.round <= r) {
+        if next > have && msg.epoch != have {
+            // behind (stopped, restarted, or a roster change missed), or two robots took over
+            // at once and this one's epoch is the lower: catch up
+            return Ok(self.apply(msg, now_ns));
+        }
+        self.check_epoch(msg.epoch)?;
+        if msg.kind == BroadcastKind::Round
+            && self.group.applied_round.is_some_and(|r| msg.round <= r)
+        {
             return Err(Rejected::Stale(msg.round));
         }
         Ok(self.apply(msg, now_ns))
@@ -485,6 +701,7 @@ impl Brain {
             return Vec::new();
         };
         let msg = BroadcastMsg {
+            kind: BroadcastKind::Round,
             epoch: roster.epoch(),
             round,
             tick,
@@ -501,11 +718,24 @@ impl Brain {
         out
     }
 
-    /// Takes a round's result: the group's gains and call decision, the roster from now on.
+    /// Takes a round's result (the group's gains and call decision) and the roster from now on.
     fn apply(&mut self, msg: BroadcastMsg, now_ns: u64) -> Vec<Output> {
+        let round = msg.kind == BroadcastKind::Round;
+        let epoch_changes = msg.outcome.next.epoch() != self.group.roster.epoch();
         let g = &mut self.group;
-        g.gains = Some(msg.outcome.gains);
-        g.decided_call = msg.outcome.decided_call;
+        if round {
+            g.gains = Some(msg.outcome.gains);
+            g.applied_round = Some(msg.round);
+            self.last_lights = msg
+                .fold
+                .contributions()
+                .iter()
+                .map(|c| (c.robot, c.light))
+                .collect();
+        } else if g.gains.is_none() {
+            g.gains = Some(msg.outcome.gains);
+        }
+        g.decided_call = g.decided_call.max(msg.outcome.decided_call);
         if msg.outcome.verdict.is_some() {
             g.verdict = msg.outcome.verdict;
         }
@@ -513,16 +743,25 @@ impl Brain {
         g.lead_speed = msg.lead_speed;
         g.lead_omega = msg.lead_omega;
         g.worst_slot_error = msg.outcome.worst_slot_error;
-        g.applied_round = Some(msg.round);
+        g.succession = msg.outcome.succession.clone();
         let became_pivot = msg.outcome.next.pivot() == self.id && g.roster.pivot() != self.id;
         g.roster = msg.outcome.next.clone();
+        self.joining = !g.roster.contains(self.id);
         if became_pivot {
             self.election = LeadElection::new(self.id);
         }
-        self.early.retain(|m| m.round > msg.round);
-        let mut out = vec![Output::Applied(Box::new(msg.clone()), now_ns)];
-        if let Some(p) = self.pending.take_if(|p| p.round == msg.round) {
+        self.early
+            .retain(|m| m.epoch == g.roster.epoch() && m.round > msg.round);
+        let mut out = Vec::new();
+        if round {
+            out.push(Output::Applied(Box::new(msg.clone()), now_ns));
+        }
+        if let Some(p) = self.pending.take_if(|p| round && p.round == msg.round) {
             self.counters.rounds += 1;
+            out.push(self.answer(p.tick, &p.sensation, p.learned));
+        } else if epoch_changes && let Some(p) = self.pending.take() {
+            // the round this tick waited for ran in a roster that is gone: go on without it
+            self.counters.cut_short += 1;
             out.push(self.answer(p.tick, &p.sensation, p.learned));
         }
         out

@@ -10,6 +10,7 @@ pub mod control;
 pub mod decision;
 pub mod memory;
 pub mod mind;
+pub mod persist;
 pub mod process;
 pub mod wire;
 

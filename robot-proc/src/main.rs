@@ -22,6 +22,10 @@ struct Cli {
     /// Swarm id: the iceoryx2 namespace shared by its world and robots (a-z, 0-9, -).
     #[arg(long, default_value = "local")]
     swarm: String,
+    /// Keep what the robot learns under this directory (robot-<id>/journal.bin and
+    /// snapshot.bin) and restore it on start; without it the robot starts void every time.
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
     /// Log format on stderr: human or json (filter with RUST_LOG).
     #[arg(long, default_value = "human")]
     log_format: LogFormat,
@@ -38,6 +42,7 @@ fn main() -> ExitCode {
                 config,
                 swarm: cli.swarm,
                 id: cli.id,
+                state_dir: cli.state_dir,
             })
             .map_err(anyhow::Error::from)
         });

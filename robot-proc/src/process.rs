@@ -7,9 +7,10 @@
 //! check out are dropped and counted; the count travels in the robot's heartbeat.
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use formation::RobotId;
+use formation::{MemberSet, RobotId};
 use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use ipc_types::messages::{
@@ -20,7 +21,7 @@ use ipc_types::process::monotonic_ns;
 use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_for_wake,
 };
-use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
+use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use swarm_config::{MoodSource, SwarmConfig, derive_seed};
@@ -29,6 +30,7 @@ use tracing::{debug, info, warn};
 use crate::brain::{Brain, MemberRole, Output, Rejected};
 use crate::memory::ConceptualMemory;
 use crate::mind::RobotState;
+use crate::persist::{Journal, PersistError, memory_digest};
 use crate::wire::{
     actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, round_report,
     sensation_of,
@@ -36,6 +38,10 @@ use crate::wire::{
 
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(10);
+/// How often the robot lists the swarm's nodes when nothing told it a peer died. Listing is
+/// dear (iceoryx2 reads every node's details), so deaths come as events: the world removes a
+/// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to.
+const LIVENESS_PERIOD: Duration = Duration::from_millis(500);
 
 /// How to run a robot.
 #[derive(Debug, Clone)]
@@ -46,6 +52,8 @@ pub struct RobotOptions {
     pub swarm: String,
     /// This robot's id.
     pub id: u16,
+    /// Where it keeps what it learns (`robot-<id>/` below it); `None` keeps nothing.
+    pub state_dir: Option<PathBuf>,
 }
 
 /// How a robot's life went.
@@ -73,6 +81,9 @@ pub enum RobotError {
     /// The process boundary failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// Its memory could not be restored or kept.
+    #[error(transparent)]
+    Persist(#[from] PersistError),
 }
 
 /// The brain of robot `id` with a seeded (or, when asked, OS-entropy) generator.
@@ -94,6 +105,7 @@ struct Ports<'n> {
     actuation: Sender<ActuationFrame>,
     world: WakeNotifier,
     heartbeat: Sender<Heartbeat>,
+    heartbeat_in: Receiver<Heartbeat>,
     relay_in: Receiver<RelayFrame>,
     broadcast_in: Receiver<GroupBroadcast>,
     stats: Sender<RoundReport>,
@@ -103,11 +115,16 @@ struct Ports<'n> {
 }
 
 impl Ports<'_> {
-    fn notify_robot(&mut self, robot: u16) -> Result<(), IpcError> {
+    fn hold_wake_notifier(&mut self, robot: u16) -> Result<(), IpcError> {
         if !self.wake_robot.contains_key(&robot) {
             let service = services::wake(self.node, &self.limits, &robot_process(robot))?;
             self.wake_robot.insert(robot, services::notifier(&service)?);
         }
+        Ok(())
+    }
+
+    fn notify_robot(&mut self, robot: u16) -> Result<(), IpcError> {
+        self.hold_wake_notifier(robot)?;
         if let Some(n) = self.wake_robot.get(&robot) {
             let _ = n.notify();
         }
@@ -162,6 +179,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         actuation: services::sender(&services::actuation(&node, &limits, id.get())?)?,
         world: services::notifier(&services::wake(&node, &limits, WORLD_PROCESS)?)?,
         heartbeat: services::sender(&services::heartbeat(&node, &limits)?)?,
+        heartbeat_in: services::receiver(&services::heartbeat(&node, &limits)?)?,
         relay_in: services::receiver(&services::relay(&node, &limits, id.get())?)?,
         broadcast_in: services::receiver(&services::broadcast(&node, &limits)?)?,
         stats: services::sender(&services::stats(&node, &limits)?)?,
@@ -177,7 +195,37 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", &name, e))?;
 
-    let mut brain = brain_for(config, id, RobotState::newborn());
+    let (mut journal, state) = match &options.state_dir {
+        Some(dir) => {
+            let every = config.memory.compact_every as usize;
+            let (journal, restored) = Journal::open(dir, id.get(), every)?;
+            if let Some(d) = &restored.damage {
+                warn!(
+                    offset = d.offset,
+                    dropped_bytes = d.dropped_bytes,
+                    reason = %d.reason,
+                    "the journal's end was damaged (killed mid-write?): cut off, the records before it are kept"
+                );
+            }
+            if !restored.memory.is_void() {
+                info!(
+                    seq = restored.seq,
+                    snapshot_seq = restored.snapshot_seq,
+                    replayed = restored.replayed,
+                    "restored what it had learned"
+                );
+            }
+            (Some(journal), RobotState::with_memory(restored.memory))
+        }
+        None => (None, RobotState::newborn()),
+    };
+    let mut brain = brain_for(config, id, state);
+    // a notifier to every other robot's wake: if this robot dies, everyone is told
+    for other in 1..=robots {
+        if other != id.get() {
+            ports.hold_wake_notifier(other)?;
+        }
+    }
     let heartbeat_period = Duration::from_millis(config.liveness.heartbeat_ms);
     let relay_timeout = Duration::from_millis(config.formation.relay_timeout_ms);
     let mut beat = Beat {
@@ -186,12 +234,14 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         seq: 0,
         last: None,
         status: Status::Joining,
+        learned_seq: journal.as_ref().map_or(0, Journal::seq),
     };
     let mut last_light = 0.0;
     let mut last_tick = 0;
     let mut frames = 0u64;
     let mut dropped = 0u64;
     let mut waiting_since: Option<Instant> = None;
+    let mut last_liveness: Option<Instant> = None;
     info!(id = id.get(), swarm = %options.swarm, "robot up");
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
@@ -200,10 +250,32 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
             None => WAIT_SLICE,
         };
-        if wait_for_wake(&waitset, &listener, slice)? == Wake::Stop {
+        let wake = wait_for_wake(&waitset, &listener, slice)?;
+        if wake == Wake::Stop {
             break;
         }
         let mut outputs = Vec::new();
+        while let Ok(Some(hb)) = ports.heartbeat_in.receive() {
+            let from = RobotId::new(hb.robot_id)
+                .ok()
+                .filter(|r| *r != id && hb.protocol == PROTOCOL_VERSION);
+            if let Some(from) = from {
+                brain.on_heartbeat(from, hb.status == Status::Joining as u8, monotonic_ns());
+            }
+        }
+        if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
+            last_liveness = Some(Instant::now());
+            let alive: MemberSet = ns
+                .nodes()?
+                .into_iter()
+                .filter(|n| n.alive)
+                .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+                .filter_map(|r| RobotId::new(r).ok())
+                .collect();
+            brain.on_liveness(alive);
+        }
+        // heartbeat deadlines are checked on every pass; it costs no system call
+        outputs.extend(brain.on_poll(monotonic_ns()));
         while let Ok(Some(sample)) = ports.broadcast_in.receive() {
             let result =
                 broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, monotonic_ns()));
@@ -233,6 +305,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             frames += 1;
             outputs.extend(brain.on_frame(frame.tick, sensation, monotonic_ns()));
         }
+        keep(&mut journal, &outputs)?;
         carry_out(&mut ports, &brain, outputs);
         if brain.waiting() {
             let since = *waiting_since.get_or_insert_with(Instant::now);
@@ -242,15 +315,25 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                     "no relay or broadcast in time: going on without it"
                 );
                 let outputs = brain.on_timeout(monotonic_ns());
+                keep(&mut journal, &outputs)?;
                 carry_out(&mut ports, &brain, outputs);
                 waiting_since = brain.waiting().then(Instant::now);
             }
         } else {
             waiting_since = None;
         }
+        if let Some(j) = journal.as_mut()
+            && j.wants_compaction()
+        {
+            j.compact(&brain.state().conceptual)?;
+        }
         if beat.due(heartbeat_period) {
+            beat.learned_seq = journal.as_ref().map_or(0, Journal::seq);
             beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
         }
+    }
+    if let Some(j) = journal.as_mut() {
+        j.compact(&brain.state().conceptual)?;
     }
     beat.status = Status::Leaving;
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
@@ -269,6 +352,20 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         dropped,
         memory: brain.state().conceptual.clone(),
     })
+}
+
+/// Journals what the outputs' answers learned, before they are carried out: a robot never acts
+/// on a change it has not written down.
+fn keep(journal: &mut Option<Journal>, outputs: &[Output]) -> Result<(), PersistError> {
+    let Some(j) = journal.as_mut() else {
+        return Ok(());
+    };
+    for o in outputs {
+        if let Output::Answer(a) = o {
+            j.append(&a.learned)?;
+        }
+    }
+    Ok(())
 }
 
 /// Takes a message's outputs, or counts it as dropped.
@@ -345,6 +442,7 @@ struct Beat {
     seq: u64,
     last: Option<Instant>,
     status: Status,
+    learned_seq: u64,
 }
 
 impl Beat {
@@ -355,9 +453,9 @@ impl Beat {
     fn send(&mut self, to: &Sender<Heartbeat>, brain: &Brain, light: f64, tick: u64, dropped: u64) {
         self.seq += 1;
         self.last = Some(Instant::now());
-        let status = match (self.status, brain.role()) {
-            (Status::Leaving, _) => Status::Leaving,
-            (_, MemberRole::Solo) if brain.group().roster.len() > 1 => Status::Joining,
+        let status = match self.status {
+            Status::Leaving => Status::Leaving,
+            _ if brain.joining() => Status::Joining,
             _ => Status::Member,
         };
         let _ = to.send_copy(Heartbeat {
@@ -371,6 +469,8 @@ impl Beat {
             tick,
             light,
             dropped: u32::try_from(dropped).unwrap_or(u32::MAX),
+            learned_seq: self.learned_seq,
+            memory_digest: memory_digest(&brain.state().conceptual),
             sent_ns: monotonic_ns(),
         });
     }

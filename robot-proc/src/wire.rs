@@ -11,7 +11,7 @@ use ipc_types::messages::{
     PROTOCOL_VERSION, RelayFrame, Role, RoundReport, SensorFrame,
 };
 
-use crate::brain::{Answer, BroadcastMsg, MemberRole, Rejected, RelayMsg};
+use crate::brain::{Answer, BroadcastKind, BroadcastMsg, MemberRole, Rejected, RelayMsg};
 use crate::mind::{HomeOutcome, Neighbour, Sensation};
 
 /// Why a message was refused before it reached the brain.
@@ -207,6 +207,10 @@ pub fn broadcast_frame(m: &BroadcastMsg) -> GroupBroadcast {
         roster_len: m.outcome.next.len().min(MAX_ROBOTS) as u16,
         count,
         succession_len: m.outcome.succession.len().min(MAX_ROBOTS) as u16,
+        kind: match m.kind {
+            BroadcastKind::Round => 0,
+            BroadcastKind::Roster => 1,
+        },
         decision: decision as u8,
         call,
         decided_call: m.outcome.decided_call,
@@ -278,7 +282,13 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
         kp: finite(pivot, "kp_g", f.kp_g)?,
         kd: finite(pivot, "kd_g", f.kd_g)?,
     };
+    let kind = match f.kind {
+        0 => BroadcastKind::Round,
+        1 => BroadcastKind::Roster,
+        _ => return Err(Rejected::Stale(f.round)),
+    };
     Ok(BroadcastMsg {
+        kind,
         epoch: epoch(f.epoch, robots)?,
         round: f.round,
         tick: f.tick,
@@ -388,6 +398,7 @@ mod tests {
         )
         .unwrap();
         BroadcastMsg {
+            kind: BroadcastKind::Round,
             epoch: m.epoch,
             round: 7,
             tick: 35,

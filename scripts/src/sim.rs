@@ -29,9 +29,13 @@ enum Delivery {
 /// A swarm simulated in one process.
 pub struct Simulation {
     runner: WorldRunner,
-    brains: Vec<Brain>,
+    /// `None`: killed.
+    brains: Vec<Option<Brain>>,
+    /// Stopped (SIGSTOP): alive, but it hears nothing and says nothing.
+    stopped: Vec<bool>,
     robots: u16,
     dropped: u64,
+    last_broadcast: Option<Box<GroupBroadcast>>,
 }
 
 impl Simulation {
@@ -42,15 +46,64 @@ impl Simulation {
         let brains = RobotId::all(robots)
             .map(|id| {
                 runner.set_present(id.get(), true);
-                brain_for(config, id, RobotState::newborn())
+                Some(brain_for(config, id, RobotState::newborn()))
             })
             .collect();
         Self {
             runner,
             brains,
+            stopped: vec![false; usize::from(robots)],
             robots,
             dropped: 0,
+            last_broadcast: None,
         }
+    }
+
+    /// Kills robot `id` (SIGKILL): its body holds still; its brain is gone.
+    pub fn kill(&mut self, id: u16) {
+        if let Some(slot) = self.brains.get_mut(usize::from(id).wrapping_sub(1)) {
+            *slot = None;
+            self.runner.set_present(id, false);
+        }
+    }
+
+    /// Stops robot `id` (SIGSTOP): alive, but deaf and silent until resumed.
+    pub fn stop(&mut self, id: u16) {
+        if let Some(s) = self.stopped.get_mut(usize::from(id).wrapping_sub(1)) {
+            *s = true;
+            self.runner.set_present(id, false);
+        }
+    }
+
+    /// Resumes robot `id` (SIGCONT): it finds the newest broadcast in its buffer.
+    pub fn resume(&mut self, id: u16) {
+        if let Some(s) = self.stopped.get_mut(usize::from(id).wrapping_sub(1)) {
+            *s = false;
+            self.runner.set_present(id, true);
+            if let (Some(b), Some(Some(brain))) = (
+                self.last_broadcast.clone(),
+                self.brains.get_mut(usize::from(id).wrapping_sub(1)),
+            ) && let Ok(m) = broadcast_msg(&b, self.robots)
+            {
+                let _ = brain.on_broadcast(m, 0);
+            }
+        }
+    }
+
+    /// Starts robot `id` again with `state` (its restored memory).
+    pub fn respawn(&mut self, config: &SwarmConfig, id: u16, state: RobotState) {
+        let Ok(robot) = RobotId::new(id) else {
+            return;
+        };
+        if let Some(slot) = self.brains.get_mut(robot.index()) {
+            *slot = Some(brain_for(config, robot, state));
+            self.stopped[robot.index()] = false;
+            self.runner.set_present(id, true);
+        }
+    }
+
+    fn live(&self, index: usize) -> bool {
+        self.brains[index].is_some() && !self.stopped[index]
     }
 
     /// The world's runner.
@@ -58,9 +111,11 @@ impl Simulation {
         &self.runner
     }
 
-    /// Robot `id`'s brain.
+    /// Robot `id`'s brain (`None` when killed).
     pub fn brain(&self, id: u16) -> Option<&Brain> {
-        self.brains.get(usize::from(id).wrapping_sub(1))
+        self.brains
+            .get(usize::from(id).wrapping_sub(1))
+            .and_then(Option::as_ref)
     }
 
     /// Group messages dropped so far (none in a healthy run).
@@ -78,25 +133,58 @@ impl Simulation {
             .into_iter()
             .map(|f| (f.robot_id, Delivery::Frame(Box::new(f))))
             .collect();
-        while let Some((to, delivery)) = queue.pop_front() {
-            let Some(brain) = self.brains.get_mut(usize::from(to).wrapping_sub(1)) else {
+        // every living robot heartbeats, lists the nodes, and looks for the gone
+        let alive: formation::MemberSet = RobotId::all(self.robots)
+            .filter(|id| self.brains[id.index()].is_some())
+            .collect();
+        let beats: Vec<(RobotId, bool)> = RobotId::all(self.robots)
+            .filter(|id| self.live(id.index()))
+            .filter_map(|id| self.brains[id.index()].as_ref().map(|b| (id, b.joining())))
+            .collect();
+        let mut polled = Vec::new();
+        for id in RobotId::all(self.robots) {
+            if !self.live(id.index()) {
+                continue;
+            }
+            let Some(brain) = self.brains[id.index()].as_mut() else {
                 continue;
             };
-            let outputs = match delivery {
-                Delivery::Frame(f) => Ok(brain.on_frame(f.tick, sensation_of(&f), now_ns)),
-                Delivery::Relay(r) => {
-                    relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
-                }
-                Delivery::Broadcast(b) => {
-                    broadcast_msg(&b, self.robots).and_then(|m| brain.on_broadcast(m, now_ns))
-                }
-            };
-            let outputs = match outputs {
-                Ok(o) => o,
-                Err(_) => {
-                    self.dropped += 1;
+            for &(from, joining) in beats.iter().filter(|(from, _)| *from != id) {
+                brain.on_heartbeat(from, joining, now_ns);
+            }
+            brain.on_liveness(alive);
+            polled.push((id.get(), brain.on_poll(now_ns)));
+        }
+        let mut pending_outputs: VecDeque<(u16, Vec<Output>)> = polled.into();
+        loop {
+            let (to, outputs) = if let Some(p) = pending_outputs.pop_front() {
+                p
+            } else if let Some((to, delivery)) = queue.pop_front() {
+                let index = usize::from(to).wrapping_sub(1);
+                if index >= self.brains.len() || !self.live(index) {
                     continue;
                 }
+                let Some(brain) = self.brains[index].as_mut() else {
+                    continue;
+                };
+                let outputs = match delivery {
+                    Delivery::Frame(f) => Ok(brain.on_frame(f.tick, sensation_of(&f), now_ns)),
+                    Delivery::Relay(r) => {
+                        relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
+                    }
+                    Delivery::Broadcast(b) => {
+                        broadcast_msg(&b, self.robots).and_then(|m| brain.on_broadcast(m, now_ns))
+                    }
+                };
+                match outputs {
+                    Ok(o) => (to, o),
+                    Err(_) => {
+                        self.dropped += 1;
+                        continue;
+                    }
+                }
+            } else {
+                break;
             };
             for output in outputs {
                 match output {
@@ -105,6 +193,7 @@ impl Simulation {
                     }
                     Output::Broadcast(m) => {
                         let frame = Box::new(broadcast_frame(&m));
+                        self.last_broadcast = Some(frame.clone());
                         for id in 1..=self.robots {
                             if id != to {
                                 queue.push_back((id, Delivery::Broadcast(frame.clone())));
@@ -207,6 +296,144 @@ mod tests {
 
     fn config(text: &str) -> SwarmConfig {
         SwarmConfig::from_toml(text, "test").unwrap()
+    }
+
+    /// Runs `sim` to `until` seconds, keeping the ticks.
+    fn run_to(sim: &mut Simulation, until: f64, ticks: &mut Vec<TickRecord>) {
+        while sim.runner().world().time() < until - 1e-9 {
+            ticks.push(sim.tick());
+        }
+    }
+
+    /// `(tick, robot, role, epoch)` of every actuation.
+    fn roles(ticks: &[TickRecord]) -> Vec<(u64, u16, u8, formation::Epoch)> {
+        ticks
+            .iter()
+            .flat_map(|t| {
+                t.actuations.iter().filter_map(move |a| {
+                    formation::Epoch::from_wire(a.epoch).map(|e| (t.tick, a.robot, a.role, e))
+                })
+            })
+            .collect()
+    }
+
+    /// At most one robot ever acts as pivot in any one epoch, and it is the epoch's own.
+    fn one_pivot_per_epoch(ticks: &[TickRecord]) {
+        let mut pivots: std::collections::BTreeMap<formation::Epoch, Vec<u16>> = Default::default();
+        for (_, robot, role, epoch) in roles(ticks) {
+            if role == 2 {
+                let v = pivots.entry(epoch).or_default();
+                if !v.contains(&robot) {
+                    v.push(robot);
+                }
+            }
+        }
+        for (epoch, robots) in &pivots {
+            assert_eq!(
+                robots,
+                &vec![epoch.pivot.get()],
+                "{epoch}: pivots {robots:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_killed_follower_leaves_the_roster_and_the_rest_go_on() {
+        let c = config("[swarm]\nduration = 20.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        sim.kill(1);
+        run_to(&mut sim, 10.0, &mut ticks);
+        let after: Vec<_> = ticks
+            .iter()
+            .filter(|t| t.tick > 505 && t.tick % 5 == 0)
+            .collect();
+        for t in &after {
+            let robots: Vec<u16> = t.actuations.iter().map(|a| a.robot).collect();
+            assert_eq!(robots, vec![2, 3], "tick {}", t.tick);
+            assert!(
+                t.actuations.iter().all(|a| a.round == t.tick / 5),
+                "tick {}",
+                t.tick
+            );
+        }
+        let g = sim.brain(3).unwrap().group();
+        assert_eq!(
+            g.roster.order(),
+            &[RobotId::new(2).unwrap(), RobotId::new(3).unwrap()]
+        );
+        assert_eq!(g.roster.epoch().number, 2);
+        one_pivot_per_epoch(&ticks);
+    }
+
+    #[test]
+    fn a_killed_pivot_is_replaced_by_exactly_one_heir() {
+        let c = config("[swarm]\nduration = 20.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        sim.kill(3);
+        run_to(&mut sim, 10.0, &mut ticks);
+        let e1 = sim.brain(1).unwrap().group().roster.epoch();
+        let e2 = sim.brain(2).unwrap().group().roster.epoch();
+        assert_eq!(e1, e2, "the survivors agree");
+        assert_ne!(e1.pivot.get(), 3);
+        let last = ticks.last().unwrap();
+        let pivots: Vec<u16> = last
+            .actuations
+            .iter()
+            .filter(|a| a.role == 2)
+            .map(|a| a.robot)
+            .collect();
+        assert_eq!(pivots, vec![e1.pivot.get()]);
+        let taken_over: u64 = [1, 2]
+            .iter()
+            .map(|&id| sim.brain(id).unwrap().counters().takeovers)
+            .sum();
+        assert_eq!(taken_over, 1, "one heir took over");
+        one_pivot_per_epoch(&ticks);
+    }
+
+    #[test]
+    fn a_stopped_pivot_is_replaced_and_rejoins_as_a_follower() {
+        let c = config("[swarm]\nduration = 30.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        sim.stop(3);
+        run_to(&mut sim, 7.0, &mut ticks);
+        let heir = sim.brain(1).unwrap().group().roster.pivot();
+        assert_ne!(heir.get(), 3, "someone took over while robot 3 was stopped");
+        sim.resume(3);
+        run_to(&mut sim, 10.0, &mut ticks);
+        let old = sim.brain(3).unwrap();
+        assert!(!old.joining(), "robot 3 is back in a roster");
+        assert_eq!(old.role(), robot_proc::brain::MemberRole::Follower);
+        assert_eq!(old.group().roster.pivot(), heir);
+        assert_eq!(old.group().roster.len(), 3);
+        one_pivot_per_epoch(&ticks);
+    }
+
+    #[test]
+    fn a_respawned_robot_rejoins_with_its_memory_in_a_later_epoch() {
+        let c = config("[swarm]\nduration = 30.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 8.0, &mut ticks);
+        let memory = sim.brain(2).unwrap().state().conceptual.clone();
+        assert!(!memory.is_void());
+        sim.kill(2);
+        run_to(&mut sim, 9.0, &mut ticks);
+        let without = sim.brain(3).unwrap().group().roster.epoch();
+        sim.respawn(&c, 2, RobotState::with_memory(memory.clone()));
+        assert!(sim.brain(2).unwrap().joining());
+        run_to(&mut sim, 10.0, &mut ticks);
+        let back = sim.brain(2).unwrap();
+        assert!(!back.joining());
+        assert!(back.group().roster.epoch() > without);
+        assert_eq!(back.group().roster.len(), 3);
+        one_pivot_per_epoch(&ticks);
     }
 
     #[test]

@@ -6,10 +6,14 @@
 //! again). In real time, ticks follow the wall clock and a late robot's last command is held.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::messages::{ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, WorldStatus};
+use ipc_types::messages::{
+    ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus,
+};
 use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
@@ -22,10 +26,13 @@ use crate::recording::{Record, Recorder, RecordingError};
 use crate::runner::WorldRunner;
 use crate::stats::RunSummary;
 
-/// How often the world looks for dead robots while it runs.
-const LIVENESS_PERIOD: Duration = Duration::from_millis(20);
+/// How often the world's liveness thread lists the nodes and removes the dead ones' resources
+/// (removing them is what tells every robot the dead one had a notifier to).
+const LIVENESS_PERIOD: Duration = Duration::from_millis(15);
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(5);
+/// How often the world, waiting for answers, looks for robots gone silent.
+const SILENCE_CHECK: Duration = Duration::from_millis(10);
 /// How often the world tells observers how far it is.
 const STATUS_PERIOD: Duration = Duration::from_millis(100);
 
@@ -90,7 +97,10 @@ struct RobotLink {
     frames: Sender<SensorFrame>,
     actuations: Receiver<ActuationFrame>,
     wake: WakeNotifier,
+    /// Heard since it last left: it takes part from the next tick.
     heard: bool,
+    /// When its last heartbeat arrived.
+    heard_at: Option<Instant>,
 }
 
 /// Runs the world until the configured duration has passed or SIGINT/SIGTERM arrives.
@@ -111,11 +121,13 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             actuations: services::receiver(&services::actuation(&node, &limits, id)?)?,
             wake: services::notifier(&services::wake(&node, &limits, &robot_process(id))?)?,
             heard: false,
+            heard_at: None,
         });
     }
     let listener = services::listener(&services::wake(&node, &limits, WORLD_PROCESS)?)?;
     let heartbeats = services::receiver(&services::heartbeat(&node, &limits)?)?;
     let status = services::sender(&services::world_status(&node, &limits)?)?;
+    let notes = services::receiver(&services::notes(&node, &limits)?)?;
     let waitset = WaitSetBuilder::new()
         .create::<Transport>()
         .map_err(|e| IpcError::port("create waitset of", WORLD_PROCESS, e))?;
@@ -123,6 +135,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", WORLD_PROCESS, e))?;
 
+    let liveness = Liveness::spawn(ns.clone());
     let mut runner = WorldRunner::new(config);
     let mut recorder = match &options.record {
         Some(path) => {
@@ -171,9 +184,10 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
 
     let lockstep = config.swarm.clock == ClockMode::Lockstep;
     let deadline = Duration::from_millis(config.swarm.answer_deadline_ms);
+    let silence = Duration::from_millis(config.liveness.deadline_ms);
     let tick_period = Duration::from_secs_f64(config.control_dt());
     let start = Instant::now();
-    let mut last_liveness = Instant::now();
+    let mut last_silence_check = Instant::now();
     let mut last_status = Instant::now();
     let mut waited = false;
     while !stopped_by_signal
@@ -183,15 +197,12 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         // joins: a robot that heartbeats takes part from this tick on
         drain_heartbeats(&heartbeats, &mut links);
         for l in &links {
-            if l.heard && !runner.present(l.id) {
+            if l.heard && !runner.present(l.id) && liveness.alive(l.id) {
                 info!(robot = l.id, tick, "robot joins");
                 runner.set_present(l.id, true);
             }
         }
-        if last_liveness.elapsed() >= LIVENESS_PERIOD {
-            last_liveness = Instant::now();
-            remove_dead(&ns, &mut links, &mut runner, tick)?;
-        }
+        hold_the_dead(&liveness, &mut links, &mut runner, tick);
         if lockstep && links.iter().all(|l| !runner.present(l.id)) {
             // nobody to step with: time stands still until a robot comes (back)
             if wait_for_wake(&waitset, &listener, Duration::from_millis(20))? == Wake::Stop {
@@ -241,9 +252,22 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
                     }
                     break;
                 }
-                if last_liveness.elapsed() >= LIVENESS_PERIOD {
-                    last_liveness = Instant::now();
-                    remove_dead(&ns, &mut links, &mut runner, tick)?;
+                hold_the_dead(&liveness, &mut links, &mut runner, tick);
+                if last_silence_check.elapsed() >= SILENCE_CHECK {
+                    last_silence_check = Instant::now();
+                    drain_heartbeats(&heartbeats, &mut links);
+                    // stopped or hung: alive, but silent past the heartbeat deadline
+                    for l in links.iter_mut() {
+                        let silent = l.heard_at.is_some_and(|t| t.elapsed() > silence);
+                        if silent && pending.contains(&l.id) {
+                            warn!(
+                                robot = l.id,
+                                tick, "robot has gone silent: holding it still"
+                            );
+                            runner.set_present(l.id, false);
+                            l.heard = false;
+                        }
+                    }
                     pending.retain(|&id| runner.present(id));
                 }
             } else if now >= due {
@@ -264,6 +288,11 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         let record = runner.advance();
         if let Some(r) = recorder.as_mut() {
             r.write(&Record::Tick(record))?;
+            while let Ok(Some(note)) = notes.receive() {
+                let text = note.text();
+                info!(tick, note = %text, "noted");
+                r.write(&Record::Note { tick, text })?;
+            }
         }
         if last_status.elapsed() >= STATUS_PERIOD {
             last_status = Instant::now();
@@ -300,7 +329,9 @@ fn drain_heartbeats(heartbeats: &Receiver<Heartbeat>, links: &mut [RobotLink]) {
             continue;
         }
         if let Some(l) = links.iter_mut().find(|l| l.id == hb.robot_id) {
-            l.heard = true;
+            // a robot that said it is leaving is not coming back on this heartbeat
+            l.heard = hb.status != Status::Leaving as u8;
+            l.heard_at = Some(Instant::now());
         }
     }
 }
@@ -323,31 +354,87 @@ fn take_answers(
     }
 }
 
-/// Finds robots whose process has died, cleans their stale ports, and holds them still.
-fn remove_dead(
-    ns: &Namespace,
+/// Watches the swarm's nodes from a thread of its own: listing them is dear (iceoryx2 reads
+/// every node's details), so it stays off the tick loop. It removes the stale resources of
+/// dead nodes as soon as it sees them, which makes iceoryx2 tell every listener the dead
+/// process had a notifier to, and publishes which robots are alive.
+struct Liveness {
+    /// Bit `id - 1` set: robot `id`'s node is alive.
+    alive: Arc<AtomicU64>,
+    /// Increases with every listing; 0 before the first.
+    listings: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Liveness {
+    fn spawn(ns: Namespace) -> Self {
+        let alive = Arc::new(AtomicU64::new(0));
+        let listings = Arc::new(AtomicU64::new(0));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (a, l, st) = (alive.clone(), listings.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("liveness".to_string())
+            .spawn(move || {
+                while !st.load(Ordering::Relaxed) {
+                    if let Ok(nodes) = ns.nodes() {
+                        let mask = nodes
+                            .iter()
+                            .filter(|n| n.alive)
+                            .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+                            .filter(|&r| (1..=64).contains(&r))
+                            .fold(0u64, |m, r| m | (1 << (r - 1)));
+                        a.store(mask, Ordering::Release);
+                        l.fetch_add(1, Ordering::Release);
+                        if nodes.iter().any(|n| !n.alive) {
+                            for name in ns.remove_dead_nodes().unwrap_or_default() {
+                                info!(node = %name, "removed the stale resources of a dead process");
+                            }
+                        }
+                    }
+                    std::thread::sleep(LIVENESS_PERIOD);
+                }
+            })
+            .ok();
+        Self {
+            alive,
+            listings,
+            stop,
+            thread,
+        }
+    }
+
+    /// Whether robot `id`'s node is alive; `true` until the first listing is in.
+    fn alive(&self, id: u16) -> bool {
+        if self.listings.load(Ordering::Acquire) == 0 {
+            return true;
+        }
+        id.checked_sub(1)
+            .is_some_and(|i| i < 64 && self.alive.load(Ordering::Acquire) & (1 << i) != 0)
+    }
+}
+
+impl Drop for Liveness {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Holds still every present robot whose process has died.
+fn hold_the_dead(
+    liveness: &Liveness,
     links: &mut [RobotLink],
     runner: &mut WorldRunner,
     tick: u64,
-) -> Result<(), WorldError> {
-    let nodes = ns.nodes()?;
-    if nodes.iter().any(|n| !n.alive) {
-        for name in ns.remove_dead_nodes()? {
-            info!(node = %name, "cleaned the stale resources of a dead process");
-        }
-    }
+) {
     for l in links.iter_mut() {
-        if !runner.present(l.id) {
-            continue;
-        }
-        let alive = nodes
-            .iter()
-            .any(|n| n.alive && n.name.as_deref().and_then(robot_of_process) == Some(l.id));
-        if !alive {
+        if runner.present(l.id) && !liveness.alive(l.id) {
             warn!(robot = l.id, tick, "robot is gone: holding its body still");
             runner.set_present(l.id, false);
             l.heard = false;
         }
     }
-    Ok(())
 }
