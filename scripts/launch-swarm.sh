@@ -3,7 +3,7 @@
 # namespace; shows progress, stops everything on Ctrl-C or at the end, removes the
 # shared-memory files, and prints what the robots did.
 #   scripts/launch-swarm.sh [--robots N] [--seed S] [--duration SIM_SECONDS] [--config FILE]
-#                           [--realtime] [--out DIR]
+#                           [--realtime] [--out DIR] [--respawn] [--faults PLAN]
 # Writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into DIR
 # (default runs/<unix time>-<swarm id>). `--help` lists every option.
 set -euo pipefail

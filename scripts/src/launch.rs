@@ -13,9 +13,12 @@ use swarm_config::{ClockMode, SwarmConfig};
 use world_proc::recording::{Record, read_recording};
 use world_proc::stats::{RobotSummary, RunStats};
 
+use crate::faults::Injector;
 use crate::plot::write_trajectory;
 use crate::rounds::{Percentiles, RoundTracker};
-use crate::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
+use crate::supervise::{Ending, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
+use ipc_types::messages::Note;
+use ipc_types::process::monotonic_ns;
 
 /// What to launch.
 #[derive(Debug, Clone, Default)]
@@ -38,6 +41,14 @@ pub struct LaunchOptions {
     pub programs: Option<PathBuf>,
     /// Hide the progress bar.
     pub quiet: bool,
+    /// Restart a robot that dies (with backoff; given up after more than 3 deaths in 5 s).
+    pub respawn: bool,
+    /// A fault plan to carry out (see [`crate::faults`]).
+    pub faults: Option<PathBuf>,
+    /// Seed of the plan's `random` targets.
+    pub fault_seed: u64,
+    /// Where robots keep what they learn (default: `<run>/state`).
+    pub state: Option<PathBuf>,
 }
 
 /// One process's resources.
@@ -86,6 +97,8 @@ pub struct LaunchSummary {
     pub rounds: RoundsSummary,
     /// Every epoch: `(first tick seen, epoch number, pivot)`.
     pub epochs: Vec<(u64, u32, u16)>,
+    /// What the fault plan did and the supervisor saw, in order.
+    pub faults: Vec<String>,
 }
 
 /// The decision rounds of a launch, as their members reported them.
@@ -155,6 +168,15 @@ pub fn resolve_config(options: &LaunchOptions) -> anyhow::Result<SwarmConfig> {
 /// Runs a swarm to its end (or to Ctrl-C) and writes the run directory.
 pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary)> {
     let config = resolve_config(options)?;
+    let plan = match &options.faults {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading the fault plan {}", path.display()))?;
+            crate::faults::parse_plan(&text, config.swarm.robots)
+                .with_context(|| format!("in {}", path.display()))?
+        }
+        None => Vec::new(),
+    };
     let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
     let out = match &options.out {
         Some(o) => o.clone(),
@@ -186,6 +208,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         logs: Some(logs),
         startup_timeout: 30.0,
         env: Vec::new(),
+        state: Some(options.state.clone().unwrap_or_else(|| out.join("state"))),
     };
 
     // an observer of the world's progress, in the swarm's namespace
@@ -194,7 +217,14 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let limits = ServiceLimits::for_swarm(config.swarm.robots);
     let status = services::receiver(&services::world_status(&node, &limits)?)?;
     let stats = services::receiver(&services::stats(&node, &limits)?)?;
+    let broadcasts = services::receiver(&services::broadcast(&node, &limits)?)?;
+    let notes = services::sender(&services::notes(&node, &limits)?)?;
     let mut tracker = RoundTracker::new();
+    let mut injector = Injector::new(plan, config.swarm.robots, options.fault_seed);
+    let policy = RespawnPolicy::default();
+    let mut faults: Vec<String> = Vec::new();
+    let mut sim_time = 0.0;
+    let mut pivot: Option<u16> = None;
 
     let mut running = RunningSwarm::launch(programs, spec)?;
     let progress = Progress::new(config.swarm.duration, options.quiet);
@@ -206,10 +236,33 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let mut last_peaks = Instant::now() - Duration::from_secs(1);
     loop {
         while let Ok(Some(s)) = status.receive() {
+            sim_time = s.sim_time;
             progress.show(s.sim_time, s.robots_present);
         }
         while let Ok(Some(r)) = stats.receive() {
             tracker.observe(&r);
+        }
+        while let Ok(Some(b)) = broadcasts.receive() {
+            pivot = Some(b.lead);
+        }
+        for did in injector.step(sim_time, pivot, |r| running.robot_pid(r), Some(&notes)) {
+            progress.say(&did);
+            faults.push(did);
+        }
+        let events = if options.respawn {
+            running.supervise(&policy)
+        } else {
+            running.reap_robots()
+        };
+        for e in events {
+            let text = format!("supervisor: {e}");
+            let _ = notes.send_copy(Note::new(&text, monotonic_ns()));
+            progress.say(&text);
+            faults.push(text);
+        }
+        if !options.respawn && running.no_robot_left() {
+            progress.say("every robot has ended: stopping the world");
+            break;
         }
         if last_peaks.elapsed() >= Duration::from_millis(200) {
             last_peaks = Instant::now();
@@ -234,11 +287,14 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         }
     }
     progress.finish();
+    injector.resume_all();
     let endings = running.shutdown(Duration::from_secs(3));
     while let Ok(Some(r)) = stats.receive() {
         tracker.observe(&r);
     }
     drop(stats);
+    drop(broadcasts);
+    drop(notes);
     drop(status);
     drop(node);
     let removed = running.namespace().remove_files()?;
@@ -284,6 +340,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
             .into_iter()
             .map(|(tick, e)| (tick, e.number, e.pivot.get()))
             .collect(),
+        faults,
     };
     let json = serde_json::to_string_pretty(&summary)?;
     std::fs::write(out.join("summary.json"), json)?;
@@ -334,6 +391,12 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             relay.p50
         ),
         _ => say!("decision rounds: none (a lone robot decides alone)"),
+    }
+    if !s.faults.is_empty() {
+        say!("faults and restarts:");
+        for f in &s.faults {
+            say!("  {f}");
+        }
     }
     let leads: Vec<String> = s
         .epochs
@@ -466,6 +529,15 @@ impl Progress {
     fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
+        }
+    }
+
+    /// A line about the run, above the bar.
+    fn say(&self, text: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(text),
+            None if !self.quiet => eprintln!("{text}"),
+            None => {}
         }
     }
 }

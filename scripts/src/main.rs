@@ -70,6 +70,38 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Restart a robot that dies, with its memory (backoff from 50 ms, doubling; given up
+        /// after more than 3 deaths within 5 s).
+        #[arg(long)]
+        respawn: bool,
+        /// Carry out the fault plan in FILE: lines such as `kill robot-2 at 12.5 s`,
+        /// `stop pivot at 20 s for 3 s`, `kill random at 30 s` (at: simulated time; for: wall
+        /// time). What it does goes into the recording.
+        #[arg(long, value_name = "FILE")]
+        faults: Option<PathBuf>,
+        /// Seed of the plan's random targets.
+        #[arg(long, default_value_t = 1)]
+        fault_seed: u64,
+        /// Where robots keep what they learn (default: RUN/state); reuse one to start robots
+        /// with what an earlier run taught them.
+        #[arg(long, value_name = "DIR")]
+        state_dir: Option<PathBuf>,
+    },
+    /// Carry out a fault plan against a swarm already running (see launch --faults); what it
+    /// does is written into the swarm's recording.
+    Inject {
+        /// The swarm id.
+        #[arg(long)]
+        swarm: String,
+        /// Robots in the swarm.
+        #[arg(long, default_value_t = 3)]
+        robots: u16,
+        /// The fault plan.
+        #[arg(long, value_name = "FILE")]
+        plan: PathBuf,
+        /// Seed of the plan's random targets.
+        #[arg(long, default_value_t = 1)]
+        fault_seed: u64,
     },
     /// Simulate a swarm in this one process, in lockstep: the same world and robots as a
     /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
@@ -134,18 +166,32 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             id,
             quiet,
+            respawn,
+            faults,
+            fault_seed,
+            state_dir,
         } => {
             let options = LaunchOptions {
                 realtime,
                 out,
                 swarm: id,
                 quiet,
+                respawn,
+                faults,
+                fault_seed,
+                state: state_dir,
                 ..swarm.options()
             };
             let (out, summary) = launch(&options)?;
             print_launch_summary(&out, &summary);
             Ok(())
         }
+        Command::Inject {
+            swarm,
+            robots,
+            plan,
+            fault_seed,
+        } => swarm_tools::faults::inject_command(&swarm, robots, &plan, fault_seed),
         Command::Simulate { swarm, out, settle } => {
             let config = resolve_config(&swarm.options())?;
             simulate_command(&config, &out, settle)

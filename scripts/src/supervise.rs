@@ -111,6 +111,91 @@ pub struct SwarmSpec {
     pub startup_timeout: f64,
     /// Extra environment for every process (`RUST_LOG`, say).
     pub env: Vec<(String, String)>,
+    /// Where robots keep what they learn; `None` keeps nothing.
+    pub state: Option<PathBuf>,
+}
+
+/// When to restart a robot that died, and when to stop trying.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RespawnPolicy {
+    /// Wait before the first restart.
+    pub first_backoff: Duration,
+    /// Longest wait between restarts (the wait doubles with each death in the window).
+    pub max_backoff: Duration,
+    /// More deaths than this within `window` and the robot is given up on.
+    pub max_deaths: usize,
+    /// The window deaths are counted in.
+    pub window: Duration,
+}
+
+impl Default for RespawnPolicy {
+    fn default() -> Self {
+        Self {
+            first_backoff: Duration::from_millis(50),
+            max_backoff: Duration::from_secs(2),
+            max_deaths: 3,
+            window: Duration::from_secs(5),
+        }
+    }
+}
+
+/// Something the supervisor saw or did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SupervisorEvent {
+    /// A robot's process ended on its own (or was killed).
+    Died {
+        /// The robot.
+        robot: u16,
+        /// How it ended.
+        how: String,
+    },
+    /// A robot was started again.
+    Restarted {
+        /// The robot.
+        robot: u16,
+        /// Its new pid.
+        pid: u32,
+    },
+    /// A robot could not be started again; it is tried again after the next backoff.
+    RestartFailed {
+        /// The robot.
+        robot: u16,
+        /// Why.
+        why: String,
+    },
+    /// A robot died too often and is not restarted again.
+    GaveUp {
+        /// The robot.
+        robot: u16,
+        /// Deaths within the window.
+        deaths: usize,
+    },
+}
+
+impl std::fmt::Display for SupervisorEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SupervisorEvent::Died { robot, how } => write!(f, "robot-{robot} died ({how})"),
+            SupervisorEvent::Restarted { robot, pid } => {
+                write!(f, "robot-{robot} restarted (pid {pid})")
+            }
+            SupervisorEvent::RestartFailed { robot, why } => {
+                write!(f, "robot-{robot} could not be restarted: {why}")
+            }
+            SupervisorEvent::GaveUp { robot, deaths } => write!(
+                f,
+                "robot-{robot} died {deaths} times within the window: given up, not restarted"
+            ),
+        }
+    }
+}
+
+/// What the supervisor keeps of one robot's deaths.
+#[derive(Debug, Clone, Default)]
+struct Deaths {
+    at: Vec<Instant>,
+    restart_at: Option<Instant>,
+    given_up: bool,
 }
 
 /// A process of the swarm as it ended.
@@ -138,6 +223,7 @@ pub struct RunningSwarm {
     world: Option<Child>,
     robots: Vec<Option<Child>>,
     ended: Vec<Ending>,
+    deaths: Vec<Deaths>,
 }
 
 impl RunningSwarm {
@@ -154,6 +240,7 @@ impl RunningSwarm {
     pub fn launch_world(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
         let namespace = Namespace::new(&spec.swarm)?;
         let robots = (0..spec.robots).map(|_| None).collect();
+        let deaths = vec![Deaths::default(); usize::from(spec.robots)];
         let mut swarm = Self {
             spec,
             programs,
@@ -161,6 +248,7 @@ impl RunningSwarm {
             world: None,
             robots,
             ended: Vec::new(),
+            deaths,
         };
         swarm.start_world()?;
         Ok(swarm)
@@ -235,6 +323,9 @@ impl RunningSwarm {
         }
         let mut cmd = self.command(&self.programs.robot.clone(), &format!("robot-{id}"))?;
         cmd.arg("--id").arg(id.to_string());
+        if let Some(state) = &self.spec.state {
+            cmd.arg("--state-dir").arg(state);
+        }
         let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
             what: format!("robot-proc --id {id}"),
             source,
@@ -280,6 +371,89 @@ impl RunningSwarm {
         };
         let _ = child.kill();
         Ok(child.wait().ok())
+    }
+
+    /// Reaps robots that died and restarts them by `policy`; returns what happened.
+    pub fn supervise(&mut self, policy: &RespawnPolicy) -> Vec<SupervisorEvent> {
+        let mut events = Vec::new();
+        let now = Instant::now();
+        for i in 0..self.robots.len() {
+            let robot = i as u16 + 1;
+            let ended = self.robots[i]
+                .as_mut()
+                .and_then(|c| c.try_wait().ok().flatten());
+            if let Some(status) = ended {
+                self.robots[i] = None;
+                let d = &mut self.deaths[i];
+                d.at.retain(|t| now.duration_since(*t) <= policy.window);
+                d.at.push(now);
+                events.push(SupervisorEvent::Died {
+                    robot,
+                    how: status.to_string(),
+                });
+                if d.at.len() > policy.max_deaths {
+                    d.given_up = true;
+                    events.push(SupervisorEvent::GaveUp {
+                        robot,
+                        deaths: d.at.len(),
+                    });
+                } else {
+                    let doublings = (d.at.len() - 1).min(16) as u32;
+                    let wait = policy.first_backoff.saturating_mul(1 << doublings);
+                    d.restart_at = Some(now + wait.min(policy.max_backoff));
+                }
+            }
+            let due = self.deaths[i]
+                .restart_at
+                .is_some_and(|t| now >= t && !self.deaths[i].given_up);
+            if due && self.robots[i].is_none() {
+                self.deaths[i].restart_at = None;
+                match self.start_robot(robot) {
+                    Ok(()) => {
+                        if let Some(pid) = self.robot_pid(robot) {
+                            events.push(SupervisorEvent::Restarted { robot, pid });
+                        }
+                    }
+                    Err(e) => {
+                        self.deaths[i].restart_at = Some(now + policy.max_backoff);
+                        events.push(SupervisorEvent::RestartFailed {
+                            robot,
+                            why: e.to_string(),
+                        });
+                    }
+                }
+            }
+        }
+        events
+    }
+
+    /// Reaps robots that died, without restarting them; returns what happened.
+    pub fn reap_robots(&mut self) -> Vec<SupervisorEvent> {
+        let mut events = Vec::new();
+        for i in 0..self.robots.len() {
+            let ended = self.robots[i]
+                .as_mut()
+                .and_then(|c| c.try_wait().ok().flatten());
+            if let Some(status) = ended {
+                self.robots[i] = None;
+                events.push(SupervisorEvent::Died {
+                    robot: i as u16 + 1,
+                    how: status.to_string(),
+                });
+            }
+        }
+        events
+    }
+
+    /// Whether every robot has ended and none is waiting to be restarted.
+    pub fn no_robot_left(&mut self) -> bool {
+        (1..=self.spec.robots).all(|id| {
+            let i = usize::from(id - 1);
+            let running = self.robots[i]
+                .as_mut()
+                .is_some_and(|c| c.try_wait().ok().flatten().is_none());
+            !running && self.deaths[i].restart_at.is_none()
+        })
     }
 
     /// Whether the world has exited, and how.

@@ -120,6 +120,7 @@ impl TestSwarm {
             logs: Some(logs),
             startup_timeout: 30.0,
             env: vec![("RUST_LOG".to_string(), "info".to_string())],
+            state: None,
         };
         let programs = Programs::in_dir(&bin_dir()?)?;
         let running = if robots {

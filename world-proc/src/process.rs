@@ -294,10 +294,8 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
                 r.write(&Record::Note { tick, text })?;
             }
         }
-        if last_status.elapsed() >= STATUS_PERIOD {
-            last_status = Instant::now();
-            publish_status(&runner, true);
-        }
+        // every tick: observers (a fault injector) act on the simulated time
+        publish_status(&runner, true);
     }
     let wall = start.elapsed();
     publish_status(&runner, false);
