@@ -90,6 +90,12 @@ impl Namespace {
         let root = iceoryx2::prelude::Path::new(root.to_string_lossy().as_bytes())
             .map_err(|e| bad(format!("{e:?}")))?;
         config.global.set_root_path(&root);
+        // one cleaner of dead nodes, the world, which fault injection does not kill: a
+        // process killed halfway through removing another's resources leaves them in a
+        // state iceoryx2 cannot clean any more, and robots are killed at any instant
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
         Ok(Self {
             id: id.to_string(),
             config,
@@ -133,6 +139,43 @@ impl Namespace {
             .config(&self.config)
             .create::<Transport>()
             .map_err(|e| IpcError::port("create node", name, e))
+    }
+
+    /// Makes this namespace the process's global iceoryx2 configuration. iceoryx2 falls back
+    /// on the global one to clean up a dead node whose details it cannot read (a process
+    /// killed while its node was being made): without this, such a node's files would stay
+    /// until the swarm ends. Call it once, before the first node, in a process of one swarm.
+    pub fn adopt_as_global(&self) -> Result<(), IpcError> {
+        let bad = |detail: String| IpcError::Namespace {
+            id: self.id.clone(),
+            detail,
+        };
+        let root = self.root();
+        std::fs::create_dir_all(&root).map_err(|e| IpcError::Io {
+            action: "create the namespace directory",
+            path: root.clone(),
+            source: e,
+        })?;
+        let text = toml::to_string(&self.config).map_err(|e| bad(e.to_string()))?;
+        // one file per process: several start at once; it is read back at once and removed
+        let path = root.join(format!("iceoryx2-{}.toml", std::process::id()));
+        std::fs::write(&path, text).map_err(|e| IpcError::Io {
+            action: "write",
+            path: path.clone(),
+            source: e,
+        })?;
+        let file =
+            FilePath::new(path.to_string_lossy().as_bytes()).map_err(|e| bad(format!("{e:?}")));
+        let loaded = file.and_then(|f| {
+            Config::setup_global_config_from_file(&f).map_err(|e| bad(format!("{e:?}")))
+        });
+        let _ = std::fs::remove_file(&path);
+        if loaded? != &self.config {
+            return Err(bad(
+                "this process already uses another iceoryx2 configuration".to_string(),
+            ));
+        }
+        Ok(())
     }
 
     /// Claims process name `name` in this swarm, or says who holds it.
@@ -206,6 +249,13 @@ impl Namespace {
 
     /// Removes the stale resources of dead nodes; returns the names of the nodes removed.
     pub fn remove_dead_nodes(&self) -> Result<Vec<String>, IpcError> {
+        self.remove_dead_nodes_where(|_| true)
+    }
+
+    fn remove_dead_nodes_where(
+        &self,
+        wanted: impl Fn(Option<&str>) -> bool,
+    ) -> Result<Vec<String>, IpcError> {
         let mut dead = Vec::new();
         Node::<Transport>::list(&self.config, |state| {
             if let NodeState::Dead(v) = state {
@@ -216,17 +266,106 @@ impl Namespace {
         .map_err(|e| IpcError::port("list nodes of", &self.id, e))?;
         let mut removed = Vec::new();
         for view in dead {
-            let name = view
-                .details()
-                .as_ref()
-                .map(|d| d.name().to_string())
-                .unwrap_or_default();
+            let name = view.details().as_ref().map(|d| d.name().to_string());
+            if !wanted(name.as_deref()) {
+                continue;
+            }
             // another process may be cleaning the same node: that is not a failure
             if view.try_remove_stale_resources().is_ok() {
-                removed.push(name);
+                removed.push(name.unwrap_or_default());
             }
         }
         Ok(removed)
+    }
+
+    /// Waits until no dead node named `name` is left (a killed predecessor of the process
+    /// about to start), for the world to clean it up, so that the new process finds its
+    /// ports free; after `patience`, removes it itself. Returns how long it waited.
+    pub fn await_dead_predecessor(
+        &self,
+        name: &str,
+        patience: std::time::Duration,
+    ) -> Result<std::time::Duration, IpcError> {
+        let start = std::time::Instant::now();
+        loop {
+            let dead = self
+                .nodes()?
+                .iter()
+                .any(|n| !n.alive && n.name.as_deref() == Some(name));
+            if !dead {
+                return Ok(start.elapsed());
+            }
+            if start.elapsed() >= patience {
+                self.remove_dead_nodes_where(|n| n == Some(name))?;
+                return Ok(start.elapsed());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+
+    /// Files of this swarm that belong to no living process: node records of dead nodes,
+    /// and shared memory (data segments, connections) of ports no living node owns. Empty
+    /// in a healthy swarm at rest; a node being made right now may show for an instant.
+    pub fn stale_files(&self) -> Result<Vec<PathBuf>, IpcError> {
+        let mut alive: Vec<String> = Vec::new();
+        Node::<Transport>::list(&self.config, |state| {
+            match &state {
+                NodeState::Alive(v) => alive.push(v.id().value().to_string()),
+                // of unknown state: counted as alive, so that nothing is blamed wrongly
+                NodeState::Inaccessible(id) | NodeState::Undefined(id) => {
+                    alive.push(id.value().to_string())
+                }
+                NodeState::Dead(_) => {}
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| IpcError::port("list nodes of", &self.id, e))?;
+        let prefix = self.prefix();
+        let nodes_dir = self.root().join("nodes");
+        let mut ports = std::collections::HashSet::new();
+        for id in &alive {
+            for e in std::fs::read_dir(nodes_dir.join(id)).into_iter().flatten().flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if let Some(port) = name
+                    .strip_prefix(&prefix)
+                    .and_then(|n| n.strip_suffix(".port_tag"))
+                {
+                    ports.insert(port.to_string());
+                }
+            }
+        }
+        let mut stale = Vec::new();
+        for e in std::fs::read_dir(&nodes_dir).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            // `<id>/` holds a node's details and tags; `<prefix><id>.node_monitor*` its monitor
+            let id = name
+                .strip_prefix(&prefix)
+                .and_then(|n| n.split('.').next())
+                .unwrap_or(&name);
+            if !alive.iter().any(|a| a == id) {
+                stale.push(e.path());
+            }
+        }
+        for e in std::fs::read_dir(SHM_DIR).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            let Some(rest) = name.strip_prefix(&prefix) else {
+                continue;
+            };
+            let Some((stem, kind)) = rest.rsplit_once('.') else {
+                continue;
+            };
+            if !matches!(kind, "data" | "connection" | "event") {
+                continue;
+            }
+            // `<service hash>_<port>[_<port>]`
+            let mut parts = stem.split('_');
+            let _service = parts.next();
+            if parts.any(|port| !ports.contains(port)) {
+                stale.push(e.path());
+            }
+        }
+        stale.sort();
+        Ok(stale)
     }
 
     /// The files this swarm has in `/dev/shm` and under its root.
@@ -274,6 +413,31 @@ impl Namespace {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_adopted_namespace_is_the_global_configuration() {
+        let ns = Namespace::new("adopt-test").unwrap();
+        ns.adopt_as_global().unwrap();
+        assert_eq!(Config::global_config(), ns.config());
+        assert!(
+            ns.adopt_as_global().is_ok(),
+            "adopting it again is harmless"
+        );
+        let other = Namespace::new("adopt-other").unwrap();
+        let e = other.adopt_as_global().unwrap_err();
+        assert!(
+            e.to_string().contains("another iceoryx2 configuration"),
+            "{e}"
+        );
+        for n in [&ns, &other] {
+            assert!(
+                !n.root()
+                    .join(format!("iceoryx2-{}.toml", std::process::id()))
+                    .exists()
+            );
+            n.remove_files().unwrap();
+        }
+    }
 
     #[test]
     fn swarm_ids_are_short_and_plain() {

@@ -109,6 +109,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let robots = config.swarm.robots;
     let ns = Namespace::new(&options.swarm)?;
     let _lock = ns.lock_process(WORLD_PROCESS)?;
+    ns.adopt_as_global()?;
     raise_file_limit();
     let node = ns.create_node(WORLD_PROCESS)?;
     let limits = ServiceLimits::for_swarm(robots);
