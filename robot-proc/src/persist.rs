@@ -147,6 +147,8 @@ pub struct Restored {
     pub replayed: usize,
     /// The damaged end of the journal that was cut off, if any.
     pub damage: Option<TailDamage>,
+    /// Whether the robot had kept anything here before (it ran in this state before).
+    pub existed: bool,
 }
 
 /// The FNV-1a hash of a memory's encoding: two memories with the same digest hold the same.
@@ -269,6 +271,76 @@ pub fn read_journal(path: &Path, robot: Option<u16>) -> Result<JournalContents, 
     Ok(JournalContents { entries, damage })
 }
 
+/// Makes an I/O failure of `action` on `path` a [`PersistError::Io`].
+fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> PersistError {
+    let path = path.to_path_buf();
+    move |source| PersistError::Io {
+        action,
+        path,
+        source,
+    }
+}
+
+/// What robot `robot` would restore from the state directory `state`, read without changing
+/// anything: its snapshot with the journal's later records on top (a void memory when it has
+/// kept nothing yet).
+pub fn restore(state: &Path, robot: u16) -> Result<Restored, PersistError> {
+    let dir = Journal::dir_of(state, robot);
+    let snapshot_path = dir.join("snapshot.bin");
+    let (snapshot_seq, mut memory) = if snapshot_path.exists() {
+        let bytes = std::fs::read(&snapshot_path).map_err(io("read", &snapshot_path))?;
+        check_header(
+            &snapshot_path,
+            &bytes,
+            SNAPSHOT_MAGIC,
+            "snapshot",
+            Some(robot),
+        )?;
+        let corrupt = |reason: String| PersistError::CorruptSnapshot {
+            path: snapshot_path.clone(),
+            reason,
+        };
+        let (payloads, damage) = unframe(&bytes[HEADER_LEN as usize..]);
+        if let Some((_, why)) = damage {
+            return Err(corrupt(why));
+        }
+        let [payload] = payloads.as_slice() else {
+            return Err(corrupt(format!(
+                "{} records instead of one",
+                payloads.len()
+            )));
+        };
+        let body: SnapshotBody =
+            postcard::from_bytes(payload).map_err(|e| corrupt(e.to_string()))?;
+        (body.seq, body.memory)
+    } else {
+        (0, ConceptualMemory::void())
+    };
+
+    let journal_path = dir.join("journal.bin");
+    let existed = snapshot_path.exists() || journal_path.exists();
+    let mut seq = snapshot_seq;
+    let mut replayed = 0;
+    let mut damage = None;
+    if journal_path.exists() {
+        let contents = read_journal(&journal_path, Some(robot))?;
+        for e in contents.entries.iter().filter(|e| e.seq > snapshot_seq) {
+            memory.apply(&e.change);
+            seq = e.seq;
+            replayed += 1;
+        }
+        damage = contents.damage;
+    }
+    Ok(Restored {
+        memory,
+        seq,
+        snapshot_seq,
+        replayed,
+        damage,
+        existed,
+    })
+}
+
 /// A robot's journal, open for appending.
 #[derive(Debug)]
 pub struct Journal {
@@ -299,67 +371,18 @@ impl Journal {
             path: dir.clone(),
             source,
         })?;
-        let io = |action, path: &Path| {
-            let path = path.to_path_buf();
-            move |source| PersistError::Io {
-                action,
-                path,
-                source,
-            }
-        };
-        let snapshot_path = dir.join("snapshot.bin");
-        let (snapshot_seq, mut memory) = if snapshot_path.exists() {
-            let bytes = std::fs::read(&snapshot_path).map_err(io("read", &snapshot_path))?;
-            check_header(
-                &snapshot_path,
-                &bytes,
-                SNAPSHOT_MAGIC,
-                "snapshot",
-                Some(robot),
-            )?;
-            let corrupt = |reason: String| PersistError::CorruptSnapshot {
-                path: snapshot_path.clone(),
-                reason,
-            };
-            let (payloads, damage) = unframe(&bytes[HEADER_LEN as usize..]);
-            if let Some((_, why)) = damage {
-                return Err(corrupt(why));
-            }
-            let [payload] = payloads.as_slice() else {
-                return Err(corrupt(format!(
-                    "{} records instead of one",
-                    payloads.len()
-                )));
-            };
-            let body: SnapshotBody =
-                postcard::from_bytes(payload).map_err(|e| corrupt(e.to_string()))?;
-            (body.seq, body.memory)
-        } else {
-            (0, ConceptualMemory::void())
-        };
-
+        let restored = restore(state, robot)?;
         let journal_path = dir.join("journal.bin");
-        let mut seq = snapshot_seq;
-        let mut replayed = 0;
-        let mut damage = None;
-        if journal_path.exists() {
-            let contents = read_journal(&journal_path, Some(robot))?;
-            for e in contents.entries.iter().filter(|e| e.seq > snapshot_seq) {
-                memory.apply(&e.change);
-                seq = e.seq;
-                replayed += 1;
-            }
-            if let Some(d) = &contents.damage {
-                // cut the damaged end off, so that what is appended next can be read back
-                let file = OpenOptions::new()
-                    .write(true)
-                    .open(&journal_path)
-                    .map_err(io("open", &journal_path))?;
-                file.set_len(d.offset)
-                    .map_err(io("truncate", &journal_path))?;
-            }
-            damage = contents.damage;
-        } else {
+        if let Some(d) = &restored.damage {
+            // cut the damaged end off, so that what is appended next can be read back
+            let file = OpenOptions::new()
+                .write(true)
+                .open(&journal_path)
+                .map_err(io("open", &journal_path))?;
+            file.set_len(d.offset)
+                .map_err(io("truncate", &journal_path))?;
+        }
+        if !journal_path.exists() {
             let mut file = File::create(&journal_path).map_err(io("create", &journal_path))?;
             file.write_all(&header(JOURNAL_MAGIC, robot))
                 .map_err(io("write", &journal_path))?;
@@ -372,21 +395,12 @@ impl Journal {
             dir,
             robot,
             file,
-            seq,
-            since_snapshot: replayed,
+            seq: restored.seq,
+            since_snapshot: restored.replayed,
             compact_every: compact_every.max(1),
             buf: Vec::with_capacity(256),
         };
-        Ok((
-            journal,
-            Restored {
-                memory,
-                seq,
-                snapshot_seq,
-                replayed,
-                damage,
-            },
-        ))
+        Ok((journal, restored))
     }
 
     /// The last record written.
@@ -433,14 +447,6 @@ impl Journal {
     /// Writes `memory` (which must include every record appended) as the snapshot, then starts
     /// the journal afresh. Killed at any point, the files still restore to `memory`.
     pub fn compact(&mut self, memory: &ConceptualMemory) -> Result<(), PersistError> {
-        let io = |action, path: &Path| {
-            let path = path.to_path_buf();
-            move |source| PersistError::Io {
-                action,
-                path,
-                source,
-            }
-        };
         let mut bytes = header(SNAPSHOT_MAGIC, self.robot).to_vec();
         let body = SnapshotBody {
             seq: self.seq,
@@ -584,6 +590,24 @@ mod tests {
         let (_, r) = Journal::open(&state, 1, 1000).unwrap();
         assert_eq!(r.memory, replayed(&all));
         assert!(r.damage.is_none());
+    }
+
+    #[test]
+    fn restore_reads_a_damaged_journal_without_changing_it() {
+        let state = scratch("peek");
+        let (mut j, _) = Journal::open(&state, 3, 1000).unwrap();
+        let all = changes(4);
+        j.append(&all).unwrap();
+        let path = j.path();
+        drop(j);
+        let full = std::fs::metadata(&path).unwrap().len();
+        let f = OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(full - 2).unwrap();
+        let r = restore(&state, 3).unwrap();
+        assert_eq!(r.memory, replayed(&all[..3]));
+        assert!(r.damage.is_some());
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), full - 2);
+        assert!(restore(&state, 9).unwrap().memory.is_void());
     }
 
     #[test]
