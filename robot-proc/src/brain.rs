@@ -229,6 +229,29 @@ pub struct BrainCounters {
     pub takeovers: u64,
 }
 
+/// How a robot comes into its swarm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// With the swarm, at its launch: it takes its place in epoch 1.
+    Fresh,
+    /// Later (restarted, or started again on the memory of an earlier run): it waits to be
+    /// taken into the roster of whatever epoch the swarm is in.
+    Rejoin,
+}
+
+/// What a heartbeat says of the robot that sent it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PeerBeat {
+    /// The sender.
+    pub robot: RobotId,
+    /// Whether it waits to be taken into a roster.
+    pub joining: bool,
+    /// When its process started: a new value means it was restarted.
+    pub incarnation: u64,
+    /// Its epoch, if it is in one.
+    pub epoch: Option<Epoch>,
+}
+
 /// What a robot knows of another's liveness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 struct Peer {
@@ -238,6 +261,10 @@ struct Peer {
     joining: bool,
     /// Whether its node is alive, as last listed; `None` before the first listing.
     alive: Option<bool>,
+    /// Its process's start, from its heartbeats.
+    incarnation: Option<u64>,
+    /// It was restarted since this robot's epoch began: its place in the roster is lost.
+    restarted: bool,
 }
 
 /// One robot's mind and its place in the swarm.
@@ -261,6 +288,10 @@ pub struct Brain {
     last_lights: Vec<(RobotId, f64)>,
     /// The last sensation, for a roster change's lead report.
     last_pose: Pose2,
+    /// The highest epoch number heard of, so that an epoch formed anew comes after it.
+    highest_epoch: u32,
+    /// Since when it has waited to join (CLOCK_MONOTONIC ns).
+    joining_since: Option<u64>,
 }
 
 /// Relays that arrive before their tick's frame are kept, up to this many.
@@ -269,13 +300,20 @@ const EARLY_RELAYS: usize = 8;
 impl Brain {
     /// Robot `id` of a swarm configured by `config`, drawing every random number from `rng`.
     ///
-    /// A robot born with void memory starts in epoch 1 with every configured robot in the
-    /// roster and the highest id as pivot: for three robots, the paper's Robot1 -> Robot2 ->
-    /// Robot3. A robot restarted with what it had learned joins whatever epoch the swarm is
-    /// in: it acts alone until a pivot takes it into its roster.
-    pub fn new(id: RobotId, config: &SwarmConfig, state: RobotState, rng: ChaCha8Rng) -> Self {
+    /// A robot that starts [`Start::Fresh`] with void memory starts in epoch 1 with every
+    /// configured robot in the roster and the highest id as pivot: for three robots, the
+    /// paper's Robot1 -> Robot2 -> Robot3. A robot that rejoins, or has learned something
+    /// before, joins whatever epoch the swarm is in: it acts alone until a pivot takes it
+    /// into its roster (or, when every robot alive is waiting, the lowest id forms one).
+    pub fn new(
+        id: RobotId,
+        config: &SwarmConfig,
+        state: RobotState,
+        start: Start,
+        rng: ChaCha8Rng,
+    ) -> Self {
         let robots = config.swarm.robots.max(1);
-        let joining = !state.conceptual.is_void() && robots > 1;
+        let joining = (start == Start::Rejoin || !state.conceptual.is_void()) && robots > 1;
         let alone = || {
             Roster::new(
                 Epoch {
@@ -321,6 +359,8 @@ impl Brain {
             deadline_ns: config.liveness.deadline_ms.saturating_mul(1_000_000),
             last_lights: Vec::new(),
             last_pose: Pose2::default(),
+            highest_epoch: 1,
+            joining_since: None,
         }
     }
 
@@ -333,11 +373,18 @@ impl Brain {
         self.peers.get_mut(robot.index())
     }
 
-    /// A heartbeat of `robot` arrived at `now_ns`; `joining` is whether it waits for a roster.
-    pub fn on_heartbeat(&mut self, robot: RobotId, joining: bool, now_ns: u64) {
-        if let Some(p) = self.peer(robot) {
+    /// A heartbeat arrived at `now_ns`.
+    pub fn on_heartbeat(&mut self, beat: PeerBeat, now_ns: u64) {
+        if let Some(e) = beat.epoch {
+            self.highest_epoch = self.highest_epoch.max(e.number);
+        }
+        if let Some(p) = self.peer(beat.robot) {
             p.heard_ns = Some(now_ns);
-            p.joining = joining;
+            p.joining = beat.joining;
+            if p.incarnation.is_some_and(|i| i != beat.incarnation) {
+                p.restarted = true;
+            }
+            p.incarnation = Some(beat.incarnation);
         }
     }
 
@@ -360,29 +407,82 @@ impl Brain {
         dead || silent
     }
 
+    /// Whether `robot` has lost its place in the roster: gone, or restarted since.
+    fn lost(&self, robot: RobotId, now_ns: u64) -> bool {
+        self.gone(robot, now_ns) || self.peers.get(robot.index()).is_some_and(|p| p.restarted)
+    }
+
+    /// Robots alive and waiting to be taken in (a member restarted is waiting again).
+    fn joiners(&self, now_ns: u64) -> MemberSet {
+        let roster = &self.group.roster;
+        RobotId::all(self.peers.len() as u16)
+            .filter(|&id| id != self.id)
+            .filter(|&id| {
+                let p = self.peers[id.index()];
+                p.joining && !self.gone(id, now_ns) && (!roster.contains(id) || p.restarted)
+            })
+            .collect()
+    }
+
+    /// A robot waiting to join with every other robot alive also waiting: nobody will take
+    /// them in, so the lowest id forms an epoch of them all, after the highest it heard of.
+    fn form_among_joiners(&mut self, now_ns: u64) -> Vec<Output> {
+        let since = *self.joining_since.get_or_insert(now_ns);
+        if now_ns.saturating_sub(since) < self.deadline_ns {
+            // time to hear a pivot, if there is one
+            return Vec::new();
+        }
+        let mut members: MemberSet = [self.id].into_iter().collect();
+        for id in RobotId::all(self.peers.len() as u16).filter(|&id| id != self.id) {
+            let p = self.peers[id.index()];
+            if p.alive.is_none() {
+                // not listed yet: we cannot know who is alive
+                return Vec::new();
+            }
+            if self.gone(id, now_ns) || p.alive != Some(true) {
+                continue;
+            }
+            if p.heard_ns.is_none() || !p.joining {
+                // not heard yet, or in an epoch: it may yet take us in
+                return Vec::new();
+            }
+            members.insert(id);
+        }
+        if members.len() < 2 || members.iter().next() != Some(self.id) {
+            return Vec::new();
+        }
+        let Ok(base) = Roster::new(
+            Epoch {
+                number: self.highest_epoch,
+                pivot: self.id,
+            },
+            [self.id].into_iter().collect(),
+        ) else {
+            return Vec::new();
+        };
+        self.group.roster = base;
+        self.joining = false;
+        self.joining_since = None;
+        self.change_roster(members, now_ns)
+    }
+
     /// Looks for members gone and robots waiting to join: a pivot changes its roster in a new
     /// epoch; a follower whose pivot is gone takes over if it is first in the succession.
     pub fn on_poll(&mut self, now_ns: u64) -> Vec<Output> {
         if self.joining {
-            return Vec::new();
+            return self.form_among_joiners(now_ns);
         }
         let roster = self.group.roster.clone();
         let gone: Vec<RobotId> = roster
             .order()
             .iter()
             .copied()
-            .filter(|&r| r != self.id && self.gone(r, now_ns))
+            .filter(|&r| r != self.id && self.lost(r, now_ns))
             .collect();
         match self.role() {
-            MemberRole::Pivot => {
-                let joiners: Vec<RobotId> = self
-                    .peers
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(i, p)| RobotId::new(i as u16 + 1).ok().map(|id| (id, *p)))
-                    .filter(|(id, p)| p.joining && !roster.contains(*id) && !self.gone(*id, now_ns))
-                    .map(|(id, _)| id)
-                    .collect();
+            // a robot left alone in its roster takes in whoever comes back
+            MemberRole::Pivot | MemberRole::Solo => {
+                let joiners = self.joiners(now_ns);
                 if gone.is_empty() && joiners.is_empty() {
                     return Vec::new();
                 }
@@ -390,8 +490,8 @@ impl Brain {
                 for g in &gone {
                     members.remove(*g);
                 }
-                for j in &joiners {
-                    members.insert(*j);
+                for j in joiners.iter() {
+                    members.insert(j);
                 }
                 self.change_roster(members, now_ns)
             }
@@ -418,7 +518,6 @@ impl Brain {
                 self.counters.takeovers += 1;
                 self.change_roster(members, now_ns)
             }
-            MemberRole::Solo => Vec::new(),
         }
     }
 
@@ -747,6 +846,13 @@ impl Brain {
         let became_pivot = msg.outcome.next.pivot() == self.id && g.roster.pivot() != self.id;
         g.roster = msg.outcome.next.clone();
         self.joining = !g.roster.contains(self.id);
+        self.highest_epoch = self.highest_epoch.max(g.roster.epoch().number);
+        if epoch_changes {
+            // a new epoch places every robot afresh: a restart before it is accounted for
+            for p in &mut self.peers {
+                p.restarted = false;
+            }
+        }
         if became_pivot {
             self.election = LeadElection::new(self.id);
         }

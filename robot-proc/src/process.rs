@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use formation::{MemberSet, RobotId};
+use formation::{Epoch, MemberSet, RobotId};
 use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use ipc_types::messages::{
@@ -27,7 +27,7 @@ use rand::rngs::ChaCha8Rng;
 use swarm_config::{MoodSource, SwarmConfig, derive_seed};
 use tracing::{debug, info, warn};
 
-use crate::brain::{Brain, MemberRole, Output, Rejected};
+use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected, Start};
 use crate::memory::ConceptualMemory;
 use crate::mind::RobotState;
 use crate::persist::{Journal, PersistError, memory_digest};
@@ -86,15 +86,19 @@ pub enum RobotError {
     Persist(#[from] PersistError),
 }
 
+/// How long a robot waits for the world to free a dead predecessor's ports before it frees
+/// them itself (with no world running, nobody else will).
+const PREDECESSOR_PATIENCE: Duration = Duration::from_secs(2);
+
 /// The brain of robot `id` with a seeded (or, when asked, OS-entropy) generator.
-pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState) -> Brain {
+pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState, start: Start) -> Brain {
     let rng = match config.swarm.mood_source {
         MoodSource::Seeded => {
             ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, u64::from(id.get())))
         }
         MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>(),
     };
-    Brain::new(id, config, state, rng)
+    Brain::new(id, config, state, start, rng)
 }
 
 /// The robot's ports; those toward other robots open when first needed.
@@ -169,7 +173,52 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     };
     let name = robot_process(id.get());
     let ns = Namespace::new(&options.swarm)?;
+    // the lock first: a second robot-N must not touch the live one's journal
     let _lock = ns.lock_process(&name)?;
+    // memory before IPC: a robot that cannot restore what it learned leaves no node behind
+    let (mut journal, state, start) = match &options.state_dir {
+        Some(dir) => {
+            let every = config.memory.compact_every as usize;
+            let (journal, restored) = Journal::open(dir, id.get(), every)?;
+            if let Some(d) = &restored.damage {
+                warn!(
+                    offset = d.offset,
+                    dropped_bytes = d.dropped_bytes,
+                    reason = %d.reason,
+                    "the journal's end was damaged (killed mid-write?): cut off, the records before it are kept"
+                );
+            }
+            if !restored.memory.is_void() {
+                info!(
+                    seq = restored.seq,
+                    snapshot_seq = restored.snapshot_seq,
+                    replayed = restored.replayed,
+                    "restored what it had learned"
+                );
+            }
+            // a robot that ran here before comes back into a swarm already under way
+            let start = if restored.existed {
+                Start::Rejoin
+            } else {
+                Start::Fresh
+            };
+            (
+                Some(journal),
+                RobotState::with_memory(restored.memory),
+                start,
+            )
+        }
+        None => (None, RobotState::newborn(), Start::Fresh),
+    };
+    ns.adopt_as_global()?;
+    // a killed predecessor's ports are freed by the world; take them only once they are
+    let waited = ns.await_dead_predecessor(&name, PREDECESSOR_PATIENCE)?;
+    if waited >= Duration::from_millis(1) {
+        info!(
+            waited_ms = waited.as_millis() as u64,
+            "waited for a dead predecessor's ports to be freed"
+        );
+    }
     let node = ns.create_node(&name)?;
     let limits = ServiceLimits::for_swarm(robots);
     let mut ports = Ports {
@@ -195,31 +244,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", &name, e))?;
 
-    let (mut journal, state) = match &options.state_dir {
-        Some(dir) => {
-            let every = config.memory.compact_every as usize;
-            let (journal, restored) = Journal::open(dir, id.get(), every)?;
-            if let Some(d) = &restored.damage {
-                warn!(
-                    offset = d.offset,
-                    dropped_bytes = d.dropped_bytes,
-                    reason = %d.reason,
-                    "the journal's end was damaged (killed mid-write?): cut off, the records before it are kept"
-                );
-            }
-            if !restored.memory.is_void() {
-                info!(
-                    seq = restored.seq,
-                    snapshot_seq = restored.snapshot_seq,
-                    replayed = restored.replayed,
-                    "restored what it had learned"
-                );
-            }
-            (Some(journal), RobotState::with_memory(restored.memory))
-        }
-        None => (None, RobotState::newborn()),
-    };
-    let mut brain = brain_for(config, id, state);
+    let mut brain = brain_for(config, id, state, start);
     // a notifier to every other robot's wake: if this robot dies, everyone is told
     for other in 1..=robots {
         if other != id.get() {
@@ -260,7 +285,13 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                 .ok()
                 .filter(|r| *r != id && hb.protocol == PROTOCOL_VERSION);
             if let Some(from) = from {
-                brain.on_heartbeat(from, hb.status == Status::Joining as u8, monotonic_ns());
+                let beat = PeerBeat {
+                    robot: from,
+                    joining: hb.status == Status::Joining as u8,
+                    incarnation: hb.incarnation,
+                    epoch: Epoch::from_wire(hb.epoch),
+                };
+                brain.on_heartbeat(beat, monotonic_ns());
             }
         }
         if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use formation::RobotId;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, SensorFrame};
-use robot_proc::brain::{Brain, Output};
+use robot_proc::brain::{Brain, Output, PeerBeat, Start};
 use robot_proc::mind::RobotState;
 use robot_proc::process::brain_for;
 use robot_proc::wire::{
@@ -33,6 +33,8 @@ pub struct Simulation {
     brains: Vec<Option<Brain>>,
     /// Stopped (SIGSTOP): alive, but it hears nothing and says nothing.
     stopped: Vec<bool>,
+    /// Each robot's process start, as its heartbeats tell it: counts its restarts.
+    incarnations: Vec<u64>,
     robots: u16,
     dropped: u64,
     last_broadcast: Option<Box<GroupBroadcast>>,
@@ -46,13 +48,14 @@ impl Simulation {
         let brains = RobotId::all(robots)
             .map(|id| {
                 runner.set_present(id.get(), true);
-                Some(brain_for(config, id, RobotState::newborn()))
+                Some(brain_for(config, id, RobotState::newborn(), Start::Fresh))
             })
             .collect();
         Self {
             runner,
             brains,
             stopped: vec![false; usize::from(robots)],
+            incarnations: vec![0; usize::from(robots)],
             robots,
             dropped: 0,
             last_broadcast: None,
@@ -96,7 +99,8 @@ impl Simulation {
             return;
         };
         if let Some(slot) = self.brains.get_mut(robot.index()) {
-            *slot = Some(brain_for(config, robot, state));
+            *slot = Some(brain_for(config, robot, state, Start::Rejoin));
+            self.incarnations[robot.index()] += 1;
             self.stopped[robot.index()] = false;
             self.runner.set_present(id, true);
         }
@@ -137,9 +141,16 @@ impl Simulation {
         let alive: formation::MemberSet = RobotId::all(self.robots)
             .filter(|id| self.brains[id.index()].is_some())
             .collect();
-        let beats: Vec<(RobotId, bool)> = RobotId::all(self.robots)
+        let beats: Vec<PeerBeat> = RobotId::all(self.robots)
             .filter(|id| self.live(id.index()))
-            .filter_map(|id| self.brains[id.index()].as_ref().map(|b| (id, b.joining())))
+            .filter_map(|id| {
+                self.brains[id.index()].as_ref().map(|b| PeerBeat {
+                    robot: id,
+                    joining: b.joining(),
+                    incarnation: self.incarnations[id.index()],
+                    epoch: (!b.joining()).then(|| b.group().roster.epoch()),
+                })
+            })
             .collect();
         let mut polled = Vec::new();
         for id in RobotId::all(self.robots) {
@@ -149,8 +160,8 @@ impl Simulation {
             let Some(brain) = self.brains[id.index()].as_mut() else {
                 continue;
             };
-            for &(from, joining) in beats.iter().filter(|(from, _)| *from != id) {
-                brain.on_heartbeat(from, joining, now_ns);
+            for beat in beats.iter().filter(|b| b.robot != id) {
+                brain.on_heartbeat(*beat, now_ns);
             }
             brain.on_liveness(alive);
             polled.push((id.get(), brain.on_poll(now_ns)));
@@ -433,6 +444,101 @@ mod tests {
         assert!(!back.joining());
         assert!(back.group().roster.epoch() > without);
         assert_eq!(back.group().roster.len(), 3);
+        one_pivot_per_epoch(&ticks);
+    }
+
+    fn memory_of(sim: &Simulation, id: u16) -> RobotState {
+        RobotState::with_memory(sim.brain(id).unwrap().state().conceptual.clone())
+    }
+
+    /// Every robot alive is in one epoch of `n` members.
+    fn one_roster_of(sim: &Simulation, n: usize) -> formation::Epoch {
+        let epochs: Vec<_> = (1..=3)
+            .filter_map(|id| sim.brain(id))
+            .map(|b| {
+                assert!(!b.joining(), "robot {} still waits", b.id());
+                assert_eq!(b.group().roster.len(), n);
+                b.group().roster.epoch()
+            })
+            .collect();
+        assert!(epochs.windows(2).all(|w| w[0] == w[1]), "{epochs:?}");
+        epochs[0]
+    }
+
+    #[test]
+    fn when_every_robot_was_restarted_the_lowest_id_forms_a_new_epoch() {
+        let c = config("[swarm]\nduration = 30.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        let memories: Vec<_> = (1..=3).map(|id| memory_of(&sim, id)).collect();
+        for id in 1..=3 {
+            sim.kill(id);
+        }
+        run_to(&mut sim, 5.5, &mut ticks);
+        for (id, m) in (1..=3).zip(memories) {
+            sim.respawn(&c, id, m);
+        }
+        run_to(&mut sim, 6.0, &mut ticks);
+        let formed = one_roster_of(&sim, 3);
+        assert_eq!(formed.pivot.get(), 1);
+        assert!(formed.number >= 2, "{formed}");
+        run_to(&mut sim, 9.0, &mut ticks);
+        // every round after it completes over the three
+        for t in ticks.iter().filter(|t| t.tick >= 610 && t.tick % 5 == 0) {
+            assert_eq!(t.actuations.len(), 3, "tick {}", t.tick);
+            assert!(
+                t.actuations
+                    .iter()
+                    .all(|a| a.round == t.tick / 5 && a.role != 0),
+                "tick {}: {:?}",
+                t.tick,
+                t.actuations
+            );
+        }
+        one_pivot_per_epoch(&ticks);
+    }
+
+    #[test]
+    fn a_pivot_restarted_before_it_was_missed_loses_its_place_and_rejoins() {
+        let c = config("[swarm]\nduration = 30.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        let before = one_roster_of(&sim, 3);
+        let memory = memory_of(&sim, 3);
+        // no tick between the kill and the restart: its node is never seen dead
+        sim.kill(3);
+        sim.respawn(&c, 3, memory);
+        run_to(&mut sim, 7.0, &mut ticks);
+        let after = one_roster_of(&sim, 3);
+        assert!(after > before);
+        assert_ne!(
+            after.pivot.get(),
+            3,
+            "the restarted pivot came back as a follower"
+        );
+        assert_eq!(sim.brain(3).unwrap().role(), MemberRole::Follower);
+        one_pivot_per_epoch(&ticks);
+    }
+
+    #[test]
+    fn a_robot_left_alone_takes_back_the_restarted() {
+        let c = config("[swarm]\nduration = 30.0\n");
+        let mut sim = Simulation::new(&c);
+        let mut ticks = Vec::new();
+        run_to(&mut sim, 5.0, &mut ticks);
+        let memories: Vec<_> = (1..=2).map(|id| memory_of(&sim, id)).collect();
+        sim.kill(1);
+        sim.kill(2);
+        run_to(&mut sim, 7.0, &mut ticks);
+        assert_eq!(sim.brain(3).unwrap().role(), MemberRole::Solo);
+        for (id, m) in (1..=2).zip(memories) {
+            sim.respawn(&c, id, m);
+        }
+        run_to(&mut sim, 8.0, &mut ticks);
+        let e = one_roster_of(&sim, 3);
+        assert_eq!(e.pivot.get(), 3);
         one_pivot_per_epoch(&ticks);
     }
 
