@@ -324,7 +324,11 @@ impl Namespace {
         let nodes_dir = self.root().join("nodes");
         let mut ports = std::collections::HashSet::new();
         for id in &alive {
-            for e in std::fs::read_dir(nodes_dir.join(id)).into_iter().flatten().flatten() {
+            for e in std::fs::read_dir(nodes_dir.join(id))
+                .into_iter()
+                .flatten()
+                .flatten()
+            {
                 let name = e.file_name().to_string_lossy().to_string();
                 if let Some(port) = name
                     .strip_prefix(&prefix)
@@ -335,7 +339,11 @@ impl Namespace {
             }
         }
         let mut stale = Vec::new();
-        for e in std::fs::read_dir(&nodes_dir).into_iter().flatten().flatten() {
+        for e in std::fs::read_dir(&nodes_dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
             let name = e.file_name().to_string_lossy().to_string();
             // `<id>/` holds a node's details and tags; `<prefix><id>.node_monitor*` its monitor
             let id = name

@@ -146,6 +146,19 @@ impl Ports<'_> {
         self.notify_robot(robot)
     }
 
+    /// Lets go of the connections of publishers toward robots that have gone. A publisher
+    /// drops them when it next sends, but one this robot no longer sends on (the relay to
+    /// its old successor, once it leads) would keep a dead robot's shared memory forever.
+    fn forget_the_departed(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections as _;
+        for s in self.relay_out.values() {
+            let _ = s.update_connections();
+        }
+        if let Some(s) = &self.broadcast_out {
+            let _ = s.update_connections();
+        }
+    }
+
     fn broadcast(&mut self, frame: GroupBroadcast) -> Result<(), IpcError> {
         if self.broadcast_out.is_none() {
             let service = services::broadcast(self.node, &self.limits)?;
@@ -291,7 +304,9 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                     incarnation: hb.incarnation,
                     epoch: Epoch::from_wire(hb.epoch),
                 };
-                brain.on_heartbeat(beat, monotonic_ns());
+                // the deadline runs from when the peer sent it (CLOCK_MONOTONIC is one clock
+                // for the host), so that this robot's own polling does not lengthen it
+                brain.on_heartbeat(beat, hb.sent_ns.min(monotonic_ns()));
             }
         }
         if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
@@ -304,6 +319,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                 .filter_map(|r| RobotId::new(r).ok())
                 .collect();
             brain.on_liveness(alive);
+            ports.forget_the_departed();
         }
         // heartbeat deadlines are checked on every pass; it costs no system call
         outputs.extend(brain.on_poll(monotonic_ns()));

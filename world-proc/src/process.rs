@@ -10,13 +10,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use ipc_types::messages::{
     ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus,
 };
 use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
-    self, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
+    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
 use swarm_config::{ClockMode, SwarmConfig};
@@ -111,7 +112,8 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let _lock = ns.lock_process(WORLD_PROCESS)?;
     ns.adopt_as_global()?;
     raise_file_limit();
-    let node = ns.create_node(WORLD_PROCESS)?;
+    // shared with the liveness thread, which makes its own notifiers (ports stay in a thread)
+    let node = Arc::new(ns.create_node(WORLD_PROCESS)?);
     let limits = ServiceLimits::for_swarm(robots);
 
     let mut links = Vec::with_capacity(usize::from(robots));
@@ -136,7 +138,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         .attach_notification(&listener)
         .map_err(|e| IpcError::port("attach listener of", WORLD_PROCESS, e))?;
 
-    let liveness = Liveness::spawn(ns.clone());
+    let liveness = Liveness::spawn(ns.clone(), node.clone(), limits, robots);
     let mut runner = WorldRunner::new(config);
     let mut recorder = match &options.record {
         Some(path) => {
@@ -354,9 +356,10 @@ fn take_answers(
 }
 
 /// Watches the swarm's nodes from a thread of its own: listing them is dear (iceoryx2 reads
-/// every node's details), so it stays off the tick loop. It removes the stale resources of
-/// dead nodes as soon as it sees them, which makes iceoryx2 tell every listener the dead
-/// process had a notifier to, and publishes which robots are alive.
+/// every node's details), so it stays off the tick loop. When it sees a dead robot it tells
+/// every robot at once (removing a dead node's resources takes iceoryx2 longer than finding
+/// it, and robots list the nodes themselves on that word), then removes the stale resources,
+/// and publishes which robots are alive.
 struct Liveness {
     /// Bit `id - 1` set: robot `id`'s node is alive.
     alive: Arc<AtomicU64>,
@@ -367,7 +370,12 @@ struct Liveness {
 }
 
 impl Liveness {
-    fn spawn(ns: Namespace) -> Self {
+    fn spawn(
+        ns: Namespace,
+        node: Arc<Node<Transport>>,
+        limits: ServiceLimits,
+        robots: u16,
+    ) -> Self {
         let alive = Arc::new(AtomicU64::new(0));
         let listings = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
@@ -375,8 +383,26 @@ impl Liveness {
         let thread = std::thread::Builder::new()
             .name("liveness".to_string())
             .spawn(move || {
+                let tell: Vec<WakeNotifier> = (1..=robots)
+                    .filter_map(|id| {
+                        let service = services::wake(&node, &limits, &robot_process(id)).ok()?;
+                        services::notifier(&service).ok()
+                    })
+                    .collect();
+                let mut told: Vec<String> = Vec::new();
                 while !st.load(Ordering::Relaxed) {
                     if let Ok(nodes) = ns.nodes() {
+                        let dead: Vec<String> = nodes
+                            .iter()
+                            .filter(|n| !n.alive)
+                            .map(|n| format!("{:?}/{:?}", n.name, n.pid))
+                            .collect();
+                        if dead.iter().any(|d| !told.contains(d)) {
+                            for n in &tell {
+                                let _ = n.notify_with_custom_event_id(PEER_GONE);
+                            }
+                        }
+                        told = dead;
                         let mask = nodes
                             .iter()
                             .filter(|n| n.alive)
