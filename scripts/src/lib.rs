@@ -12,6 +12,7 @@ macro_rules! say {
 }
 
 pub mod analysis;
+pub mod fault_bench;
 pub mod faults;
 pub mod figures;
 pub mod launch;

@@ -103,6 +103,33 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         fault_seed: u64,
     },
+    /// Kill random robots of a respawning real-time swarm (the pivot among them) N times, and
+    /// stop some past the liveness deadline; print, as percentiles, how long the swarm took to
+    /// find each, elect a new pivot and take the robot back, the rounds lost, and whether any
+    /// learned record, stale file or error was left. Writes fault-bench.json and .csv.
+    FaultBench {
+        /// Robots killed with SIGKILL (the supervisor restarts them).
+        #[arg(long, default_value_t = 200)]
+        kills: usize,
+        /// Robots stopped with SIGSTOP for twice the liveness deadline, then resumed.
+        #[arg(long, default_value_t = 20)]
+        stops: usize,
+        /// Robots in the swarm.
+        #[arg(long, default_value_t = 3)]
+        robots: u16,
+        /// Seed of the swarm and of the choice of targets.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Configuration laid over the defaults (config/swarm.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Run directory.
+        #[arg(long, default_value = "runs/fault-bench")]
+        out: PathBuf,
+        /// Exit non-zero when a target is missed.
+        #[arg(long)]
+        strict: bool,
+    },
     /// Simulate a swarm in this one process, in lockstep: the same world and robots as a
     /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
     /// summary.json into DIR and prints what the robots did and how well the formation held.
@@ -192,6 +219,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             plan,
             fault_seed,
         } => swarm_tools::faults::inject_command(&swarm, robots, &plan, fault_seed),
+        Command::FaultBench {
+            kills,
+            stops,
+            robots,
+            seed,
+            config,
+            out,
+            strict,
+        } => {
+            let options = swarm_tools::fault_bench::FaultBenchOptions {
+                config,
+                robots,
+                kills,
+                stops,
+                seed,
+                out,
+                ..Default::default()
+            };
+            let report = swarm_tools::fault_bench::fault_bench(&options)?;
+            let missed: Vec<String> = report
+                .targets()
+                .into_iter()
+                .filter(|t| !t.met)
+                .map(|t| t.what)
+                .collect();
+            if strict && !missed.is_empty() {
+                anyhow::bail!("targets missed: {}", missed.join(", "));
+            }
+            Ok(())
+        }
         Command::Simulate { swarm, out, settle } => {
             let config = resolve_config(&swarm.options())?;
             simulate_command(&config, &out, settle)

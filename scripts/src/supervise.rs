@@ -278,10 +278,15 @@ impl RunningSwarm {
         match &self.spec.logs {
             Some(dir) => {
                 let path = dir.join(format!("{process}.log"));
-                let log = File::create(&path).map_err(|source| SuperviseError::Log {
-                    path: path.clone(),
-                    source,
-                })?;
+                // appended to: a restarted robot's log follows what its predecessor wrote
+                let log = File::options()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|source| SuperviseError::Log {
+                        path: path.clone(),
+                        source,
+                    })?;
                 let err = log
                     .try_clone()
                     .map_err(|source| SuperviseError::Log { path, source })?;
