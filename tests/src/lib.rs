@@ -94,19 +94,32 @@ pub struct TestSwarm {
 }
 
 impl TestSwarm {
-    /// Starts a world and every robot of `overlay` (TOML laid over the defaults).
+    /// Starts a world and every robot of `overlay` (TOML laid over the defaults); the robots
+    /// keep what they learn in [`TestSwarm::state_dir`].
     pub fn start(tag: &str, overlay: &str) -> anyhow::Result<Self> {
-        Self::start_with(tag, overlay, true)
+        Self::start_with(tag, overlay, true, None)
     }
 
     /// Starts only the world; start robots with `running().start_robot(id)`.
     pub fn start_world(tag: &str, overlay: &str) -> anyhow::Result<Self> {
-        Self::start_with(tag, overlay, false)
+        Self::start_with(tag, overlay, false, None)
     }
 
-    fn start_with(tag: &str, overlay: &str, robots: bool) -> anyhow::Result<Self> {
+    /// Starts a world and every robot, the robots keeping what they learn in `state` (from
+    /// an earlier swarm, say).
+    pub fn start_in_state(tag: &str, overlay: &str, state: &Path) -> anyhow::Result<Self> {
+        Self::start_with(tag, overlay, true, Some(state.to_path_buf()))
+    }
+
+    fn start_with(
+        tag: &str,
+        overlay: &str,
+        robots: bool,
+        state: Option<PathBuf>,
+    ) -> anyhow::Result<Self> {
         let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
         let dir = Scratch::new(tag)?;
+        let state = state.unwrap_or_else(|| dir.path().join("state"));
         let config_path = dir.path().join("config.toml");
         std::fs::write(&config_path, config.to_toml())?;
         let logs = dir.path().join("logs");
@@ -120,7 +133,7 @@ impl TestSwarm {
             logs: Some(logs),
             startup_timeout: 30.0,
             env: vec![("RUST_LOG".to_string(), "info".to_string())],
-            state: None,
+            state: Some(state),
         };
         let programs = Programs::in_dir(&bin_dir()?)?;
         let running = if robots {
@@ -153,6 +166,15 @@ impl TestSwarm {
     /// The scratch directory (recording, report, logs).
     pub fn dir(&self) -> &Path {
         self.dir.path()
+    }
+
+    /// Where the robots keep what they learn.
+    pub fn state_dir(&self) -> PathBuf {
+        self.running
+            .spec()
+            .state
+            .clone()
+            .unwrap_or_else(|| self.dir.path().join("state"))
     }
 
     /// The log of `process` (`world`, `robot-2`), for failure messages.

@@ -1,0 +1,550 @@
+//! Faults with real processes: robots killed, stopped and restarted; the swarm finds them,
+//! re-forms without them, takes them back with their memory, and leaves nothing behind.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use formation::Epoch;
+use ipc_types::messages::{GroupBroadcast, Heartbeat};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+use robot_proc::persist::{Journal, memory_digest, restore};
+use swarm_tests::{Observer, TestSwarm, program};
+use world_proc::recording::Record;
+
+/// Real time, until stopped: faults land in wall time, as they do in a deployment.
+const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\n";
+/// Lockstep, until stopped: the fastest way through many faults.
+const LOCKSTEP: &str = "[swarm]\nduration = 0.0\n";
+
+fn roster(b: &GroupBroadcast) -> &[u16] {
+    &b.roster[..usize::from(b.roster_len)]
+}
+
+fn epoch_of(wire: u64) -> anyhow::Result<Epoch> {
+    Epoch::from_wire(wire).with_context(|| format!("{wire:#x} is not an epoch"))
+}
+
+/// Collects broadcasts until one satisfies `pred`; returns everything seen and that one.
+fn until(
+    observer: &mut Observer,
+    timeout: Duration,
+    what: &str,
+    pred: impl Fn(&GroupBroadcast) -> bool,
+) -> anyhow::Result<(Vec<GroupBroadcast>, GroupBroadcast)> {
+    let end = Instant::now() + timeout;
+    let mut seen = Vec::new();
+    while Instant::now() < end {
+        for b in observer.broadcasts() {
+            seen.push(b);
+            if pred(&b) {
+                return Ok((seen, b));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let last = seen.last().map(|b| (roster(b).to_vec(), b.lead));
+    bail!("no broadcast {what} within {timeout:?} (last roster and lead: {last:?})")
+}
+
+/// The newest broadcast of a complete roster of `n`, after the swarm has settled.
+fn settled(observer: &mut Observer, n: usize) -> anyhow::Result<GroupBroadcast> {
+    until(observer, Duration::from_secs(60), "of a full roster", |b| {
+        b.kind == 0 && roster(b).len() == n && usize::from(b.count) == n
+    })?;
+    // the last one seen, so that the succession is current
+    std::thread::sleep(Duration::from_millis(60));
+    let mut last = None;
+    for b in observer.broadcasts() {
+        last = Some(b);
+    }
+    last.context("broadcasts stopped")
+}
+
+/// Every epoch number the robots acted in, with who acted as its pivot.
+fn pivots_by_epoch(records: &[Record]) -> anyhow::Result<BTreeMap<u32, BTreeSet<u16>>> {
+    let mut pivots: BTreeMap<u32, BTreeSet<u16>> = BTreeMap::new();
+    for r in records {
+        if let Record::Tick(t) = r {
+            for a in t.actuations.iter().filter(|a| a.role == 2) {
+                let e = epoch_of(a.epoch)?;
+                assert_eq!(e.pivot.get(), a.robot, "tick {}: {a:?}", t.tick);
+                pivots.entry(e.number).or_default().insert(a.robot);
+            }
+        }
+    }
+    Ok(pivots)
+}
+
+fn assert_one_pivot_per_epoch(records: &[Record]) -> anyhow::Result<()> {
+    let pivots = pivots_by_epoch(records)?;
+    assert!(!pivots.is_empty(), "nobody ever acted as pivot");
+    for (epoch, who) in &pivots {
+        assert_eq!(who.len(), 1, "epoch {epoch} had pivots {who:?}");
+    }
+    Ok(())
+}
+
+/// The round broadcasts among `seen` complete over exactly `members`, with their mean.
+fn assert_rounds_over(seen: &[GroupBroadcast], members: &[u16]) {
+    let rounds: Vec<_> = seen.iter().filter(|b| b.kind == 0).collect();
+    assert!(rounds.len() >= 5, "only {} rounds", rounds.len());
+    for b in rounds {
+        let c = &b.contributions[..usize::from(b.count)];
+        let mut ids: Vec<u16> = c.iter().map(|c| c.robot_id).collect();
+        ids.sort_unstable();
+        assert_eq!(ids, members, "round {}", b.round);
+        let n = c.len() as f64;
+        assert_eq!(b.kp_g, c.iter().map(|c| c.kp).sum::<f64>() / n);
+        assert_eq!(b.kd_g, c.iter().map(|c| c.kd).sum::<f64>() / n);
+    }
+}
+
+/// The broadcasts of the next `n` rounds.
+fn next_rounds(observer: &mut Observer, n: usize) -> anyhow::Result<Vec<GroupBroadcast>> {
+    let end = Instant::now() + Duration::from_secs(30);
+    let mut seen = Vec::new();
+    while seen
+        .iter()
+        .filter(|b: &&GroupBroadcast| b.kind == 0)
+        .count()
+        < n
+    {
+        if Instant::now() > end {
+            bail!("only {} rounds in 30 s", seen.len());
+        }
+        seen.extend(observer.broadcasts());
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(seen)
+}
+
+#[test]
+fn a_killed_follower_is_found_and_the_two_left_go_on() -> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("kill-follower", REALTIME)?;
+    let mut observer = swarm.observer()?;
+    let before = settled(&mut observer, 3)?;
+    let follower = *roster(&before)
+        .iter()
+        .find(|&&r| r != before.lead)
+        .context("a follower")?;
+    let killed = Instant::now();
+    swarm.running().kill_robot(follower)?;
+    let (_, reformed) = until(&mut observer, Duration::from_secs(10), "without it", |b| {
+        !roster(b).contains(&follower)
+    })?;
+    let found = killed.elapsed();
+    let survivors: Vec<u16> = (1..=3).filter(|&r| r != follower).collect();
+    let mut left = roster(&reformed).to_vec();
+    left.sort_unstable();
+    assert_eq!(left, survivors);
+    assert!(epoch_of(reformed.next_epoch)? > epoch_of(before.next_epoch)?);
+    assert_eq!(
+        reformed.lead, before.lead,
+        "a follower's death moves no lead"
+    );
+    let after = next_rounds(&mut observer, 10)?;
+    assert_rounds_over(&after, &survivors);
+    let status = observer.latest().context("a status")?;
+    assert_eq!(status.robots_present, 2);
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    assert!(found < Duration::from_secs(3), "found after {found:?}");
+
+    // the world held the dead robot's body still: where it was last sensed is about where
+    // the run left it, seconds later
+    let records = swarm.recording()?;
+    let last_seen = records
+        .iter()
+        .rev()
+        .find_map(|r| match r {
+            Record::Tick(t) => t.frames.iter().find(|f| f.robot == follower),
+            _ => None,
+        })
+        .context("frames of the follower")?;
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(swarm.dir().join("report.json"))?)?;
+    let pose = &report["robots"][usize::from(follower - 1)]["final_pose"];
+    let (x, y) = (
+        pose[0].as_f64().context("x")?,
+        pose[1].as_f64().context("y")?,
+    );
+    let moved = (x - last_seen.x).hypot(y - last_seen.y);
+    assert!(
+        moved < 0.05,
+        "the body moved {moved} m after its robot died"
+    );
+    assert_one_pivot_per_epoch(&records)
+}
+
+#[test]
+fn a_killed_pivot_gives_one_new_pivot_and_the_relay_reforms_over_the_survivors()
+-> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("kill-pivot", REALTIME)?;
+    let mut observer = swarm.observer()?;
+    let before = settled(&mut observer, 3)?;
+    let old = before.lead;
+    let heir = before.succession[..usize::from(before.succession_len)]
+        .iter()
+        .copied()
+        .find(|&r| r != old)
+        .context("a successor")?;
+    swarm.running().kill_robot(old)?;
+    let (_, reformed) = until(
+        &mut observer,
+        Duration::from_secs(10),
+        "from a new pivot",
+        |b| b.pivot != old && !roster(b).contains(&old),
+    )?;
+    assert_eq!(
+        reformed.pivot,
+        heir,
+        "the most lit survivor takes over ({:?})",
+        &before.succession[..usize::from(before.succession_len)]
+    );
+    let survivors: Vec<u16> = (1..=3).filter(|&r| r != old).collect();
+    let after = next_rounds(&mut observer, 10)?;
+    assert_rounds_over(&after, &survivors);
+    // the relay runs follower -> pivot: the follower's stamp comes first
+    for b in after.iter().filter(|b| b.kind == 0) {
+        let c = &b.contributions[..usize::from(b.count)];
+        let first = c.iter().min_by_key(|c| c.stamp_ns).context("a stamp")?;
+        assert_ne!(first.robot_id, b.pivot, "round {}", b.round);
+    }
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    assert_one_pivot_per_epoch(&swarm.recording()?)
+}
+
+#[test]
+fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("stop-pivot", REALTIME)?;
+    let deadline = Duration::from_millis(swarm.config().liveness.deadline_ms);
+    let mut observer = swarm.observer()?;
+    let before = settled(&mut observer, 3)?;
+    let old = before.lead;
+    let stopped = Instant::now();
+    swarm.running().signal_robot(old, Signal::SIGSTOP)?;
+    let (_, replaced) = until(
+        &mut observer,
+        Duration::from_secs(10),
+        "from a new pivot",
+        |b| b.pivot != old,
+    )?;
+    let found = stopped.elapsed();
+    assert!(!roster(&replaced).contains(&old));
+    // hung well past the deadline, then back
+    std::thread::sleep((deadline * 4).saturating_sub(stopped.elapsed()));
+    swarm.running().signal_robot(old, Signal::SIGCONT)?;
+    let (_, back) = until(
+        &mut observer,
+        Duration::from_secs(10),
+        "with the old pivot back",
+        |b| roster(b).contains(&old),
+    )?;
+    assert_ne!(back.lead, old, "it came back as a follower");
+    assert_eq!(roster(&back).len(), 3);
+    next_rounds(&mut observer, 5)?;
+    let logs = swarm.logs();
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    // the deadline runs from the last heartbeat heard, up to one period before the stop
+    let heartbeat = Duration::from_millis(swarm.config().liveness.heartbeat_ms);
+    assert!(
+        found >= deadline.saturating_sub(heartbeat) && found < deadline + Duration::from_secs(2),
+        "a hung pivot found after {found:?} (deadline {deadline:?}, heartbeat {heartbeat:?})"
+    );
+    let records = swarm.recording()?;
+    assert_one_pivot_per_epoch(&records).with_context(|| logs.clone())?;
+    // it never acted as pivot again in an epoch where another led
+    let pivots = pivots_by_epoch(&records)?;
+    let replaced_in = epoch_of(replaced.next_epoch)?.number;
+    assert!(
+        pivots
+            .range(replaced_in..)
+            .all(|(_, who)| !who.contains(&old) || who.len() == 1),
+        "{pivots:?}"
+    );
+    Ok(())
+}
+
+/// Waits for a heartbeat of `robot` that satisfies `pred`.
+fn heartbeat_of(
+    observer: &mut Observer,
+    robot: u16,
+    timeout: Duration,
+    pred: impl Fn(&Heartbeat) -> bool,
+) -> anyhow::Result<Heartbeat> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Some(h) = observer
+            .heartbeats()
+            .into_iter()
+            .rfind(|h| h.robot_id == robot && pred(h))
+        {
+            return Ok(h);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    bail!("no such heartbeat of robot-{robot} within {timeout:?}")
+}
+
+fn signal_world(swarm: &mut TestSwarm, signal: Signal) -> anyhow::Result<()> {
+    let pid = swarm.running().world_pid().context("the world runs")?;
+    kill(Pid::from_raw(pid as i32), signal)?;
+    Ok(())
+}
+
+#[test]
+fn a_robot_killed_and_restarted_twenty_times_comes_back_with_all_it_had_learned()
+-> anyhow::Result<()> {
+    // compaction every few records, so that snapshots are restored as well as journals
+    let overlay = format!("{LOCKSTEP}[memory]\ncompact_every = 8\n");
+    let mut swarm = TestSwarm::start("respawn-memory", &overlay)?;
+    let state = swarm.state_dir();
+    let robot = 2;
+    let mut observer = swarm.observer()?;
+    observer.wait_for_tick(200, Duration::from_secs(60))?;
+    let mut learned = Vec::new();
+    for cycle in 0..20 {
+        // with the world stopped nothing new is sensed, so nothing new is learned: the
+        // robot's heartbeats then tell exactly what it holds
+        signal_world(&mut swarm, Signal::SIGSTOP)?;
+        let quiet = ipc_types::process::monotonic_ns() + 150_000_000;
+        let held = heartbeat_of(&mut observer, robot, Duration::from_secs(10), |h| {
+            h.sent_ns > quiet
+        })?;
+        swarm.running().kill_robot(robot)?;
+        let on_disk = restore(&state, robot)?;
+        assert_eq!(
+            memory_digest(&on_disk.memory),
+            held.memory_digest,
+            "cycle {cycle}: the journal holds what the robot held"
+        );
+        swarm.running().start_robot(robot)?;
+        let back = heartbeat_of(&mut observer, robot, Duration::from_secs(20), |h| {
+            h.incarnation != held.incarnation
+        })?;
+        assert_eq!(
+            (back.memory_digest, back.learned_seq),
+            (held.memory_digest, held.learned_seq),
+            "cycle {cycle}: the restarted robot holds what it held before the kill"
+        );
+        learned.push(held.learned_seq);
+        signal_world(&mut swarm, Signal::SIGCONT)?;
+        // let it learn some more in between
+        let now = observer.latest().map_or(0, |s| s.tick);
+        observer.wait_for_tick(now + 300, Duration::from_secs(60))?;
+    }
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    assert!(
+        learned.windows(2).all(|w| w[0] <= w[1]) && learned[19] > learned[0],
+        "it kept learning across the restarts: {learned:?}"
+    );
+    Ok(())
+}
+
+/// Waits up to 10 s for the swarm's stale files to be cleaned; returns those left.
+fn stale_after_cleaning(swarm: &TestSwarm) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let end = Instant::now() + Duration::from_secs(10);
+    loop {
+        let stale = swarm.namespace().stale_files()?;
+        if stale.is_empty() || Instant::now() > end {
+            return Ok(stale);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_hundred_kill_and_restart_cycles_leave_no_stale_shared_memory() -> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("hundred", LOCKSTEP)?;
+    let mut observer = swarm.observer()?;
+    settled(&mut observer, 3)?;
+    assert_eq!(
+        stale_after_cleaning(&swarm)?,
+        Vec::<std::path::PathBuf>::new()
+    );
+
+    // the check sees a dead robot's files while the world (the cleaner) is stopped
+    signal_world(&mut swarm, Signal::SIGSTOP)?;
+    swarm.running().kill_robot(1)?;
+    let seen = swarm.namespace().stale_files()?;
+    signal_world(&mut swarm, Signal::SIGCONT)?;
+    assert!(!seen.is_empty(), "a killed robot left nothing to clean?");
+    swarm.running().start_robot(1)?;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut incarnation: BTreeMap<u16, u64> = BTreeMap::new();
+    for cycle in 0..100 {
+        let robot = rng.random_range(1..=3u16);
+        swarm.running().kill_robot(robot)?;
+        swarm.running().start_robot(robot)?;
+        let old = incarnation.get(&robot).copied();
+        let up = heartbeat_of(&mut observer, robot, Duration::from_secs(20), |h| {
+            Some(h.incarnation) != old
+        })
+        .with_context(|| format!("cycle {cycle}: {}", swarm.logs()))?;
+        incarnation.insert(robot, up.incarnation);
+        std::thread::sleep(Duration::from_millis(rng.random_range(0..30)));
+        observer.broadcasts();
+    }
+    // everyone back in the roster, and the dead cleaned
+    settled(&mut observer, 3).with_context(|| swarm.logs())?;
+    let stale = stale_after_cleaning(&swarm)?;
+    let dead: Vec<_> = swarm
+        .namespace()
+        .nodes()?
+        .into_iter()
+        .filter(|n| !n.alive)
+        .collect();
+    let logs = swarm.logs();
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    assert!(dead.is_empty(), "dead nodes left: {dead:?}");
+    assert!(stale.is_empty(), "stale files: {stale:#?}");
+    assert!(
+        !logs.contains("ExceedsMax") && !logs.contains("corrupt"),
+        "{logs}"
+    );
+    assert!(
+        swarm.namespace().files().is_empty(),
+        "{:?}",
+        swarm.namespace().files()
+    );
+    Ok(())
+}
+
+/// A swarm's state directory with what three killed robots had journaled.
+fn journaled_state(tag: &str) -> anyhow::Result<(TestSwarm, std::path::PathBuf)> {
+    let mut swarm = TestSwarm::start(tag, LOCKSTEP)?;
+    let mut observer = swarm.observer()?;
+    observer.wait_for_tick(1500, Duration::from_secs(60))?;
+    drop(observer);
+    // killed, not stopped: a clean end would compact the journal into a snapshot
+    for r in 1..=3 {
+        swarm.running().kill_robot(r)?;
+    }
+    swarm.finish(Duration::from_secs(2))?;
+    let state = swarm.state_dir();
+    Ok((swarm, state))
+}
+
+#[test]
+fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -> anyhow::Result<()>
+{
+    let (first, state) = journaled_state("damaged")?;
+    let journal = Journal::dir_of(&state, 1).join("journal.bin");
+    let whole = restore(&state, 1)?;
+    assert!(whole.replayed >= 2, "too little journaled: {whole:?}");
+    let bytes = std::fs::read(&journal)?;
+    for damage in ["torn", "flipped"] {
+        let mut damaged = bytes.clone();
+        match damage {
+            "torn" => damaged.truncate(bytes.len() - 3),
+            _ => {
+                let at = bytes.len() - 6;
+                damaged[at] ^= 0x40;
+            }
+        }
+        std::fs::write(&journal, &damaged)?;
+        let expected = restore(&state, 1)?;
+        assert_eq!(expected.seq, whole.seq - 1, "{damage}: one record less");
+        assert!(expected.damage.is_some());
+        let mut swarm = TestSwarm::start_in_state(&format!("{damage}-again"), LOCKSTEP, &state)?;
+        let mut observer = swarm.observer()?;
+        let h = heartbeat_of(&mut observer, 1, Duration::from_secs(30), |_| true)?;
+        let log = swarm.log("robot-1");
+        drop(observer);
+        swarm.finish(Duration::from_secs(2))?;
+        assert!(
+            log.contains("the journal's end was damaged"),
+            "{damage}: no warning in\n{log}"
+        );
+        assert!(h.learned_seq >= expected.seq, "{damage}: {h:?}");
+        if h.learned_seq == expected.seq {
+            assert_eq!(h.memory_digest, memory_digest(&expected.memory));
+        }
+        // the robot compacted on its clean end: the restore is now whole and undamaged
+        let after = restore(&state, 1)?;
+        assert!(after.damage.is_none(), "{damage}: {after:?}");
+        assert!(after.seq >= expected.seq);
+        std::fs::write(&journal, &bytes)?;
+        std::fs::remove_file(Journal::dir_of(&state, 1).join("snapshot.bin")).ok();
+    }
+    drop(first);
+    Ok(())
+}
+
+fn robot_with_state(swarm: &str, state: &Path) -> anyhow::Result<std::process::Output> {
+    Ok(program("robot-proc")?
+        .args(["--swarm", swarm, "--id", "1", "--state-dir"])
+        .arg(state)
+        .output()?)
+}
+
+fn one_line(out: &std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    assert!(!out.status.success(), "it started: {err}");
+    assert_eq!(err.lines().count(), 1, "one line, got: {err}");
+    err
+}
+
+#[test]
+fn bad_state_is_refused_clearly_and_left_as_it_was() -> anyhow::Result<()> {
+    let scratch = swarm_tests::Scratch::new("bad-state")?;
+    let swarm = swarm_tests::unique_swarm_id("bad-state");
+    let namespace = ipc_types::Namespace::new(&swarm)?;
+
+    // a state directory that is a file
+    let file = scratch.path().join("not-a-dir");
+    std::fs::write(&file, b"x")?;
+    let err = one_line(&robot_with_state(&swarm, &file)?);
+    assert!(
+        err.contains("cannot use the state directory") && err.contains("not-a-dir"),
+        "{err}"
+    );
+
+    // another robot's journal, and one of another version
+    let state = scratch.path().join("state");
+    let (mut j, _) = Journal::open(&state, 2, 1000)?;
+    j.append(&[robot_proc::memory::Learned::LightExperience { p_exp_light: 0.5 }])?;
+    drop(j);
+    std::fs::create_dir_all(Journal::dir_of(&state, 1))?;
+    let foreign = Journal::dir_of(&state, 1).join("journal.bin");
+    let original = std::fs::read(Journal::dir_of(&state, 2).join("journal.bin"))?;
+    std::fs::write(&foreign, &original)?;
+    let err = one_line(&robot_with_state(&swarm, &state)?);
+    assert!(err.contains("belongs to robot 2, not to robot 1"), "{err}");
+    assert_eq!(
+        std::fs::read(&foreign)?,
+        original,
+        "the journal was changed"
+    );
+
+    let mut other_version = original.clone();
+    other_version[8] = 0x7f;
+    other_version[12] = 1;
+    std::fs::write(&foreign, &other_version)?;
+    let err = one_line(&robot_with_state(&swarm, &state)?);
+    assert!(
+        err.contains("journal.bin") && err.contains("is of format 127"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&foreign)?, other_version);
+
+    // nothing of the swarm's shared memory was made
+    let left: Vec<_> = namespace
+        .files()
+        .into_iter()
+        .filter(|f| !f.is_dir())
+        .collect();
+    namespace.remove_files()?;
+    assert!(left.is_empty(), "{left:?}");
+    Ok(())
+}
