@@ -274,9 +274,13 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let before = observer.wait_for_tick(100, Duration::from_secs(60))?;
     let first = swarm.running().robot_pid(2).context("robot 2 runs")?;
     let config = swarm.dir().join("config.toml");
+    let state = swarm.state_dir();
+    let learned = robot_proc::persist::restore(&state, 2)?.seq;
     let out = program("robot-proc")?
         .args(["--swarm", swarm.namespace().id(), "--id", "2", "--config"])
         .arg(&config)
+        .arg("--state-dir")
+        .arg(&state)
         .output()?;
     assert!(!out.status.success());
     let err = stderr_line(&out);
@@ -289,6 +293,9 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     );
     let after = observer.wait_for_tick(before.tick + 200, Duration::from_secs(60))?;
     assert_eq!(after.robots_present, 3, "the swarm lost a robot");
+    // the refused one never touched the live robot's journal
+    let kept = robot_proc::persist::restore(&state, 2)?;
+    assert!(kept.seq >= learned && kept.damage.is_none(), "{kept:?}");
     assert!(
         swarm.running().robot_exited(2).is_none(),
         "the first robot-2 is alive"
