@@ -168,7 +168,9 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     loop {
         drain_heartbeats(&heartbeats, &mut links);
         publish_status(&runner, true);
-        if links.iter().all(|l| l.heard) {
+        // heard, and seen alive by a listing: else a listing taken just before a robot's node
+        // was made would keep it out of tick 0
+        if links.iter().all(|l| l.heard && liveness.seen_alive(l.id)) {
             break;
         }
         if started_waiting.elapsed() >= options.startup_timeout {
@@ -427,6 +429,11 @@ impl Liveness {
             stop,
             thread,
         }
+    }
+
+    /// Whether a listing has shown robot `id`'s node alive.
+    fn seen_alive(&self, id: u16) -> bool {
+        self.listings.load(Ordering::Acquire) > 0 && self.alive(id)
     }
 
     /// Whether robot `id`'s node is alive; `true` until the first listing is in.
