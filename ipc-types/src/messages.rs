@@ -453,6 +453,11 @@ pub struct RoundReport {
     pub broadcast_ns: u64,
     /// CLOCK_MONOTONIC of this member's receipt of the broadcast.
     pub received_ns: u64,
+    /// Its place in the relay, from 0 (the pivot's is `hops - 1`).
+    pub position: u16,
+    /// CLOCK_MONOTONIC of its own hop: when it sent its relay frame (the pivot: when it folded
+    /// its contribution, just before the broadcast).
+    pub sent_ns: u64,
 }
 
 /// Longest text a note carries.

@@ -315,6 +315,8 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
 
 /// Member `id`'s report of a round it applied at `received_ns`.
 pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u64) -> RoundReport {
+    let contributions = m.fold.contributions();
+    let own = contributions.iter().position(|c| c.robot.get() == id);
     RoundReport {
         protocol: PROTOCOL_VERSION,
         robot_id: id,
@@ -332,6 +334,8 @@ pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u6
             .unwrap_or(0),
         broadcast_ns: m.sent_ns,
         received_ns,
+        position: own.map_or(u16::MAX, |i| i as u16),
+        sent_ns: own.map_or(0, |i| contributions[i].stamp_ns),
     }
 }
 
@@ -468,5 +472,10 @@ mod tests {
             (r.first_ns, r.broadcast_ns, r.received_ns, r.hops),
             (1001, 5000, 9000, 3)
         );
+        assert_eq!((r.position, r.sent_ns), (0, 1001));
+        let second = round_report(2, MemberRole::Follower, &b, 9100);
+        assert_eq!((second.position, second.sent_ns), (1, 1002));
+        let stranger = round_report(9, MemberRole::Follower, &b, 9100);
+        assert_eq!(stranger.position, u16::MAX, "not in the fold");
     }
 }

@@ -7,7 +7,7 @@ use ipc_types::messages::RoundReport;
 use serde::Serialize;
 
 /// One round, once every contributor has reported it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct RoundTiming {
     /// The epoch (packed).
     pub epoch: u64,
@@ -21,9 +21,35 @@ pub struct RoundTiming {
     pub broadcast_ns: u64,
     /// CLOCK_MONOTONIC of the last member's receipt of the broadcast.
     pub last_received_ns: u64,
+    /// Each member's hop, by place in the relay (the pivot's last); 0 where unknown.
+    pub sent_ns: Vec<u64>,
+    /// The last receipt of the broadcast by a member other than the pivot (0: none).
+    pub followers_received_ns: u64,
 }
 
 impl RoundTiming {
+    /// The round's legs: each relay hop (from one member's send to the next one's, the last
+    /// into the pivot's broadcast), then the broadcast (to the last follower's receipt). They
+    /// add up to the round end to end. `None` when a stamp is missing or out of order.
+    pub fn legs(&self) -> Option<RoundLegs> {
+        let n = self.sent_ns.len();
+        if n < 2 || self.followers_received_ns == 0 {
+            return None;
+        }
+        let mut points: Vec<u64> = self.sent_ns[..n - 1].to_vec();
+        points.push(self.broadcast_ns);
+        points.push(self.followers_received_ns);
+        if points.contains(&0) || points.windows(2).any(|w| w[1] < w[0]) {
+            return None;
+        }
+        let gaps: Vec<u64> = points.windows(2).map(|w| w[1] - w[0]).collect();
+        let (broadcast, hops) = gaps.split_last()?;
+        Some(RoundLegs {
+            round: self.round,
+            hops: hops.to_vec(),
+            broadcast: *broadcast,
+        })
+    }
     /// From the first member's send to the last member's receipt, nanoseconds.
     pub fn end_to_end_ns(&self) -> u64 {
         self.last_received_ns.saturating_sub(self.first_ns)
@@ -35,13 +61,33 @@ impl RoundTiming {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Partial {
     hops: u16,
     reports: u16,
     first_ns: u64,
     broadcast_ns: u64,
     last_received_ns: u64,
+    sent_ns: Vec<u64>,
+    followers_received_ns: u64,
+}
+
+/// The legs of one round, nanoseconds: they add up to the round end to end.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RoundLegs {
+    /// The round.
+    pub round: u64,
+    /// Each relay hop in order: member 0 → 1, …, the last into the pivot's broadcast.
+    pub hops: Vec<u64>,
+    /// From the pivot's broadcast to the last follower's receipt.
+    pub broadcast: u64,
+}
+
+impl RoundLegs {
+    /// From the first member's send to the last follower's receipt.
+    pub fn end_to_end(&self) -> u64 {
+        self.hops.iter().sum::<u64>() + self.broadcast
+    }
 }
 
 /// Gathers round reports into rounds.
@@ -66,20 +112,31 @@ impl RoundTracker {
             first_ns: r.first_ns,
             broadcast_ns: r.broadcast_ns,
             last_received_ns: 0,
+            sent_ns: vec![0; usize::from(r.hops)],
+            followers_received_ns: 0,
         });
         p.reports += 1;
         p.last_received_ns = p.last_received_ns.max(r.received_ns);
+        let place = usize::from(r.position);
+        if let Some(s) = p.sent_ns.get_mut(place) {
+            *s = r.sent_ns;
+        }
+        if place + 1 < usize::from(p.hops) {
+            p.followers_received_ns = p.followers_received_ns.max(r.received_ns);
+        }
         if p.reports >= p.hops {
-            let p = *p;
-            self.open.remove(&key);
-            self.done.push(RoundTiming {
-                epoch: key.0,
-                round: key.1,
-                hops: p.hops,
-                first_ns: p.first_ns,
-                broadcast_ns: p.broadcast_ns,
-                last_received_ns: p.last_received_ns,
-            });
+            if let Some(p) = self.open.remove(&key) {
+                self.done.push(RoundTiming {
+                    epoch: key.0,
+                    round: key.1,
+                    hops: p.hops,
+                    first_ns: p.first_ns,
+                    broadcast_ns: p.broadcast_ns,
+                    last_received_ns: p.last_received_ns,
+                    sent_ns: p.sent_ns,
+                    followers_received_ns: p.followers_received_ns,
+                });
+            }
         }
     }
 
@@ -137,6 +194,8 @@ mod tests {
 
     fn report(robot: u16, round: u64, received_ns: u64) -> RoundReport {
         RoundReport {
+            position: robot - 1,
+            sent_ns: 1_000 * u64::from(robot),
             robot_id: robot,
             hops: 3,
             epoch: 7,
@@ -155,8 +214,15 @@ mod tests {
         t.observe(&report(1, 1, 9_000));
         assert!(t.complete().is_empty());
         t.observe(&report(2, 1, 7_000));
-        let r = t.complete()[0];
+        let r = &t.complete()[0];
         assert_eq!((r.end_to_end_ns(), r.relay_ns()), (8_000, 4_000));
+        // hops 1000 -> 2000 -> broadcast 5000, then the last follower's receipt at 9000
+        let legs = r.legs().unwrap();
+        assert_eq!(
+            (legs.hops.as_slice(), legs.broadcast),
+            ([1_000, 3_000].as_slice(), 4_000)
+        );
+        assert_eq!(legs.end_to_end(), 8_000);
         t.observe(&report(1, 2, 9_000));
         assert_eq!(t.incomplete(), 1);
     }
