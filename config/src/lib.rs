@@ -99,6 +99,28 @@ pub enum MoodSource {
     Entropy,
 }
 
+/// How a robot waits for its next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WaitMode {
+    /// Sleep on the process's wake event until a sender notifies it.
+    Event,
+    /// Look in a loop that yields the CPU after every empty look: lower latency, a busy core.
+    Spin,
+}
+
+impl std::str::FromStr for WaitMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "event" => Ok(WaitMode::Event),
+            "spin" => Ok(WaitMode::Spin),
+            other => Err(format!("`{other}` is neither `event` nor `spin`")),
+        }
+    }
+}
+
 /// The swarm as a whole and its clock.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +141,8 @@ pub struct SwarmSettings {
     pub answer_deadline_ms: u64,
     /// Where moods come from.
     pub mood_source: MoodSource,
+    /// How robots wait for messages.
+    pub wait: WaitMode,
 }
 
 /// How robots tell each other they are alive.

@@ -19,12 +19,13 @@ use ipc_types::messages::{
 };
 use ipc_types::process::monotonic_ns;
 use ipc_types::services::{
-    self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_for_wake,
+    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
+    wait_for_wake,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
-use swarm_config::{MoodSource, SwarmConfig, derive_seed};
+use swarm_config::{MoodSource, SwarmConfig, WaitMode, derive_seed};
 use tracing::{debug, info, warn};
 
 use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected, Start};
@@ -99,6 +100,34 @@ pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState, start: St
         MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>(),
     };
     Brain::new(id, config, state, start, rng)
+}
+
+/// Spin mode's wait: one look per pass, yielding the CPU in between (three spinning processes
+/// on two cores stall for milliseconds otherwise). The signals and the wake event, which
+/// cost a system call each, are looked at only every so many passes.
+#[derive(Debug, Default)]
+struct Spinner {
+    passes: u32,
+}
+
+impl Spinner {
+    /// Passes between looks at the signals and the wake event.
+    const EVERY: u32 = 256;
+
+    fn look(&mut self, node: &Node<Transport>, listener: &WakeListener) -> Wake {
+        std::thread::yield_now();
+        self.passes = self.passes.wrapping_add(1);
+        if !self.passes.is_multiple_of(Self::EVERY) {
+            return Wake::Woken;
+        }
+        if node.wait(Duration::ZERO).is_err() {
+            return Wake::Stop;
+        }
+        // drained so that senders' notifications do not pile up
+        let mut gone = false;
+        let _ = listener.try_wait(|a| gone |= a.id == PEER_GONE);
+        if gone { Wake::PeerGone } else { Wake::Woken }
+    }
 }
 
 /// The robot's ports; those toward other robots open when first needed.
@@ -280,6 +309,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let mut dropped = 0u64;
     let mut waiting_since: Option<Instant> = None;
     let mut last_liveness: Option<Instant> = None;
+    let mut spin = Spinner::default();
     info!(id = id.get(), swarm = %options.swarm, "robot up");
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
@@ -288,7 +318,10 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
             None => WAIT_SLICE,
         };
-        let wake = wait_for_wake(&waitset, &listener, slice)?;
+        let wake = match config.swarm.wait {
+            WaitMode::Event => wait_for_wake(&waitset, &listener, slice)?,
+            WaitMode::Spin => spin.look(&node, &listener),
+        };
         if wake == Wake::Stop {
             break;
         }
