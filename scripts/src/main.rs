@@ -130,6 +130,67 @@ enum Command {
         #[arg(long)]
         strict: bool,
     },
+    /// Profile the latency of group decisions, hop by hop, in one run: the real swarm's rounds
+    /// in real time, a bare iceoryx2 relay of the same topology and message sizes (the
+    /// transport floor), and the same relay over Unix domain sockets. Prints one table of
+    /// p50/p90/p99/p99.9/max per leg, writes latency.csv, latency.json and latency.png.
+    ProfileLatency {
+        /// Robots (members of the relay).
+        #[arg(long, default_value_t = 3)]
+        robots: u16,
+        /// Rounds measured in each of the three, after a warm-up of 200.
+        #[arg(long, default_value_t = 5000)]
+        rounds: u64,
+        /// Decision rounds per second.
+        #[arg(long = "rate", value_name = "HZ", default_value_t = 1000.0)]
+        rate_hz: f64,
+        /// How members wait: sleep on an event, or poll and yield.
+        #[arg(long, default_value = "event", value_parser = clap::value_parser!(swarm_config::WaitMode))]
+        mode: swarm_config::WaitMode,
+        /// Pin every member to these CPUs (e.g. 0, or 0-1).
+        #[arg(long, value_name = "CPUS")]
+        pin: Option<String>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/profile")]
+        out: PathBuf,
+        /// Exit non-zero when the swarm's end-to-end p99 exceeds this (e.g. p99=2ms).
+        #[arg(long, value_parser = swarm_tools::profile::parse_budget)]
+        budget: Option<std::time::Duration>,
+        /// Kill the first follower after this many measured rounds, and report the gap until
+        /// the roster re-formed and the latency after.
+        #[arg(long, value_name = "ROUND")]
+        kill_at: Option<u64>,
+        /// Also run the bare relays with payloads from 128 B to 1 MiB.
+        #[arg(long)]
+        sweep: bool,
+        /// Configuration laid over the defaults (config/swarm.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// One member of a bare relay (run by profile-latency).
+    #[command(hide = true)]
+    RelayNode {
+        #[arg(long, value_enum)]
+        transport: swarm_tools::floor::FloorTransport,
+        #[arg(long, value_parser = clap::value_parser!(swarm_config::WaitMode))]
+        mode: swarm_config::WaitMode,
+        #[arg(long)]
+        index: usize,
+        #[arg(long)]
+        members: usize,
+        #[arg(long)]
+        relay_bytes: usize,
+        #[arg(long)]
+        broadcast_bytes: usize,
+        #[arg(long)]
+        rounds: u64,
+        #[arg(long)]
+        rate: f64,
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long)]
+        swarm: String,
+    },
     /// Simulate a swarm in this one process, in lockstep: the same world and robots as a
     /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
     /// summary.json into DIR and prints what the robots did and how well the formation held.
@@ -249,6 +310,60 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::ProfileLatency {
+            robots,
+            rounds,
+            rate_hz,
+            mode,
+            pin,
+            out,
+            budget,
+            kill_at,
+            sweep,
+            config,
+        } => {
+            let pin = pin
+                .map(|p| swarm_tools::profile::parse_cpus(&p))
+                .transpose()
+                .map_err(|e| anyhow::anyhow!("--pin {e}"))?;
+            let options = swarm_tools::profile::ProfileOptions {
+                config,
+                robots,
+                rounds,
+                rate_hz,
+                mode,
+                pin,
+                out,
+                budget_p99: budget,
+                kill_at,
+                sweep,
+                ..Default::default()
+            };
+            swarm_tools::profile::profile(&options).map(|_| ())
+        }
+        Command::RelayNode {
+            transport,
+            mode,
+            index,
+            members,
+            relay_bytes,
+            broadcast_bytes,
+            rounds,
+            rate,
+            dir,
+            swarm,
+        } => swarm_tools::floor::run_member(&swarm_tools::floor::FloorMember {
+            index,
+            members,
+            transport,
+            mode,
+            relay_bytes,
+            broadcast_bytes,
+            rounds,
+            rate_hz: rate,
+            dir,
+            swarm,
+        }),
         Command::Simulate { swarm, out, settle } => {
             let config = resolve_config(&swarm.options())?;
             simulate_command(&config, &out, settle)

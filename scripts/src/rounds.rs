@@ -124,19 +124,19 @@ impl RoundTracker {
         if place + 1 < usize::from(p.hops) {
             p.followers_received_ns = p.followers_received_ns.max(r.received_ns);
         }
-        if p.reports >= p.hops {
-            if let Some(p) = self.open.remove(&key) {
-                self.done.push(RoundTiming {
-                    epoch: key.0,
-                    round: key.1,
-                    hops: p.hops,
-                    first_ns: p.first_ns,
-                    broadcast_ns: p.broadcast_ns,
-                    last_received_ns: p.last_received_ns,
-                    sent_ns: p.sent_ns,
-                    followers_received_ns: p.followers_received_ns,
-                });
-            }
+        if p.reports >= p.hops
+            && let Some(p) = self.open.remove(&key)
+        {
+            self.done.push(RoundTiming {
+                epoch: key.0,
+                round: key.1,
+                hops: p.hops,
+                first_ns: p.first_ns,
+                broadcast_ns: p.broadcast_ns,
+                last_received_ns: p.last_received_ns,
+                sent_ns: p.sent_ns,
+                followers_received_ns: p.followers_received_ns,
+            });
         }
     }
 

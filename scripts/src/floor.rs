@@ -1,0 +1,577 @@
+//! The transport floor: a bare relay of the swarm's topology (member 0 → 1 → … → pivot, then
+//! the pivot's broadcast to every other member) with no runtime around it, over iceoryx2 or
+//! over Unix domain sockets. Each member is its own process (`swarm relay-node`); what it
+//! measures is what the transport itself costs, to hold the swarm's rounds against.
+//!
+//! Every member writes `member-<i>.csv` (`round,sent_ns,received_ns`): when it sent its relay
+//! hop (the pivot: its broadcast) and when it had the broadcast (the pivot: when it sent it).
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use ipc_types::process::monotonic_ns;
+use ipc_types::{Namespace, Transport};
+use serde::Serialize;
+pub use swarm_config::WaitMode;
+
+/// Which transport a bare relay runs over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum FloorTransport {
+    /// iceoryx2 publish-subscribe with one wake event per member, waited on directly.
+    Iceoryx2,
+    /// Unix domain stream sockets, one per link.
+    Uds,
+}
+
+/// One member of a bare relay.
+#[derive(Debug, Clone)]
+pub struct FloorMember {
+    /// Its place in the relay, from 0; the last is the pivot.
+    pub index: usize,
+    /// Members in the relay.
+    pub members: usize,
+    /// Transport.
+    pub transport: FloorTransport,
+    /// Waiting.
+    pub mode: WaitMode,
+    /// Bytes of a relay message.
+    pub relay_bytes: usize,
+    /// Bytes of a broadcast.
+    pub broadcast_bytes: usize,
+    /// Rounds member 0 starts.
+    pub rounds: u64,
+    /// Rounds per second.
+    pub rate_hz: f64,
+    /// Directory of the sockets, the ready marks and the results.
+    pub dir: PathBuf,
+    /// iceoryx2 namespace id.
+    pub swarm: String,
+}
+
+/// The round number that tells every member to finish.
+const END: u64 = u64::MAX;
+/// Longest wait for one message before looking again (a lost wake-up costs this much).
+const SLICE: Duration = Duration::from_millis(5);
+
+/// The links of a member, whatever the transport.
+trait Links {
+    /// Sends round `round` to the next member.
+    fn relay(&mut self, round: u64) -> anyhow::Result<()>;
+    /// Sends round `round` to every other member (pivot).
+    fn broadcast(&mut self, round: u64) -> anyhow::Result<()>;
+    /// The next relay message that has come, if any.
+    fn take_relay(&mut self) -> anyhow::Result<Option<u64>>;
+    /// The next broadcast that has come, if any.
+    fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>>;
+    /// Sleeps until a message may have come, or `timeout`.
+    fn wait(&mut self, timeout: Duration) -> anyhow::Result<()>;
+}
+
+fn ready_mark(dir: &Path, index: usize) -> PathBuf {
+    dir.join(format!("ready-{index}"))
+}
+
+fn wait_for_marks(dir: &Path, members: usize, prefix: &str) -> anyhow::Result<()> {
+    let end = Instant::now() + Duration::from_secs(20);
+    while (0..members).any(|i| !dir.join(format!("{prefix}-{i}")).exists()) {
+        if Instant::now() > end {
+            bail!("the other members did not come up within 20 s");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// Runs one member to the end and writes its `member-<i>.csv`.
+pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
+    if m.members < 2 || m.index >= m.members {
+        bail!(
+            "member {} of {}: a relay needs 2 or more members",
+            m.index,
+            m.members
+        );
+    }
+    let mut links: Box<dyn Links> = match m.transport {
+        FloorTransport::Iceoryx2 => Box::new(IoxLinks::open(m)?),
+        FloorTransport::Uds => Box::new(UdsLinks::open(m)?),
+    };
+    // up: then every link is made before the first round
+    std::fs::write(dir_mark(&m.dir, "up", m.index), b"")?;
+    wait_for_marks(&m.dir, m.members, "up")?;
+    let records = relay_loop(m, links.as_mut())?;
+    let mut csv = String::from("round,sent_ns,received_ns\n");
+    for (round, sent, received) in records {
+        csv.push_str(&format!("{round},{sent},{received}\n"));
+    }
+    std::fs::write(m.dir.join(format!("member-{}.csv", m.index)), csv)?;
+    Ok(())
+}
+
+fn dir_mark(dir: &Path, prefix: &str, index: usize) -> PathBuf {
+    dir.join(format!("{prefix}-{index}"))
+}
+
+/// The member's part of every round: `(round, sent_ns, received_ns)`.
+fn relay_loop(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<Vec<(u64, u64, u64)>> {
+    let pivot = m.index == m.members - 1;
+    let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
+    let give_up = Instant::now() + period * (m.rounds as u32 + 10) + Duration::from_secs(20);
+    let mut sent: Vec<(u64, u64)> = Vec::new();
+    let mut received: Vec<(u64, u64)> = Vec::new();
+    let wait = |links: &mut dyn Links, until: Option<Instant>| -> anyhow::Result<()> {
+        match m.mode {
+            WaitMode::Event => {
+                let t = until.map_or(SLICE, |u| u.saturating_duration_since(Instant::now()));
+                links.wait(t.min(SLICE))
+            }
+            WaitMode::Spin => {
+                std::thread::yield_now();
+                Ok(())
+            }
+        }
+    };
+    if m.index == 0 {
+        // a moment for the links to connect, then rounds at the rate
+        let start = Instant::now() + Duration::from_millis(50);
+        for round in 0..=m.rounds {
+            let due = start + period * round as u32;
+            // rounds never overlap: the next starts when due and once the last is back (or
+            // lost); two large rounds in flight at once would deadlock full socket buffers
+            let last_back = |received: &[(u64, u64)]| {
+                round == 0 || received.last().is_some_and(|(r, _)| *r == round - 1)
+            };
+            let lost_after = Instant::now() + Duration::from_millis(100);
+            while Instant::now() < due || (!last_back(&received) && Instant::now() < lost_after) {
+                drain_broadcasts(links, &mut received)?;
+                let until = if Instant::now() < due {
+                    due
+                } else {
+                    lost_after
+                };
+                wait(links, Some(until))?;
+            }
+            let r = if round == m.rounds { END } else { round };
+            let at = monotonic_ns();
+            links.relay(r)?;
+            sent.push((r, at));
+        }
+        // the last broadcasts
+        let end = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < end && !received.iter().any(|(r, _)| *r == END) {
+            drain_broadcasts(links, &mut received)?;
+            wait(links, None)?;
+        }
+    } else {
+        let mut done = false;
+        while !done && Instant::now() < give_up {
+            while let Some(r) = links.take_relay()? {
+                if pivot {
+                    let at = monotonic_ns();
+                    links.broadcast(r)?;
+                    sent.push((r, at));
+                    received.push((r, at));
+                    done |= r == END;
+                } else {
+                    let at = monotonic_ns();
+                    links.relay(r)?;
+                    sent.push((r, at));
+                }
+            }
+            if !pivot {
+                let before = received.len();
+                drain_broadcasts(links, &mut received)?;
+                done |= received[before..].iter().any(|(r, _)| *r == END);
+            }
+            if !done {
+                wait(links, None)?;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (round, at) in sent.into_iter().filter(|(r, _)| *r != END) {
+        if let Some((_, got)) = received.iter().find(|(r, _)| *r == round) {
+            out.push((round, at, *got));
+        }
+    }
+    Ok(out)
+}
+
+fn drain_broadcasts(links: &mut dyn Links, received: &mut Vec<(u64, u64)>) -> anyhow::Result<()> {
+    while let Some(r) = links.take_broadcast()? {
+        received.push((r, monotonic_ns()));
+    }
+    Ok(())
+}
+
+/// A message's first 8 bytes are its round; the rest is payload of the requested size, made
+/// once: each hop copies its message into the transport (shared memory, or the socket).
+fn stamp_round(buf: &mut [u8], round: u64) {
+    buf[..8].copy_from_slice(&round.to_le_bytes());
+}
+
+fn round_of(bytes: &[u8]) -> Option<u64> {
+    let head: [u8; 8] = bytes.get(..8)?.try_into().ok()?;
+    Some(u64::from_le_bytes(head))
+}
+
+struct IoxLinks {
+    _node: Node<Transport>,
+    relay_out: Option<Publisher<Transport, [u8], ()>>,
+    relay_in: Option<Subscriber<Transport, [u8], ()>>,
+    broadcast_out: Option<Publisher<Transport, [u8], ()>>,
+    broadcast_in: Option<Subscriber<Transport, [u8], ()>>,
+    wake_next: Option<Notifier<Transport>>,
+    wake_all: Vec<Notifier<Transport>>,
+    listener: Listener<Transport>,
+    relay_buf: Vec<u8>,
+    broadcast_buf: Vec<u8>,
+}
+
+impl IoxLinks {
+    fn open(m: &FloorMember) -> anyhow::Result<Self> {
+        let ns = Namespace::new(&m.swarm)?;
+        let node = ns.create_node(&format!("floor-{}", m.index))?;
+        let members = m.members;
+        let pubsub = |name: &str| -> anyhow::Result<_> {
+            node.service_builder(&ServiceName::new(name)?)
+                .publish_subscribe::<[u8]>()
+                .max_publishers(2)
+                .max_subscribers(members + 1)
+                .max_nodes(members + 2)
+                .subscriber_max_buffer_size(16)
+                .enable_safe_overflow(true)
+                .open_or_create()
+                .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+        };
+        let event = |i: usize| -> anyhow::Result<_> {
+            let name = format!("floor/wake/{i}");
+            node.service_builder(&ServiceName::new(&name)?)
+                .event()
+                .max_notifiers(members + 1)
+                .max_listeners(2)
+                .max_nodes(members + 2)
+                // fewer ids, fewer counters to drain on every wake
+                .event_id_max_value(1)
+                .open_or_create()
+                .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+        };
+        let pivot = m.index == members - 1;
+        let publisher = |svc: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            Transport,
+            [u8],
+            (),
+        >,
+                         bytes: usize|
+         -> anyhow::Result<_> {
+            svc.publisher_builder()
+                .initial_max_slice_len(bytes)
+                .backpressure_strategy(BackpressureStrategy::DiscardData)
+                .create()
+                .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))
+        };
+        let listener = event(m.index)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("listener: {e:?}"))?;
+        let relay_in = if m.index > 0 {
+            Some(
+                pubsub(&format!("floor/relay/{}", m.index))?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?,
+            )
+        } else {
+            None
+        };
+        let broadcast = pubsub("floor/broadcast")?;
+        let broadcast_in = if pivot {
+            None
+        } else {
+            Some(
+                broadcast
+                    .subscriber_builder()
+                    .create()
+                    .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?,
+            )
+        };
+        // the subscribers exist before anyone publishes
+        std::fs::write(ready_mark(&m.dir, m.index), b"")?;
+        wait_for_marks(&m.dir, members, "ready")?;
+        let (relay_out, wake_next) = if pivot {
+            (None, None)
+        } else {
+            let next = m.index + 1;
+            let svc = pubsub(&format!("floor/relay/{next}"))?;
+            let notifier = event(next)?
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?;
+            (Some(publisher(&svc, m.relay_bytes)?), Some(notifier))
+        };
+        let (broadcast_out, wake_all) = if pivot {
+            let mut all = Vec::new();
+            for i in 0..members - 1 {
+                all.push(
+                    event(i)?
+                        .notifier_builder()
+                        .create()
+                        .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?,
+                );
+            }
+            (Some(publisher(&broadcast, m.broadcast_bytes)?), all)
+        } else {
+            (None, Vec::new())
+        };
+        Ok(Self {
+            _node: node,
+            relay_out,
+            relay_in,
+            broadcast_out,
+            broadcast_in,
+            wake_next,
+            wake_all,
+            listener,
+            relay_buf: vec![1; m.relay_bytes.max(8)],
+            broadcast_buf: vec![2; m.broadcast_bytes.max(8)],
+        })
+    }
+}
+
+impl Links for IoxLinks {
+    fn relay(&mut self, round: u64) -> anyhow::Result<()> {
+        if let Some(p) = &self.relay_out {
+            stamp_round(&mut self.relay_buf, round);
+            p.loan_slice_uninit(self.relay_buf.len())
+                .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
+                .write_from_slice(&self.relay_buf)
+                .send()
+                .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+        }
+        if let Some(n) = &self.wake_next {
+            let _ = n.notify();
+        }
+        Ok(())
+    }
+
+    fn broadcast(&mut self, round: u64) -> anyhow::Result<()> {
+        if let Some(p) = &self.broadcast_out {
+            stamp_round(&mut self.broadcast_buf, round);
+            p.loan_slice_uninit(self.broadcast_buf.len())
+                .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
+                .write_from_slice(&self.broadcast_buf)
+                .send()
+                .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+        }
+        for n in &self.wake_all {
+            let _ = n.notify();
+        }
+        Ok(())
+    }
+
+    fn take_relay(&mut self) -> anyhow::Result<Option<u64>> {
+        take(self.relay_in.as_ref())
+    }
+
+    fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>> {
+        take(self.broadcast_in.as_ref())
+    }
+
+    fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        // a zero timeout would be taken as none at all: the socket would block for good
+        let waited = if timeout < Duration::from_micros(1) {
+            self.listener.try_wait(|_| {})
+        } else {
+            self.listener.timed_wait(|_| {}, timeout)
+        };
+        waited.map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+        Ok(())
+    }
+}
+
+fn take(sub: Option<&Subscriber<Transport, [u8], ()>>) -> anyhow::Result<Option<u64>> {
+    let Some(sub) = sub else { return Ok(None) };
+    match sub.receive() {
+        Ok(Some(sample)) => Ok(round_of(sample.payload())),
+        Ok(None) => Ok(None),
+        Err(e) => bail!("receive: {e:?}"),
+    }
+}
+
+struct UdsLinks {
+    relay_out: Option<UnixStream>,
+    relay_in: Option<UnixStream>,
+    broadcast_out: Vec<UnixStream>,
+    broadcast_in: Option<UnixStream>,
+    relay_buf: Vec<u8>,
+    broadcast_buf: Vec<u8>,
+}
+
+impl UdsLinks {
+    fn open(m: &FloorMember) -> anyhow::Result<Self> {
+        let path = |i: usize| m.dir.join(format!("member-{i}.sock"));
+        let _ = std::fs::remove_file(path(m.index));
+        let listener = UnixListener::bind(path(m.index))
+            .with_context(|| format!("binding {}", path(m.index).display()))?;
+        std::fs::write(ready_mark(&m.dir, m.index), b"")?;
+        wait_for_marks(&m.dir, m.members, "ready")?;
+        let pivot = m.index == m.members - 1;
+        // a link's first byte says what it carries: 1 relay, 2 broadcast
+        let connect = |to: usize, kind: u8| -> anyhow::Result<UnixStream> {
+            let mut s = UnixStream::connect(path(to))
+                .with_context(|| format!("connecting to {}", path(to).display()))?;
+            s.write_all(&[kind])?;
+            Ok(s)
+        };
+        let relay_out = if pivot {
+            None
+        } else {
+            Some(connect(m.index + 1, 1)?)
+        };
+        let mut broadcast_out = Vec::new();
+        if pivot {
+            for i in 0..m.members - 1 {
+                broadcast_out.push(connect(i, 2)?);
+            }
+        }
+        let expected = usize::from(m.index > 0) + usize::from(!pivot);
+        let (mut relay_in, mut broadcast_in) = (None, None);
+        for _ in 0..expected {
+            let (mut s, _) = listener.accept()?;
+            let mut kind = [0u8];
+            s.read_exact(&mut kind)?;
+            match kind[0] {
+                1 => relay_in = Some(s),
+                _ => broadcast_in = Some(s),
+            }
+        }
+        for s in relay_in
+            .iter()
+            .chain(broadcast_in.iter())
+            .chain(relay_out.iter())
+            .chain(broadcast_out.iter())
+        {
+            // non-blocking in both modes: event mode sleeps in poll(2), spin mode yields
+            s.set_nonblocking(true)?;
+        }
+        let _ = std::fs::remove_file(path(m.index));
+        Ok(Self {
+            relay_out,
+            relay_in,
+            broadcast_out,
+            broadcast_in,
+            relay_buf: vec![1; m.relay_bytes.max(8)],
+            broadcast_buf: vec![2; m.broadcast_bytes.max(8)],
+        })
+    }
+}
+
+/// Fills `buf` as the message of `round` and writes it whole.
+fn write_message(s: &mut UnixStream, buf: &mut [u8], round: u64) -> anyhow::Result<()> {
+    stamp_round(buf, round);
+    let mut at = 0;
+    while at < buf.len() {
+        match s.write(&buf[at..]) {
+            Ok(n) => at += n,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::yield_now(),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
+}
+
+/// The next message on `link`, if one has come; a link its peer closed (it finished first)
+/// is let go.
+fn take_from(link: &mut Option<UnixStream>, buf: &mut [u8]) -> anyhow::Result<Option<u64>> {
+    let Some(s) = link.as_mut() else {
+        return Ok(None);
+    };
+    match read_message(s, buf)? {
+        Received::Message(round) => Ok(round),
+        Received::Nothing => Ok(None),
+        Received::Closed => {
+            *link = None;
+            Ok(None)
+        }
+    }
+}
+
+enum Received {
+    Message(Option<u64>),
+    Nothing,
+    Closed,
+}
+
+/// Reads one whole message if its first bytes have come.
+fn read_message(s: &mut UnixStream, buf: &mut [u8]) -> anyhow::Result<Received> {
+    let mut at = match s.read(&mut buf[..]) {
+        Ok(0) => return Ok(Received::Closed),
+        Ok(n) => n,
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(Received::Nothing),
+        Err(e) => return Err(e.into()),
+    };
+    while at < buf.len() {
+        match s.read(&mut buf[at..]) {
+            Ok(0) => bail!("link closed in the middle of a message"),
+            Ok(n) => at += n,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::yield_now(),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(Received::Message(round_of(buf)))
+}
+
+impl Links for UdsLinks {
+    fn relay(&mut self, round: u64) -> anyhow::Result<()> {
+        if let Some(s) = self.relay_out.as_mut() {
+            write_message(s, &mut self.relay_buf, round)?;
+        }
+        Ok(())
+    }
+
+    fn broadcast(&mut self, round: u64) -> anyhow::Result<()> {
+        // member 0 last: once it has the round, every other member has read all but what its
+        // socket buffer holds, so member 0's next round cannot meet a broadcast still being
+        // written (full buffers both ways would deadlock large messages)
+        for s in self.broadcast_out.iter_mut().rev() {
+            write_message(s, &mut self.broadcast_buf, round)?;
+        }
+        Ok(())
+    }
+
+    fn take_relay(&mut self) -> anyhow::Result<Option<u64>> {
+        take_from(&mut self.relay_in, &mut self.relay_buf)
+    }
+
+    fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>> {
+        take_from(&mut self.broadcast_in, &mut self.broadcast_buf)
+    }
+
+    fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        use std::os::fd::AsFd;
+        let mut fds: Vec<PollFd> = self
+            .relay_in
+            .iter()
+            .chain(self.broadcast_in.iter())
+            .map(|s| PollFd::new(s.as_fd(), PollFlags::POLLIN))
+            .collect();
+        let ms = PollTimeout::try_from(timeout.as_millis().clamp(1, 1000) as i32)
+            .unwrap_or(PollTimeout::ZERO);
+        if fds.is_empty() {
+            std::thread::sleep(timeout);
+        } else {
+            poll(&mut fds, ms)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,926 @@
+//! `swarm profile-latency`: the latency of group decisions, hop by hop, against the transport
+//! floor, in one invocation on one machine: (a) the real swarm's decision rounds in real time,
+//! (b) a bare iceoryx2 relay of the same topology and message sizes, (c) the same relay over
+//! Unix domain sockets.
+//!
+//! Every stamp is CLOCK_MONOTONIC, one clock for all processes of a host. A round's legs are
+//! its relay hops (from one member's send to the next one's; the last ends at the pivot's
+//! broadcast) and the broadcast (to the last follower's receipt); they add up to the round end
+//! to end exactly.
+
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use ipc_types::messages::{GroupBroadcast, RelayFrame};
+use ipc_types::services::{self, ServiceLimits};
+use nix::sched::{CpuSet, sched_setaffinity};
+use nix::unistd::Pid;
+use serde::Serialize;
+use swarm_config::{ClockMode, SwarmConfig, WaitMode};
+
+use crate::floor::FloorTransport;
+use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
+use crate::rounds::{Percentiles, RoundLegs, RoundTracker};
+use crate::supervise::{Programs, RunningSwarm, SwarmSpec};
+
+/// What to profile.
+#[derive(Debug, Clone)]
+pub struct ProfileOptions {
+    /// Configuration laid over the defaults.
+    pub config: Option<PathBuf>,
+    /// Robots (relay members).
+    pub robots: u16,
+    /// Rounds to measure in each system (after the warm-up).
+    pub rounds: u64,
+    /// Rounds per second.
+    pub rate_hz: f64,
+    /// How the members wait.
+    pub mode: WaitMode,
+    /// CPUs every member is pinned to, if any.
+    pub pin: Option<Vec<usize>>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// The end-to-end p99 the swarm must stay under.
+    pub budget_p99: Option<Duration>,
+    /// Kill the first follower once this many rounds were measured.
+    pub kill_at: Option<u64>,
+    /// Rounds run and not measured before the measured ones.
+    pub warmup: u64,
+    /// Also sweep the payload size over the bare relays.
+    pub sweep: bool,
+}
+
+impl Default for ProfileOptions {
+    fn default() -> Self {
+        Self {
+            config: None,
+            robots: 3,
+            rounds: 5000,
+            rate_hz: 1000.0,
+            mode: WaitMode::Event,
+            pin: None,
+            out: PathBuf::from("runs/profile"),
+            budget_p99: None,
+            kill_at: None,
+            warmup: 200,
+            sweep: false,
+        }
+    }
+}
+
+/// The latency of one system, microseconds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SystemProfile {
+    /// `swarm`, `iceoryx2` or `uds`.
+    pub system: String,
+    /// Rounds measured.
+    pub rounds: usize,
+    /// Each leg: `hop 1`, `hop 2`, …, `broadcast`.
+    pub legs: Vec<(String, Percentiles)>,
+    /// End to end.
+    pub end_to_end: Percentiles,
+}
+
+/// The legs of `rounds` as percentiles, in µs; `None` without a round.
+pub fn summarize(system: &str, rounds: &[RoundLegs]) -> Option<SystemProfile> {
+    let first = rounds.first()?;
+    let us =
+        |v: Vec<u64>| Percentiles::of(&v.into_iter().map(|ns| ns as f64 / 1e3).collect::<Vec<_>>());
+    let mut legs = Vec::new();
+    for hop in 0..first.hops.len() {
+        let v: Vec<u64> = rounds
+            .iter()
+            .filter_map(|r| r.hops.get(hop).copied())
+            .collect();
+        legs.push((format!("hop {}", hop + 1), us(v)?));
+    }
+    legs.push((
+        "broadcast".to_string(),
+        us(rounds.iter().map(|r| r.broadcast).collect())?,
+    ));
+    Some(SystemProfile {
+        system: system.to_string(),
+        rounds: rounds.len(),
+        legs,
+        end_to_end: us(rounds.iter().map(RoundLegs::end_to_end).collect())?,
+    })
+}
+
+/// What happened around a killed follower.
+#[derive(Debug, Clone, Serialize)]
+pub struct KillReport {
+    /// The follower killed.
+    pub robot: u16,
+    /// Measured rounds before the kill.
+    pub at_round: u64,
+    /// From the kill to the first round completed over the survivors, ms.
+    pub gap_ms: f64,
+    /// Rounds measured over the survivors after the kill.
+    pub rounds_after: usize,
+    /// End to end before the kill, µs.
+    pub before: Option<Percentiles>,
+    /// End to end over the survivors, µs.
+    pub after: Option<Percentiles>,
+}
+
+/// One point of the payload sweep: end-to-end p50 of each bare relay, µs.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepPoint {
+    /// Bytes of every message.
+    pub bytes: usize,
+    /// iceoryx2.
+    pub iceoryx2: Percentiles,
+    /// Unix domain sockets.
+    pub uds: Percentiles,
+}
+
+/// Everything one profile measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProfileReport {
+    /// Robots.
+    pub robots: u16,
+    /// Rounds per second.
+    pub rate_hz: f64,
+    /// `event` or `spin`.
+    pub mode: WaitMode,
+    /// CPUs the members ran on, if pinned.
+    pub pin: Option<Vec<usize>>,
+    /// Bytes of a relay frame and of a broadcast.
+    pub message_bytes: (usize, usize),
+    /// The swarm, the iceoryx2 floor, the UDS floor.
+    pub systems: Vec<SystemProfile>,
+    /// Swarm / iceoryx2 floor, end to end, at p50 and p99.
+    pub swarm_over_floor: Option<(f64, f64)>,
+    /// iceoryx2 floor / UDS, end to end, at p50 and p99.
+    pub iceoryx2_over_uds: Option<(f64, f64)>,
+    /// The killed follower, with `--kill-at`.
+    pub kill: Option<KillReport>,
+    /// The payload sweep, with `--sweep`.
+    pub sweep: Vec<SweepPoint>,
+}
+
+fn ratio(a: Option<&SystemProfile>, b: Option<&SystemProfile>) -> Option<(f64, f64)> {
+    let (a, b) = (a?, b?);
+    Some((
+        a.end_to_end.p50 / b.end_to_end.p50,
+        a.end_to_end.p99 / b.end_to_end.p99,
+    ))
+}
+
+/// Parses `p99=2ms` (also `us`, `µs`, `s`).
+pub fn parse_budget(text: &str) -> Result<Duration, String> {
+    let value = text
+        .strip_prefix("p99=")
+        .ok_or_else(|| format!("`{text}`: a budget reads p99=DURATION, e.g. p99=2ms"))?;
+    let split = value
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(value.len());
+    let (number, unit) = value.split_at(split);
+    let n: f64 = number
+        .parse()
+        .map_err(|_| format!("`{value}`: the duration needs a number, e.g. 2ms"))?;
+    let seconds = match unit {
+        "s" => n,
+        "ms" => n / 1e3,
+        "us" | "µs" => n / 1e6,
+        "ns" => n / 1e9,
+        _ => return Err(format!("`{unit}`: give the duration in s, ms, us or ns")),
+    };
+    if !seconds.is_finite() || seconds <= 0.0 {
+        return Err(format!("`{value}`: a budget must be positive"));
+    }
+    Ok(Duration::from_secs_f64(seconds))
+}
+
+/// Parses a CPU list: `0`, `0,1`, `0-1`.
+pub fn parse_cpus(text: &str) -> Result<Vec<usize>, String> {
+    let mut cpus = Vec::new();
+    for part in text.split(',').filter(|p| !p.is_empty()) {
+        let bad = || format!("`{part}` is not a CPU or a range of them (0, 0-1, 0,2)");
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b): (usize, usize) =
+                    (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+                if b < a {
+                    return Err(bad());
+                }
+                cpus.extend(a..=b);
+            }
+            None => cpus.push(part.parse().map_err(|_| bad())?),
+        }
+    }
+    if cpus.is_empty() {
+        return Err("no CPU given".to_string());
+    }
+    Ok(cpus)
+}
+
+fn pin(pid: u32, cpus: &[usize]) -> anyhow::Result<()> {
+    let mut set = CpuSet::new();
+    for &c in cpus {
+        set.set(c).with_context(|| format!("CPU {c}"))?;
+    }
+    sched_setaffinity(Pid::from_raw(pid as i32), &set)
+        .with_context(|| format!("pinning pid {pid} to CPUs {cpus:?}"))
+}
+
+/// Runs the profile, prints its table, writes `latency.csv`, `latency.json` and `latency.png`.
+pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
+    if options.robots < 2 {
+        bail!(
+            "--robots {}: a relay needs 2 or more robots",
+            options.robots
+        );
+    }
+    if options.rounds == 0 || !(options.rate_hz > 0.0 && options.rate_hz <= 10_000.0) {
+        bail!("--rounds must be positive and --rate between 0 and 10000 Hz");
+    }
+    std::fs::create_dir_all(&options.out)
+        .with_context(|| format!("creating {}", options.out.display()))?;
+    let bytes = (
+        std::mem::size_of::<RelayFrame>(),
+        std::mem::size_of::<GroupBroadcast>(),
+    );
+    let steps = 3 + u64::from(options.sweep) * SWEEP.len() as u64 * 2;
+    let bar = progress(steps);
+    let say = |text: &str| match &bar {
+        Some(b) => b.set_message(text.to_string()),
+        None => eprintln!("{text}"),
+    };
+
+    say("the swarm's rounds");
+    let (swarm_rounds, kill) = swarm_rounds(options)?;
+    tick(&bar);
+    let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
+    for transport in [FloorTransport::Iceoryx2, FloorTransport::Uds] {
+        say(&format!("the bare {} relay", name_of(transport)));
+        let rounds = floor_rounds(options, transport, bytes, options.rounds)?;
+        all.push((name_of(transport).to_string(), rounds));
+        tick(&bar);
+    }
+    let mut sweep = Vec::new();
+    if options.sweep {
+        for &size in SWEEP {
+            let rounds = options.rounds.min(1000);
+            say(&format!("sweep: {size} B over iceoryx2"));
+            let iox = floor_rounds(options, FloorTransport::Iceoryx2, (size, size), rounds)?;
+            tick(&bar);
+            say(&format!("sweep: {size} B over UDS"));
+            let uds = floor_rounds(options, FloorTransport::Uds, (size, size), rounds)?;
+            tick(&bar);
+            let p = |r: &[RoundLegs], s| summarize(s, r).map(|p| p.end_to_end);
+            if let (Some(iceoryx2), Some(uds)) = (p(&iox, "iceoryx2"), p(&uds, "uds")) {
+                sweep.push(SweepPoint {
+                    bytes: size,
+                    iceoryx2,
+                    uds,
+                });
+            }
+        }
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let systems: Vec<SystemProfile> = all
+        .iter()
+        .filter_map(|(name, rounds)| summarize(name, rounds))
+        .collect();
+    let find = |name: &str| systems.iter().find(|s| s.system == name);
+    let report = ProfileReport {
+        robots: options.robots,
+        rate_hz: options.rate_hz,
+        mode: options.mode,
+        pin: options.pin.clone(),
+        message_bytes: bytes,
+        swarm_over_floor: ratio(find("swarm"), find("iceoryx2")),
+        iceoryx2_over_uds: ratio(find("iceoryx2"), find("uds")),
+        systems,
+        kill,
+        sweep,
+    };
+    write_outputs(&options.out, &report, &all)?;
+    print_report(&report, &options.out);
+    if let Some(budget) = options.budget_p99 {
+        let swarm = find_system(&report, "swarm").context("the swarm completed no round")?;
+        let p99 = Duration::from_secs_f64(swarm.end_to_end.p99 / 1e6);
+        if p99 > budget {
+            bail!(
+                "budget exceeded: the swarm's end-to-end p99 is {:.1} µs, over p99={:?}",
+                swarm.end_to_end.p99,
+                budget
+            );
+        }
+        crate::say!(
+            "within budget: end-to-end p99 {:.1} µs ≤ {budget:?}",
+            swarm.end_to_end.p99
+        );
+    }
+    Ok(report)
+}
+
+fn find_system<'a>(r: &'a ProfileReport, name: &str) -> Option<&'a SystemProfile> {
+    r.systems.iter().find(|s| s.system == name)
+}
+
+/// Payload sizes of the sweep, bytes.
+const SWEEP: &[usize] = &[128, 1024, 8 << 10, 64 << 10, 256 << 10, 1 << 20];
+
+fn name_of(t: FloorTransport) -> &'static str {
+    match t {
+        FloorTransport::Iceoryx2 => "iceoryx2",
+        FloorTransport::Uds => "uds",
+    }
+}
+
+fn progress(steps: u64) -> Option<ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(steps);
+        let style = ProgressStyle::with_template("[{elapsed_precise}] {bar:20} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        bar.set_style(style);
+        bar.enable_steady_tick(Duration::from_millis(200));
+        bar
+    })
+}
+
+fn tick(bar: &Option<ProgressBar>) {
+    if let Some(b) = bar {
+        b.inc(1);
+    }
+}
+
+/// The swarm's configuration for profiling: real time, a control tick per round at the rate.
+fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
+    let mut config = SwarmConfig::load_or_default(options.config.as_deref())?;
+    config.swarm.robots = options.robots;
+    config.swarm.clock = ClockMode::Realtime;
+    config.swarm.duration = 0.0;
+    config.swarm.control_hz = options.rate_hz;
+    let dt = 1.0 / options.rate_hz;
+    config.swarm.physics_dt = dt / (dt / 0.001).round().max(1.0);
+    config.swarm.wait = options.mode;
+    config.formation.round_ticks = 1;
+    config
+        .validate()
+        .context("the profile's settings break a rule")?;
+    Ok(config)
+}
+
+/// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
+fn swarm_rounds(options: &ProfileOptions) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
+    let config = profile_config(options)?;
+    let dir = options.out.join("swarm");
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let config_path = dir.join("config.toml");
+    std::fs::write(&config_path, config.to_toml())?;
+    let id = crate::launch::fresh_swarm_id();
+    let ns = ipc_types::Namespace::new(&id)?;
+    let node = ns.create_node("observer-profile")?;
+    let limits = ServiceLimits::for_swarm(options.robots);
+    let stats = services::receiver(&services::stats(&node, &limits)?)?;
+    let spec = SwarmSpec {
+        swarm: id,
+        config: config_path,
+        robots: options.robots,
+        record: None,
+        report: None,
+        logs: Some(logs),
+        startup_timeout: 30.0,
+        env: Vec::new(),
+        state: None,
+    };
+    let mut running = RunningSwarm::launch(Programs::beside_this_program()?, spec)?;
+    if let Some(cpus) = &options.pin {
+        for r in 1..=options.robots {
+            if let Some(pid) = running.robot_pid(r) {
+                pin(pid, cpus)?;
+            }
+        }
+    }
+    let outcome = observe_rounds(options, &mut running, &node, &stats);
+    running.shutdown(Duration::from_secs(3));
+    drop(stats);
+    drop(node);
+    running.namespace().remove_files()?;
+    outcome
+}
+
+fn observe_rounds(
+    options: &ProfileOptions,
+    running: &mut RunningSwarm,
+    node: &iceoryx2::node::Node<ipc_types::Transport>,
+    stats: &services::Receiver<ipc_types::messages::RoundReport>,
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
+    let full = options.robots;
+    let mut tracker = RoundTracker::new();
+    let mut seen = 0;
+    let mut warm = 0u64;
+    let mut measured: Vec<(u16, u64, RoundLegs)> = Vec::new();
+    let mut kill: Option<(u16, u64, u64)> = None; // robot, at round, kill ns
+    let mut first_after: Option<u64> = None;
+    let limit = Duration::from_secs_f64((options.warmup + options.rounds) as f64 / options.rate_hz)
+        + Duration::from_secs(60);
+    let end = Instant::now() + limit;
+    let mut last_first_follower = 1;
+    while (measured.len() as u64) < options.rounds {
+        while let Ok(Some(r)) = stats.receive() {
+            if r.position == 0 {
+                last_first_follower = r.robot_id;
+            }
+            tracker.observe(&r);
+        }
+        for t in &tracker.complete()[seen..] {
+            let Some(legs) = t.legs() else { continue };
+            let hops = t.hops;
+            let expected = if kill.is_some() { full - 1 } else { full };
+            if hops != expected {
+                continue;
+            }
+            if warm < options.warmup {
+                warm += 1;
+                continue;
+            }
+            if let Some((_, _, at)) = kill
+                && first_after.is_none()
+                && t.first_ns > at
+            {
+                first_after = Some(t.first_ns);
+            }
+            if (measured.len() as u64) < options.rounds {
+                measured.push((hops, t.first_ns, legs));
+            }
+            if let Some(k) = options.kill_at
+                && kill.is_none()
+                && measured.len() as u64 >= k
+            {
+                let robot = last_first_follower;
+                let at = ipc_types::process::monotonic_ns();
+                running.kill_robot(robot)?;
+                kill = Some((robot, measured.len() as u64, at));
+            }
+        }
+        seen = tracker.complete().len();
+        if running.world_exited().is_some() {
+            bail!("the world ended before the rounds were measured");
+        }
+        if Instant::now() > end {
+            bail!(
+                "only {} of {} rounds completed within {limit:?}",
+                measured.len(),
+                options.rounds
+            );
+        }
+        if node.wait(Duration::from_millis(2)).is_err() {
+            bail!("interrupted");
+        }
+    }
+    let kill_report = kill.map(|(robot, at_round, at_ns)| {
+        let e2e = |hops: u16| {
+            let v: Vec<f64> = measured
+                .iter()
+                .filter(|(h, _, _)| *h == hops)
+                .map(|(_, _, l)| l.end_to_end() as f64 / 1e3)
+                .collect();
+            Percentiles::of(&v)
+        };
+        KillReport {
+            robot,
+            at_round,
+            gap_ms: first_after.map_or(f64::NAN, |f| f.saturating_sub(at_ns) as f64 / 1e6),
+            rounds_after: measured.iter().filter(|(h, _, _)| *h == full - 1).count(),
+            before: e2e(full),
+            after: e2e(full - 1),
+        }
+    });
+    // the table holds the full roster's rounds; after a kill, the survivors' are reported apart
+    let rounds = measured
+        .into_iter()
+        .filter(|(h, _, _)| *h == full || kill.is_none())
+        .map(|(_, _, l)| l)
+        .collect();
+    Ok((rounds, kill_report))
+}
+
+/// Runs a bare relay of `options.robots` members over `transport` and reads its rounds.
+fn floor_rounds(
+    options: &ProfileOptions,
+    transport: FloorTransport,
+    bytes: (usize, usize),
+    rounds: u64,
+) -> anyhow::Result<Vec<RoundLegs>> {
+    let members = usize::from(options.robots);
+    let dir = options
+        .out
+        .join(format!("floor-{}-{}", name_of(transport), bytes.0));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    std::fs::create_dir_all(&dir)?;
+    let id = crate::launch::fresh_swarm_id();
+    let me = std::env::current_exe().context("finding this program")?;
+    let total = options.warmup + rounds;
+    let mut children: Vec<Child> = Vec::new();
+    let spawned: anyhow::Result<()> = (|| {
+        for index in 0..members {
+            let child = Command::new(&me)
+                .arg("relay-node")
+                .args(["--transport", name_of(transport)])
+                .args(["--mode", mode_name(options.mode)])
+                .args(["--index", &index.to_string()])
+                .args(["--members", &members.to_string()])
+                .args(["--relay-bytes", &bytes.0.to_string()])
+                .args(["--broadcast-bytes", &bytes.1.to_string()])
+                .args(["--rounds", &total.to_string()])
+                .args(["--rate", &options.rate_hz.to_string()])
+                .arg("--dir")
+                .arg(&dir)
+                .args(["--swarm", &id])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(std::fs::File::create(
+                    dir.join(format!("member-{index}.log")),
+                )?)
+                .spawn()
+                .context("starting a relay member")?;
+            if let Some(cpus) = &options.pin {
+                pin(child.id(), cpus)?;
+            }
+            children.push(child);
+        }
+        Ok(())
+    })();
+    let limit = Duration::from_secs_f64(total as f64 / options.rate_hz) + Duration::from_secs(60);
+    let end = Instant::now() + limit;
+    let mut failed = spawned.err();
+    for c in &mut children {
+        loop {
+            match c.try_wait() {
+                Ok(Some(status)) if !status.success() && failed.is_none() => {
+                    failed = Some(anyhow::anyhow!(
+                        "a relay member ended with {status}: see {}",
+                        dir.display()
+                    ));
+                    break;
+                }
+                Ok(Some(_)) => break,
+                _ if Instant::now() > end => {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    failed.get_or_insert(anyhow::anyhow!(
+                        "the bare relay did not end within {limit:?}"
+                    ));
+                    break;
+                }
+                _ => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+    }
+    let _ = ipc_types::Namespace::new(&id).and_then(|ns| ns.remove_files());
+    if let Some(e) = failed {
+        for c in &mut children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        return Err(e);
+    }
+    let mut members_csv: Vec<BTreeMap<u64, (u64, u64)>> = Vec::new();
+    for index in 0..members {
+        let path = dir.join(format!("member-{index}.csv"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        members_csv.push(parse_member_csv(&text));
+    }
+    Ok(floor_legs(&members_csv, options.warmup, rounds))
+}
+
+fn mode_name(m: WaitMode) -> &'static str {
+    match m {
+        WaitMode::Event => "event",
+        WaitMode::Spin => "spin",
+    }
+}
+
+/// `round -> (sent_ns, received_ns)` of one member's CSV.
+fn parse_member_csv(text: &str) -> BTreeMap<u64, (u64, u64)> {
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',').map(|v| v.parse::<u64>().ok());
+            Some((f.next()??, (f.next()??, f.next()??)))
+        })
+        .collect()
+}
+
+/// The legs of the bare relay's rounds from every member's stamps; the first `warmup` rounds
+/// and rounds some member missed are left out, and at most `rounds` are kept.
+pub fn floor_legs(
+    members: &[BTreeMap<u64, (u64, u64)>],
+    warmup: u64,
+    rounds: u64,
+) -> Vec<RoundLegs> {
+    let Some((first, rest)) = members.split_first() else {
+        return Vec::new();
+    };
+    let n = members.len();
+    let mut out = Vec::new();
+    for (&round, _) in first.range(warmup..) {
+        let Some(stamps) = std::iter::once(first)
+            .chain(rest)
+            .map(|m| m.get(&round).copied())
+            .collect::<Option<Vec<(u64, u64)>>>()
+        else {
+            continue;
+        };
+        let receipt = stamps[..n - 1].iter().map(|s| s.1).max().unwrap_or(0);
+        let mut points: Vec<u64> = stamps.iter().map(|s| s.0).collect();
+        points.push(receipt);
+        if points.windows(2).any(|w| w[1] < w[0]) {
+            continue;
+        }
+        let gaps: Vec<u64> = points.windows(2).map(|w| w[1] - w[0]).collect();
+        if let Some((broadcast, hops)) = gaps.split_last() {
+            out.push(RoundLegs {
+                round,
+                hops: hops.to_vec(),
+                broadcast: *broadcast,
+            });
+        }
+        if out.len() as u64 >= rounds {
+            break;
+        }
+    }
+    out
+}
+
+fn write_outputs(
+    out: &Path,
+    report: &ProfileReport,
+    all: &[(String, Vec<RoundLegs>)],
+) -> anyhow::Result<()> {
+    let json = serde_json::to_string_pretty(report)?;
+    std::fs::write(out.join("latency.json"), json)?;
+    let mut csv = String::from("system,round,leg,ns\n");
+    for (system, rounds) in all {
+        for r in rounds {
+            for (i, h) in r.hops.iter().enumerate() {
+                csv.push_str(&format!("{system},{},hop {},{h}\n", r.round, i + 1));
+            }
+            csv.push_str(&format!("{system},{},broadcast,{}\n", r.round, r.broadcast));
+            csv.push_str(&format!(
+                "{system},{},end to end,{}\n",
+                r.round,
+                r.end_to_end()
+            ));
+        }
+    }
+    std::fs::write(out.join("latency.csv"), csv)?;
+    plot(out, report, all)?;
+    Ok(())
+}
+
+/// A histogram and a distribution of each system's end-to-end latency.
+fn plot(
+    out: &Path,
+    report: &ProfileReport,
+    all: &[(String, Vec<RoundLegs>)],
+) -> anyhow::Result<()> {
+    let top = report
+        .systems
+        .iter()
+        .map(|s| s.end_to_end.p99)
+        .fold(1.0, f64::max)
+        * 1.2;
+    const BINS: usize = 60;
+    let width = top / BINS as f64;
+    let mut histogram = Vec::new();
+    let mut distribution = Vec::new();
+    let mut peak: f64 = 1.0;
+    for (i, (system, rounds)) in all.iter().enumerate() {
+        if rounds.is_empty() {
+            continue;
+        }
+        let mut us: Vec<f64> = rounds.iter().map(|r| r.end_to_end() as f64 / 1e3).collect();
+        us.sort_by(f64::total_cmp);
+        let mut counts = [0usize; BINS];
+        for v in &us {
+            let b = ((v / width) as usize).min(BINS - 1);
+            counts[b] += 1;
+        }
+        let share: Vec<(f64, f64)> = counts
+            .iter()
+            .enumerate()
+            .map(|(b, &c)| ((b as f64 + 0.5) * width, 100.0 * c as f64 / us.len() as f64))
+            .collect();
+        peak = share.iter().map(|p| p.1).fold(peak, f64::max);
+        let color = PALETTE[i % PALETTE.len()];
+        histogram.push(Series {
+            label: system.clone(),
+            points: share,
+            color,
+            stroke: if system == "swarm" {
+                Stroke::Bold
+            } else {
+                Stroke::Solid
+            },
+        });
+        let cdf: Vec<(f64, f64)> = us
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k % (us.len() / 400).max(1) == 0)
+            .map(|(k, &v)| (v.min(top), 100.0 * (k + 1) as f64 / us.len() as f64))
+            .collect();
+        distribution.push(Series {
+            label: system.clone(),
+            points: cdf,
+            color,
+            stroke: if system == "swarm" {
+                Stroke::Bold
+            } else {
+                Stroke::Solid
+            },
+        });
+    }
+    let title = format!(
+        "Group decision latency, end to end: {} robots, {} Hz, {} mode{}",
+        report.robots,
+        report.rate_hz,
+        mode_name(report.mode),
+        report
+            .pin
+            .as_ref()
+            .map_or(String::new(), |p| format!(", pinned to CPUs {p:?}"))
+    );
+    let panels = [
+        Panel {
+            caption: "Histogram".to_string(),
+            x_label: "end to end (µs)".to_string(),
+            y_label: "rounds (%)".to_string(),
+            x_range: 0.0..top,
+            y_range: 0.0..peak * 1.1,
+            series: histogram,
+        },
+        Panel {
+            caption: "Distribution (up to 1.2 × the largest p99)".to_string(),
+            x_label: "end to end (µs)".to_string(),
+            y_label: "rounds at or under (%)".to_string(),
+            x_range: 0.0..top,
+            y_range: 0.0..100.0,
+            series: distribution,
+        },
+    ];
+    write_figure(&out.join("latency"), &title, &panels, (1400, 560))?;
+    Ok(())
+}
+
+/// Prints the table of a profile.
+pub fn print_report(r: &ProfileReport, out: &Path) {
+    crate::say!(
+        "group decision latency: {} robots, {} rounds per s, {} mode{}; relay frame {} B, broadcast {} B",
+        r.robots,
+        r.rate_hz,
+        mode_name(r.mode),
+        r.pin
+            .as_ref()
+            .map_or(String::new(), |p| format!(", pinned to CPUs {p:?}")),
+        r.message_bytes.0,
+        r.message_bytes.1
+    );
+    crate::say!(
+        "{:10} {:12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "system",
+        "leg (µs)",
+        "rounds",
+        "p50",
+        "p90",
+        "p99",
+        "p99.9",
+        "max"
+    );
+    for s in &r.systems {
+        let shown: Vec<&(String, Percentiles)> = if s.legs.len() <= 5 {
+            s.legs.iter().collect()
+        } else {
+            // many hops: the first two, and the broadcast
+            s.legs.iter().take(2).chain(s.legs.last()).collect()
+        };
+        for (leg, p) in shown
+            .into_iter()
+            .map(|(l, p)| (l.as_str(), p))
+            .chain([("end to end", &s.end_to_end)])
+        {
+            crate::say!(
+                "{:10} {:12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+                s.system,
+                leg,
+                p.count,
+                p.p50,
+                p.p90,
+                p.p99,
+                p.p999,
+                p.max
+            );
+        }
+    }
+    if let Some((p50, p99)) = r.swarm_over_floor {
+        crate::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+    }
+    if let Some((p50, p99)) = r.iceoryx2_over_uds {
+        crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+    }
+    if let Some(k) = &r.kill {
+        crate::say!(
+            "killed robot-{} after {} rounds: the roster re-formed {:.1} ms later; end to end p50 {} before, {} after ({} rounds over the survivors)",
+            k.robot,
+            k.at_round,
+            k.gap_ms,
+            k.before
+                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
+            k.after
+                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
+            k.rounds_after
+        );
+    }
+    if !r.sweep.is_empty() {
+        crate::say!("payload sweep, bare relays, end to end p50 (µs):");
+        crate::say!("{:>9} {:>10} {:>10}  faster", "bytes", "iceoryx2", "uds");
+        for p in &r.sweep {
+            crate::say!(
+                "{:>9} {:>10.1} {:>10.1}  {}",
+                p.bytes,
+                p.iceoryx2.p50,
+                p.uds.p50,
+                if p.iceoryx2.p50 < p.uds.p50 {
+                    "iceoryx2"
+                } else {
+                    "uds"
+                }
+            );
+        }
+        match r.sweep.iter().find(|p| p.iceoryx2.p50 < p.uds.p50) {
+            Some(p) => crate::say!("iceoryx2 beats UDS from {} B", p.bytes),
+            None => crate::say!("iceoryx2 did not beat UDS at any size"),
+        }
+    }
+    crate::say!(
+        "written into {}: latency.csv, latency.json, latency.png, latency.svg",
+        out.display()
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn budgets_and_cpu_lists_parse_or_say_why_not() {
+        assert_eq!(parse_budget("p99=2ms"), Ok(Duration::from_millis(2)));
+        assert_eq!(parse_budget("p99=150us"), Ok(Duration::from_micros(150)));
+        assert!(
+            parse_budget("p50=2ms")
+                .unwrap_err()
+                .contains("p99=DURATION")
+        );
+        assert!(
+            parse_budget("p99=2parsecs")
+                .unwrap_err()
+                .contains("s, ms, us or ns")
+        );
+        assert!(parse_budget("p99=0ms").is_err());
+        assert_eq!(parse_cpus("0"), Ok(vec![0]));
+        assert_eq!(parse_cpus("0-2,5"), Ok(vec![0, 1, 2, 5]));
+        assert!(parse_cpus("2-1").is_err());
+        assert!(parse_cpus("x").is_err());
+    }
+
+    fn member(rows: &[(u64, u64, u64)]) -> BTreeMap<u64, (u64, u64)> {
+        rows.iter().map(|&(r, s, g)| (r, (s, g))).collect()
+    }
+
+    #[test]
+    fn floor_rounds_split_into_legs_that_add_up() {
+        // three members: 0 sends at 100, 1 at 250, the pivot broadcasts at 400; 0 has it at
+        // 520, 1 at 480
+        let members = [
+            member(&[(0, 10, 40), (1, 100, 520), (2, 900, 1200)]),
+            member(&[(0, 20, 35), (1, 250, 480)]),
+            member(&[(0, 30, 30), (1, 400, 400), (2, 950, 950)]),
+        ];
+        let legs = floor_legs(&members, 1, 10);
+        assert_eq!(legs.len(), 1, "round 0 is warm-up, member 1 missed round 2");
+        assert_eq!(
+            (legs[0].hops.as_slice(), legs[0].broadcast),
+            ([150, 150].as_slice(), 120)
+        );
+        assert_eq!(legs[0].end_to_end(), 420);
+        let swarm = summarize("iceoryx2", &legs).unwrap();
+        assert_eq!(swarm.legs[0].0, "hop 1");
+        assert_eq!(swarm.legs[2].0, "broadcast");
+        assert_eq!(swarm.end_to_end.p50, 0.42);
+    }
+}

@@ -1,0 +1,81 @@
+//! The latency profiler against real processes: its numbers must be real.
+
+use std::collections::BTreeMap;
+
+use anyhow::Context;
+use swarm_tests::{Scratch, program};
+
+#[test]
+fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::Result<()> {
+    let dir = Scratch::new("profile")?;
+    let out = dir.path().join("profile");
+    // a budget no round can meet: the profile must still be written, then fail
+    let run = program("swarm")?
+        .args([
+            "profile-latency",
+            "--robots",
+            "3",
+            "--rounds",
+            "300",
+            "--rate",
+            "200",
+        ])
+        .args(["--budget", "p99=1ns", "--out"])
+        .arg(&out)
+        .output()?;
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "the budget was exceeded: {stdout}");
+    assert!(stderr.contains("budget exceeded"), "{stderr}");
+    for system in ["swarm", "iceoryx2", "uds"] {
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with(system) && l.contains("end to end")),
+            "{stdout}"
+        );
+    }
+
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json"))?)?;
+    let systems = report["systems"].as_array().context("systems")?;
+    assert_eq!(systems.len(), 3);
+    for s in systems {
+        assert_eq!(s["rounds"], 300, "{}", s["system"]);
+        let legs: Vec<&str> = s["legs"]
+            .as_array()
+            .context("legs")?
+            .iter()
+            .filter_map(|l| l[0].as_str())
+            .collect();
+        assert_eq!(legs, ["hop 1", "hop 2", "broadcast"]);
+    }
+
+    // every round: its legs, in order, add up to its end to end to the nanosecond
+    let csv = std::fs::read_to_string(out.join("latency.csv"))?;
+    let mut rounds: BTreeMap<(String, u64), Vec<(String, u64)>> = BTreeMap::new();
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let [system, round, leg, ns] = f.as_slice() else {
+            anyhow::bail!("bad line {line}");
+        };
+        rounds
+            .entry((system.to_string(), round.parse()?))
+            .or_default()
+            .push((leg.to_string(), ns.parse()?));
+    }
+    assert_eq!(rounds.len(), 900, "300 rounds of each of the three");
+    for ((system, round), legs) in &rounds {
+        let names: Vec<&str> = legs.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(
+            names,
+            ["hop 1", "hop 2", "broadcast", "end to end"],
+            "{system} {round}"
+        );
+        let sum: u64 = legs[..3].iter().map(|(_, ns)| ns).sum();
+        assert_eq!(sum, legs[3].1, "{system} round {round}");
+        assert!(legs[3].1 > 0, "{system} round {round} took no time");
+    }
+    assert!(out.join("latency.png").exists());
+    Ok(())
+}
