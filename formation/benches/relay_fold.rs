@@ -12,7 +12,7 @@ fn contribution(n: u16) -> Contribution {
         mood: 0.4,
         p_exp_call_dl: 0.2,
         light: 0.3,
-        hungry: n % 2 == 0,
+        hungry: n.is_multiple_of(2),
         slot_error: 0.01,
         stamp_ns: u64::from(n),
     }
@@ -21,15 +21,18 @@ fn contribution(n: u16) -> Contribution {
 fn fold(c: &mut Criterion) {
     for robots in [3u16, 16] {
         let hops: Vec<Contribution> = (1..=robots).map(contribution).collect();
-        c.bench_function(&format!("relay fold and group gains, {robots} robots"), |b| {
-            b.iter(|| {
-                let mut fold = RelayFold::new();
-                for h in &hops {
-                    fold.add(*black_box(h)).expect("distinct contributors");
-                }
-                black_box(fold.group_gains())
-            })
-        });
+        c.bench_function(
+            &format!("relay fold and group gains, {robots} robots"),
+            |b| {
+                b.iter(|| {
+                    let mut fold = RelayFold::new();
+                    for h in &hops {
+                        fold.add(*black_box(h)).expect("distinct contributors");
+                    }
+                    black_box(fold.group_gains())
+                })
+            },
+        );
     }
 }
 

@@ -458,6 +458,8 @@ pub struct RoundReport {
     /// CLOCK_MONOTONIC of its own hop: when it sent its relay frame (the pivot: when it folded
     /// its contribution, just before the broadcast).
     pub sent_ns: u64,
+    /// CLOCK_MONOTONIC of its receipt of the sensor frame of the round's tick (0: unknown).
+    pub frame_ns: u64,
 }
 
 /// Longest text a note carries.

@@ -26,7 +26,14 @@ fn cognition(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let state = RobotState::newborn();
     c.bench_function("cognition step (perceive, decide, act)", |b| {
-        b.iter(|| step(&phy, black_box(state.clone()), black_box(&sensation), &mut rng))
+        b.iter(|| {
+            step(
+                &phy,
+                black_box(state.clone()),
+                black_box(&sensation),
+                &mut rng,
+            )
+        })
     });
 }
 

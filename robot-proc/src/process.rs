@@ -102,6 +102,24 @@ pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState, start: St
     Brain::new(id, config, state, start, rng)
 }
 
+/// When the last few sensor frames arrived, by tick, for the round reports' perception stamp.
+#[derive(Debug, Default)]
+struct FrameTimes {
+    recent: [(u64, u64); 8],
+}
+
+impl FrameTimes {
+    fn record(&mut self, tick: u64, at_ns: u64) {
+        self.recent[(tick % 8) as usize] = (tick, at_ns);
+    }
+
+    /// When the frame of `tick` came; 0 if it is no longer (or never was) known.
+    fn of(&self, tick: u64) -> u64 {
+        let (t, at) = self.recent[(tick % 8) as usize];
+        if t == tick { at } else { 0 }
+    }
+}
+
 /// Spin mode's wait: one look per pass, yielding the CPU in between (three spinning processes
 /// on two cores stall for milliseconds otherwise). The signals and the wake event, which
 /// cost a system call each, are looked at only every so many passes.
@@ -310,6 +328,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let mut waiting_since: Option<Instant> = None;
     let mut last_liveness: Option<Instant> = None;
     let mut spin = Spinner::default();
+    let mut frame_times = FrameTimes::default();
     info!(id = id.get(), swarm = %options.swarm, "robot up");
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
@@ -383,10 +402,12 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             last_light = sensation.light();
             last_tick = frame.tick;
             frames += 1;
-            outputs.extend(brain.on_frame(frame.tick, sensation, monotonic_ns()));
+            let now = monotonic_ns();
+            frame_times.record(frame.tick, now);
+            outputs.extend(brain.on_frame(frame.tick, sensation, now));
         }
         keep(&mut journal, &outputs)?;
-        carry_out(&mut ports, &brain, outputs);
+        carry_out(&mut ports, &brain, &frame_times, outputs);
         if brain.waiting() {
             let since = *waiting_since.get_or_insert_with(Instant::now);
             if since.elapsed() >= relay_timeout {
@@ -396,7 +417,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                 );
                 let outputs = brain.on_timeout(monotonic_ns());
                 keep(&mut journal, &outputs)?;
-                carry_out(&mut ports, &brain, outputs);
+                carry_out(&mut ports, &brain, &frame_times, outputs);
                 waiting_since = brain.waiting().then(Instant::now);
             }
         } else {
@@ -468,11 +489,21 @@ fn take(
 
 /// Does what the brain asked. Failing to reach a peer (its services gone while it dies or
 /// shuts down) is logged, never fatal: the swarm goes on without that message.
-fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) {
+fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs: Vec<Output>) {
     let me = brain.id().get();
     for output in outputs {
         let reached = match output {
-            Output::Relay(m) => ports.relay_to(m.to.get(), relay_frame(&m)),
+            Output::Relay(m) => {
+                let mut frame = relay_frame(&m);
+                // the hop's stamp is its send, not when the brain began the round
+                let own = usize::from(frame.count).checked_sub(1);
+                if let Some(c) = own.and_then(|i| frame.contributions.get_mut(i))
+                    && c.robot_id == me
+                {
+                    c.stamp_ns = monotonic_ns();
+                }
+                ports.relay_to(m.to.get(), frame)
+            }
             Output::Broadcast(m) => {
                 let mut frame = broadcast_frame(&m);
                 frame.sent_ns = monotonic_ns();
@@ -495,9 +526,9 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, outputs: Vec<Output>) {
                 } else {
                     MemberRole::Follower
                 };
-                let _ = ports
-                    .stats
-                    .send_copy(round_report(me, role, &m, received_ns));
+                let mut report = round_report(me, role, &m, received_ns);
+                report.frame_ns = frames.of(m.tick);
+                let _ = ports.stats.send_copy(report);
                 Ok(())
             }
             Output::Answer(a) => {

@@ -336,6 +336,7 @@ pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u6
         received_ns,
         position: own.map_or(u16::MAX, |i| i as u16),
         sent_ns: own.map_or(0, |i| contributions[i].stamp_ns),
+        frame_ns: 0,
     }
 }
 

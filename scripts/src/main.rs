@@ -163,6 +163,11 @@ enum Command {
         /// Also run the bare relays with payloads from 128 B to 1 MiB.
         #[arg(long)]
         sweep: bool,
+        /// Write a Chrome/Perfetto trace of the swarm's first 200 rounds (each robot's
+        /// perception and decision, relay hop, and the broadcast) to FILE; open it in
+        /// ui.perfetto.dev.
+        #[arg(long, value_name = "FILE")]
+        trace: Option<PathBuf>,
         /// Configuration laid over the defaults (config/swarm.toml).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -320,6 +325,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             budget,
             kill_at,
             sweep,
+            trace,
             config,
         } => {
             let pin = pin
@@ -337,6 +343,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 budget_p99: budget,
                 kill_at,
                 sweep,
+                trace,
                 ..Default::default()
             };
             swarm_tools::profile::profile(&options).map(|_| ())

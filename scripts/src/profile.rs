@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use ipc_types::messages::{GroupBroadcast, RelayFrame};
+use ipc_types::messages::{GroupBroadcast, RelayFrame, RoundReport};
 use ipc_types::services::{self, ServiceLimits};
 use nix::sched::{CpuSet, sched_setaffinity};
 use nix::unistd::Pid;
@@ -53,6 +53,8 @@ pub struct ProfileOptions {
     pub warmup: u64,
     /// Also sweep the payload size over the bare relays.
     pub sweep: bool,
+    /// Write a Chrome/Perfetto trace of the swarm's first rounds here.
+    pub trace: Option<PathBuf>,
 }
 
 impl Default for ProfileOptions {
@@ -69,6 +71,7 @@ impl Default for ProfileOptions {
             kill_at: None,
             warmup: 200,
             sweep: false,
+            trace: None,
         }
     }
 }
@@ -415,7 +418,7 @@ fn observe_rounds(
     options: &ProfileOptions,
     running: &mut RunningSwarm,
     node: &iceoryx2::node::Node<ipc_types::Transport>,
-    stats: &services::Receiver<ipc_types::messages::RoundReport>,
+    stats: &services::Receiver<RoundReport>,
 ) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
     let full = options.robots;
     let mut tracker = RoundTracker::new();
@@ -428,12 +431,16 @@ fn observe_rounds(
         + Duration::from_secs(60);
     let end = Instant::now() + limit;
     let mut last_first_follower = 1;
+    let mut raw: Vec<RoundReport> = Vec::new();
     while (measured.len() as u64) < options.rounds {
         while let Ok(Some(r)) = stats.receive() {
             if r.position == 0 {
                 last_first_follower = r.robot_id;
             }
             tracker.observe(&r);
+            if options.trace.is_some() && raw.len() < TRACE_ROUNDS * 3 * usize::from(full) {
+                raw.push(*r);
+            }
         }
         for t in &tracker.complete()[seen..] {
             let Some(legs) = t.legs() else { continue };
@@ -498,6 +505,15 @@ fn observe_rounds(
             after: e2e(full - 1),
         }
     });
+    if let Some(path) = &options.trace {
+        let first: std::collections::BTreeSet<u64> = measured
+            .iter()
+            .take(TRACE_ROUNDS)
+            .map(|(_, _, l)| l.round)
+            .collect();
+        raw.retain(|r| first.contains(&r.round));
+        write_trace(path, &raw)?;
+    }
     // the table holds the full roster's rounds; after a kill, the survivors' are reported apart
     let rounds = measured
         .into_iter()
@@ -505,6 +521,67 @@ fn observe_rounds(
         .map(|(_, _, l)| l)
         .collect();
     Ok((rounds, kill_report))
+}
+
+/// Rounds a trace shows.
+const TRACE_ROUNDS: usize = 200;
+
+/// Writes `reports` as a Chrome trace (JSON, for ui.perfetto.dev or chrome://tracing): a track
+/// per robot with, in every round, the span from its sensor frame to its relay hop, then its
+/// wait for the broadcast (the pivot: its fold and broadcast).
+pub fn write_trace(path: &Path, reports: &[RoundReport]) -> anyhow::Result<()> {
+    let origin = reports
+        .iter()
+        .map(|r| {
+            if r.frame_ns > 0 {
+                r.frame_ns.min(r.first_ns)
+            } else {
+                r.first_ns
+            }
+        })
+        .min()
+        .unwrap_or(0);
+    let us = |ns: u64| ns.saturating_sub(origin) as f64 / 1e3;
+    let mut events = Vec::new();
+    let mut robots: Vec<u16> = reports.iter().map(|r| r.robot_id).collect();
+    robots.sort_unstable();
+    robots.dedup();
+    for robot in &robots {
+        events.push(serde_json::json!({
+            "name": "thread_name", "ph": "M", "pid": 1, "tid": robot,
+            "args": { "name": format!("robot-{robot}") },
+        }));
+    }
+    let mut slice = |name: &str, r: &RoundReport, from: u64, to: u64| {
+        if from > 0 && to >= from {
+            events.push(serde_json::json!({
+                "name": name, "cat": "round", "ph": "X", "pid": 1, "tid": r.robot_id,
+                "ts": us(from), "dur": (to - from) as f64 / 1e3,
+                "args": { "round": r.round, "place in relay": r.position, "epoch": r.epoch },
+            }));
+        }
+    };
+    for r in reports {
+        let pivot = usize::from(r.position) + 1 == usize::from(r.hops);
+        // from the sensor frame to its hop: perception, decision, and (past the first
+        // member) the wait for the relay
+        if pivot {
+            slice("sensed, awaiting the relay", r, r.frame_ns, r.sent_ns);
+            slice(
+                "folding, group gains, broadcasting",
+                r,
+                r.sent_ns,
+                r.broadcast_ns,
+            );
+        } else {
+            slice("sensed, deciding, relaying", r, r.frame_ns, r.sent_ns);
+            slice("awaiting the broadcast", r, r.sent_ns, r.received_ns);
+        }
+    }
+    let trace = serde_json::json!({ "traceEvents": events, "displayTimeUnit": "ns" });
+    std::fs::write(path, serde_json::to_string(&trace)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
 }
 
 /// Runs a bare relay of `options.robots` members over `transport` and reads its rounds.

@@ -22,6 +22,8 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
         ])
         .args(["--budget", "p99=1ns", "--out"])
         .arg(&out)
+        .arg("--trace")
+        .arg(out.join("trace.json"))
         .output()?;
     let stdout = String::from_utf8_lossy(&run.stdout);
     let stderr = String::from_utf8_lossy(&run.stderr);
@@ -77,5 +79,31 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
         assert!(legs[3].1 > 0, "{system} round {round} took no time");
     }
     assert!(out.join("latency.png").exists());
+
+    // the trace: a track per robot, spans that never run backwards
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trace.json"))?)?;
+    let spans: Vec<&serde_json::Value> = trace["traceEvents"]
+        .as_array()
+        .context("events")?
+        .iter()
+        .filter(|e| e["ph"] == "X")
+        .collect();
+    for robot in 1..=3 {
+        assert!(
+            spans.iter().any(|e| e["tid"] == robot),
+            "no span of robot-{robot}"
+        );
+    }
+    assert!(
+        spans
+            .iter()
+            .all(|e| e["dur"].as_f64().is_some_and(|d| d >= 0.0))
+    );
+    assert!(
+        spans
+            .iter()
+            .any(|e| e["name"] == "folding, group gains, broadcasting")
+    );
     Ok(())
 }
