@@ -163,6 +163,8 @@ struct Ports<'n> {
     relay_out: HashMap<u16, Sender<RelayFrame>>,
     broadcast_out: Option<Sender<GroupBroadcast>>,
     wake_robot: HashMap<u16, WakeNotifier>,
+    /// How the robots of this swarm wait.
+    wait: WaitMode,
 }
 
 impl Ports<'_> {
@@ -176,6 +178,10 @@ impl Ports<'_> {
 
     fn notify_robot(&mut self, robot: u16) -> Result<(), IpcError> {
         self.hold_wake_notifier(robot)?;
+        // spinning robots look for themselves: a notification is a system call for nothing
+        if self.wait == WaitMode::Spin {
+            return Ok(());
+        }
         if let Some(n) = self.wake_robot.get(&robot) {
             let _ = n.notify();
         }
@@ -295,6 +301,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         relay_out: HashMap::new(),
         broadcast_out: None,
         wake_robot: HashMap::new(),
+        wait: config.swarm.wait,
     };
     let listener: WakeListener = services::listener(&services::wake(&node, &limits, &name)?)?;
     let waitset = WaitSetBuilder::new()

@@ -151,14 +151,13 @@ fn relay_loop(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<Vec<(u64
                 round == 0 || received.last().is_some_and(|(r, _)| *r == round - 1)
             };
             let lost_after = Instant::now() + Duration::from_millis(100);
-            while Instant::now() < due || (!last_back(&received) && Instant::now() < lost_after) {
+            loop {
                 drain_broadcasts(links, &mut received)?;
-                let until = if Instant::now() < due {
-                    due
-                } else {
-                    lost_after
-                };
-                wait(links, Some(until))?;
+                let now = Instant::now();
+                if now >= due && (last_back(&received) || now >= lost_after) {
+                    break;
+                }
+                wait(links, Some(if now < due { due } else { lost_after }))?;
             }
             let r = if round == m.rounds { END } else { round };
             let at = monotonic_ns();
@@ -394,6 +393,9 @@ impl Links for IoxLinks {
             self.listener.timed_wait(|_| {}, timeout)
         };
         waited.map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+        // drained after every wait, as the swarm's processes do: iceoryx2 0.10's event can
+        // be left "notified" with nothing to read, and then swallows every later wake-up
+        let _ = self.listener.try_wait(|_| {});
         Ok(())
     }
 }
