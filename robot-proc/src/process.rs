@@ -25,7 +25,7 @@ use ipc_types::services::{
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
-use swarm_config::{MoodSource, SwarmConfig, WaitMode, derive_seed};
+use swarm_config::{ClockMode, MoodSource, SwarmConfig, WaitMode, derive_seed};
 use tracing::{debug, info, warn};
 
 use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected, Start};
@@ -165,6 +165,8 @@ struct Ports<'n> {
     wake_robot: HashMap<u16, WakeNotifier>,
     /// How the robots of this swarm wait.
     wait: WaitMode,
+    /// Whether the world waits for the answers (lockstep), and so wants to be woken by them.
+    world_waits: bool,
 }
 
 impl Ports<'_> {
@@ -302,6 +304,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         broadcast_out: None,
         wake_robot: HashMap::new(),
         wait: config.swarm.wait,
+        world_waits: config.swarm.clock == ClockMode::Lockstep,
     };
     let listener: WakeListener = services::listener(&services::wake(&node, &limits, &name)?)?;
     let waitset = WaitSetBuilder::new()
@@ -541,7 +544,9 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs:
             Output::Answer(a) => {
                 let mut frame = actuation_frame(me, &a);
                 frame.sent_ns = monotonic_ns();
-                if ports.actuation.send_copy(frame).is_ok() {
+                // a real-time world takes the answers at its next tick: waking it would only
+                // take a core from the members still receiving the broadcast
+                if ports.actuation.send_copy(frame).is_ok() && ports.world_waits {
                     let _ = ports.world.notify();
                 }
                 Ok(())

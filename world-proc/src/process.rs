@@ -20,7 +20,7 @@ use ipc_types::services::{
     self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
-use swarm_config::{ClockMode, SwarmConfig};
+use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
 use crate::recording::{Record, Recorder, RecordingError};
@@ -232,7 +232,10 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             let l = &links[usize::from(frame.robot_id) - 1];
             frame.sent_ns = monotonic_ns();
             if l.frames.send_copy(frame).is_ok() {
-                let _ = l.wake.notify();
+                // spinning robots look for their frames themselves
+                if config.swarm.wait == WaitMode::Event {
+                    let _ = l.wake.notify();
+                }
                 pending.push(l.id);
             }
         }
