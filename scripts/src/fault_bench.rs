@@ -6,13 +6,11 @@
 //! instant here against the `sent_ns` stamp of the pivot's broadcast that shows its effect.
 
 use std::collections::{BTreeSet, HashMap};
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use iceoryx2::node::Node;
-use indicatif::{ProgressBar, ProgressStyle};
 use ipc_types::messages::{GroupBroadcast, Heartbeat, Note};
 use ipc_types::process::monotonic_ns;
 use ipc_types::services::{self, Receiver, ServiceLimits};
@@ -535,7 +533,7 @@ impl Bench<'_> {
             .chain(std::iter::repeat_n(FaultKind::Stop, self.options.stops))
             .collect();
         kinds.shuffle(&mut rng);
-        let bar = progress(kinds.len() as u64);
+        let bar = crate::launch::count_bar(kinds.len() as u64);
         let mut kills_at: HashMap<u16, Vec<Instant>> = HashMap::new();
         let mut cycles = Vec::new();
 
@@ -771,16 +769,6 @@ impl Bench<'_> {
         }
         Ok(())
     }
-}
-
-fn progress(len: u64) -> Option<ProgressBar> {
-    std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(len);
-        let style = ProgressStyle::with_template("[{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar());
-        bar.set_style(style);
-        bar
-    })
 }
 
 fn progress_message(cycles: &[FaultCycle]) -> String {

@@ -466,6 +466,19 @@ pub fn print_robot_table(robots: &[RobotSummary]) {
     }
 }
 
+/// A bar counting `len` steps of long work on a terminal; `None` when stderr is not one (the
+/// caller then prints a line now and then).
+pub fn count_bar(len: u64) -> Option<ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(len);
+        let style = ProgressStyle::with_template("[{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        bar.set_style(style);
+        bar.enable_steady_tick(Duration::from_millis(200));
+        bar
+    })
+}
+
 /// Progress on the terminal: a bar over simulated time, or a line now and then when stderr is
 /// not a terminal.
 struct Progress {

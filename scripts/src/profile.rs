@@ -9,13 +9,12 @@
 //! to end exactly.
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, RoundReport};
 use ipc_types::services::{self, ServiceLimits};
 use nix::sched::{CpuSet, sched_setaffinity};
@@ -250,7 +249,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         std::mem::size_of::<GroupBroadcast>(),
     );
     let steps = 3 + u64::from(options.sweep) * SWEEP.len() as u64 * 2;
-    let bar = progress(steps);
+    let bar = crate::launch::count_bar(steps);
     let say = |text: &str| match &bar {
         Some(b) => b.set_message(text.to_string()),
         None => eprintln!("{text}"),
@@ -338,17 +337,6 @@ fn name_of(t: FloorTransport) -> &'static str {
         FloorTransport::Iceoryx2 => "iceoryx2",
         FloorTransport::Uds => "uds",
     }
-}
-
-fn progress(steps: u64) -> Option<ProgressBar> {
-    std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(steps);
-        let style = ProgressStyle::with_template("[{elapsed_precise}] {bar:20} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar());
-        bar.set_style(style);
-        bar.enable_steady_tick(Duration::from_millis(200));
-        bar
-    })
 }
 
 fn tick(bar: &Option<ProgressBar>) {
@@ -796,15 +784,16 @@ fn plot(
             .collect();
         peak = share.iter().map(|p| p.1).fold(peak, f64::max);
         let color = PALETTE[i % PALETTE.len()];
+        let stroke = if system == "swarm" {
+            Stroke::Bold
+        } else {
+            Stroke::Solid
+        };
         histogram.push(Series {
             label: system.clone(),
             points: share,
             color,
-            stroke: if system == "swarm" {
-                Stroke::Bold
-            } else {
-                Stroke::Solid
-            },
+            stroke,
         });
         let cdf: Vec<(f64, f64)> = us
             .iter()
@@ -816,11 +805,7 @@ fn plot(
             label: system.clone(),
             points: cdf,
             color,
-            stroke: if system == "swarm" {
-                Stroke::Bold
-            } else {
-                Stroke::Solid
-            },
+            stroke,
         });
     }
     let title = format!(
