@@ -150,12 +150,7 @@ impl Namespace {
             id: self.id.clone(),
             detail,
         };
-        let root = self.root();
-        std::fs::create_dir_all(&root).map_err(|e| IpcError::Io {
-            action: "create the namespace directory",
-            path: root.clone(),
-            source: e,
-        })?;
+        let root = self.create_root()?;
         let text = toml::to_string(&self.config).map_err(|e| bad(e.to_string()))?;
         // one file per process: several start at once; it is read back at once and removed
         let path = root.join(format!("iceoryx2-{}.toml", std::process::id()));
@@ -178,14 +173,20 @@ impl Namespace {
         Ok(())
     }
 
-    /// Claims process name `name` in this swarm, or says who holds it.
-    pub fn lock_process(&self, name: &str) -> Result<ProcessLock, IpcError> {
+    /// The namespace's root directory, made if missing.
+    fn create_root(&self) -> Result<PathBuf, IpcError> {
         let root = self.root();
         std::fs::create_dir_all(&root).map_err(|e| IpcError::Io {
             action: "create the namespace directory",
             path: root.clone(),
             source: e,
         })?;
+        Ok(root)
+    }
+
+    /// Claims process name `name` in this swarm, or says who holds it.
+    pub fn lock_process(&self, name: &str) -> Result<ProcessLock, IpcError> {
+        let root = self.create_root()?;
         let path = root.join(format!("{name}.lock"));
         let io = |source| IpcError::Io {
             action: "use the process lock",

@@ -864,16 +864,8 @@ pub fn print_report(r: &FaultBenchReport, out: &Path) {
     ];
     for (name, p, _) in rows {
         match p {
-            Some(p) => say!(
-                "{name:34} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-                p.count,
-                p.p50,
-                p.p90,
-                p.p99,
-                p.p999,
-                p.max
-            ),
-            None => say!("{name:34} {:>6}", 0),
+            Some(p) => say!("{name:33} {}", p.columns()),
+            None => say!("{name:33} {:>7}", 0),
         }
     }
     say!(

@@ -876,17 +876,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             .map(|(l, p)| (l.as_str(), p))
             .chain([("end to end", &s.end_to_end)])
         {
-            crate::say!(
-                "{:10} {:12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-                s.system,
-                leg,
-                p.count,
-                p.p50,
-                p.p90,
-                p.p99,
-                p.p999,
-                p.max
-            );
+            crate::say!("{:10} {:12} {}", s.system, leg, p.columns());
         }
     }
     if let Some((p50, p99)) = r.swarm_over_floor {

@@ -169,6 +169,14 @@ pub struct Percentiles {
 }
 
 impl Percentiles {
+    /// The count and the percentiles as table columns (count, p50, p90, p99, p99.9, max).
+    pub fn columns(&self) -> String {
+        format!(
+            "{:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            self.count, self.p50, self.p90, self.p99, self.p999, self.max
+        )
+    }
+
     /// The percentiles of `values` (nearest rank); `None` for an empty sample.
     pub fn of(values: &[f64]) -> Option<Self> {
         if values.is_empty() {
