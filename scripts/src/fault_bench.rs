@@ -426,6 +426,13 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     let out = &options.out;
     let logs = out.join("logs");
     let state = out.join("state");
+    // the benchmark starts from void memories: it clears its own earlier state, never another's
+    if state.exists() && !out.join("fault-bench.json").exists() {
+        bail!(
+            "{} holds robot state that no fault benchmark wrote: give another --out",
+            out.display()
+        );
+    }
     for dir in [&logs, &state] {
         if dir.exists() {
             std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
