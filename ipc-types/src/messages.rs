@@ -462,6 +462,13 @@ pub struct RoundReport {
     pub frame_ns: u64,
 }
 
+impl GroupBroadcast {
+    /// The entries of `roster` in use: the members from now on, in relay order, pivot last.
+    pub fn roster_in_use(&self) -> &[u16] {
+        &self.roster[..usize::from(self.roster_len).min(self.roster.len())]
+    }
+}
+
 /// Longest text a note carries.
 pub const NOTE_LEN: usize = 120;
 

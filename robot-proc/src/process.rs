@@ -34,7 +34,7 @@ use crate::mind::RobotState;
 use crate::persist::{Journal, PersistError, memory_digest};
 use crate::wire::{
     actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, round_report,
-    sensation_of,
+    sensation_of, stamp_own_hop,
 };
 
 /// Longest single wait: a lost wake-up costs at most this much.
@@ -505,13 +505,7 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs:
         let reached = match output {
             Output::Relay(m) => {
                 let mut frame = relay_frame(&m);
-                // the hop's stamp is its send, not when the brain began the round
-                let own = usize::from(frame.count).checked_sub(1);
-                if let Some(c) = own.and_then(|i| frame.contributions.get_mut(i))
-                    && c.robot_id == me
-                {
-                    c.stamp_ns = monotonic_ns();
-                }
+                stamp_own_hop(&mut frame, me, monotonic_ns());
                 ports.relay_to(m.to.get(), frame)
             }
             Output::Broadcast(m) => {

@@ -313,6 +313,18 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
     })
 }
 
+/// Stamps the sender's own hop in `frame` with the moment of its send, `sent_ns`: the brain
+/// stamped it when it began the round. The sender's contribution is the last one; a frame
+/// whose last contribution is another robot's is left as it is.
+pub fn stamp_own_hop(frame: &mut RelayFrame, sender: u16, sent_ns: u64) {
+    let last = usize::from(frame.count).checked_sub(1);
+    if let Some(c) = last.and_then(|i| frame.contributions.get_mut(i))
+        && c.robot_id == sender
+    {
+        c.stamp_ns = sent_ns;
+    }
+}
+
 /// Member `id`'s report of a round it applied at `received_ns`.
 pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u64) -> RoundReport {
     let contributions = m.fold.contributions();
@@ -463,6 +475,22 @@ mod tests {
                 ..
             }))
         ));
+    }
+
+    #[test]
+    fn only_the_senders_own_hop_is_restamped() {
+        let mut f = relay_frame(&relay());
+        stamp_own_hop(&mut f, 2, 7777);
+        assert_eq!(
+            (f.contributions[0].stamp_ns, f.contributions[1].stamp_ns),
+            (1001, 7777)
+        );
+        stamp_own_hop(&mut f, 1, 8888);
+        assert_eq!(
+            f.contributions[0].stamp_ns, 1001,
+            "robot 1's hop is not the last"
+        );
+        assert_eq!(f.contributions[1].stamp_ns, 7777);
     }
 
     #[test]

@@ -384,22 +384,9 @@ impl Watch {
     fn event_of(&self, robot: u16, pred: impl Fn(&SupervisorEvent) -> bool) -> Option<u64> {
         self.events
             .iter()
-            .find(|(_, e)| pred(e) && event_robot(e) == robot)
+            .find(|(_, e)| pred(e) && e.robot() == robot)
             .map(|(at, _)| *at)
     }
-}
-
-fn event_robot(e: &SupervisorEvent) -> u16 {
-    match e {
-        SupervisorEvent::Died { robot, .. }
-        | SupervisorEvent::Restarted { robot, .. }
-        | SupervisorEvent::RestartFailed { robot, .. }
-        | SupervisorEvent::GaveUp { robot, .. } => *robot,
-    }
-}
-
-fn roster(b: &GroupBroadcast) -> &[u16] {
-    &b.roster[..usize::from(b.roster_len).min(b.roster.len())]
 }
 
 fn ms_between(from_ns: u64, to_ns: u64) -> f64 {
@@ -442,10 +429,7 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
-    let programs = match &options.programs {
-        Some(dir) => Programs::in_dir(dir)?,
-        None => Programs::beside_this_program()?,
-    };
+    let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let swarm_id = crate::launch::fresh_swarm_id();
     let spec = SwarmSpec {
         swarm: swarm_id.clone(),
@@ -546,7 +530,7 @@ impl Bench<'_> {
 
         self.until(running, watch, Duration::from_secs(60), |w| {
             w.last
-                .is_some_and(|b| roster(&b).len() == usize::from(robots))
+                .is_some_and(|b| b.roster_in_use().len() == usize::from(robots))
                 && w.recent.iter().filter(|b| b.kind == 0).count() >= 10
         })
         .context("the swarm never formed with every robot")?;
@@ -674,7 +658,7 @@ impl Bench<'_> {
         let robots = usize::from(self.options.robots);
         let mut full_since: Option<u64> = None;
         let healed = self.until(running, watch, timeout, |w| {
-            if w.last.is_none_or(|b| roster(&b).len() != robots) {
+            if w.last.is_none_or(|b| b.roster_in_use().len() != robots) {
                 full_since = None;
                 return false;
             }
@@ -703,7 +687,7 @@ impl Bench<'_> {
     ) -> anyhow::Result<()> {
         let robot = c.robot;
         let timeout = self.options.cycle_timeout;
-        let without = |b: &GroupBroadcast| !roster(b).contains(&robot);
+        let without = |b: &GroupBroadcast| !b.roster_in_use().contains(&robot);
         self.until(running, watch, timeout, |w| {
             w.first_since(faulted_ns, without).is_some()
         })
@@ -753,7 +737,7 @@ impl Bench<'_> {
         };
         c.restart_ms = Some(ms_between(faulted_ns, back_ns));
 
-        let with = |b: &GroupBroadcast| roster(b).contains(&robot);
+        let with = |b: &GroupBroadcast| b.roster_in_use().contains(&robot);
         self.until(running, watch, timeout, |w| {
             w.first_since(back_ns, with).is_some()
         })

@@ -8,7 +8,7 @@
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -77,15 +77,15 @@ trait Links {
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()>;
 }
 
-fn ready_mark(dir: &Path, index: usize) -> PathBuf {
-    dir.join(format!("ready-{index}"))
-}
-
-fn wait_for_marks(dir: &Path, members: usize, prefix: &str) -> anyhow::Result<()> {
+/// Marks `stage` reached by member `m.index` and waits until every member has reached it:
+/// members are separate processes that start in any order.
+fn barrier(m: &FloorMember, stage: &str) -> anyhow::Result<()> {
+    let mark = |i: usize| m.dir.join(format!("{stage}-{i}"));
+    std::fs::write(mark(m.index), b"")?;
     let end = Instant::now() + Duration::from_secs(20);
-    while (0..members).any(|i| !dir.join(format!("{prefix}-{i}")).exists()) {
+    while (0..m.members).any(|i| !mark(i).exists()) {
         if Instant::now() > end {
-            bail!("the other members did not come up within 20 s");
+            bail!("the other members did not reach `{stage}` within 20 s");
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -106,8 +106,7 @@ pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
         FloorTransport::Uds => Box::new(UdsLinks::open(m)?),
     };
     // up: then every link is made before the first round
-    std::fs::write(dir_mark(&m.dir, "up", m.index), b"")?;
-    wait_for_marks(&m.dir, m.members, "up")?;
+    barrier(m, "up")?;
     let records = relay_loop(m, links.as_mut())?;
     let mut csv = String::from("round,sent_ns,received_ns\n");
     for (round, sent, received) in records {
@@ -115,10 +114,6 @@ pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
     }
     std::fs::write(m.dir.join(format!("member-{}.csv", m.index)), csv)?;
     Ok(())
-}
-
-fn dir_mark(dir: &Path, prefix: &str, index: usize) -> PathBuf {
-    dir.join(format!("{prefix}-{index}"))
 }
 
 /// The member's part of every round: `(round, sent_ns, received_ns)`.
@@ -304,8 +299,7 @@ impl IoxLinks {
             )
         };
         // the subscribers exist before anyone publishes
-        std::fs::write(ready_mark(&m.dir, m.index), b"")?;
-        wait_for_marks(&m.dir, members, "ready")?;
+        barrier(m, "ready")?;
         let (relay_out, wake_next) = if pivot {
             (None, None)
         } else {
@@ -424,8 +418,7 @@ impl UdsLinks {
         let _ = std::fs::remove_file(path(m.index));
         let listener = UnixListener::bind(path(m.index))
             .with_context(|| format!("binding {}", path(m.index).display()))?;
-        std::fs::write(ready_mark(&m.dir, m.index), b"")?;
-        wait_for_marks(&m.dir, m.members, "ready")?;
+        barrier(m, "ready")?;
         let pivot = m.index == m.members - 1;
         // a link's first byte says what it carries: 1 relay, 2 broadcast
         let connect = |to: usize, kind: u8| -> anyhow::Result<UnixStream> {

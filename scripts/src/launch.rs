@@ -193,10 +193,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
-    let programs = match &options.programs {
-        Some(dir) => Programs::in_dir(dir)?,
-        None => Programs::beside_this_program()?,
-    };
+    let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let recording = out.join("recording.bin");
     let report = out.join("world-report.json");
     let spec = SwarmSpec {

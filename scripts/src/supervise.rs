@@ -90,6 +90,14 @@ impl Programs {
         }
         Self::in_dir(&dir)
     }
+
+    /// The programs in `dir` when given, else those beside the running executable.
+    pub fn in_dir_or_beside(dir: Option<&Path>) -> Result<Self, SuperviseError> {
+        match dir {
+            Some(dir) => Self::in_dir(dir),
+            None => Self::beside_this_program(),
+        }
+    }
 }
 
 /// What to start.
@@ -170,6 +178,18 @@ pub enum SupervisorEvent {
         /// Deaths within the window.
         deaths: usize,
     },
+}
+
+impl SupervisorEvent {
+    /// The robot the event is about.
+    pub fn robot(&self) -> u16 {
+        match self {
+            SupervisorEvent::Died { robot, .. }
+            | SupervisorEvent::Restarted { robot, .. }
+            | SupervisorEvent::RestartFailed { robot, .. }
+            | SupervisorEvent::GaveUp { robot, .. } => *robot,
+        }
+    }
 }
 
 impl std::fmt::Display for SupervisorEvent {

@@ -21,10 +21,6 @@ const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\n";
 /// Lockstep, until stopped: the fastest way through many faults.
 const LOCKSTEP: &str = "[swarm]\nduration = 0.0\n";
 
-fn roster(b: &GroupBroadcast) -> &[u16] {
-    &b.roster[..usize::from(b.roster_len)]
-}
-
 fn epoch_of(wire: u64) -> anyhow::Result<Epoch> {
     Epoch::from_wire(wire).with_context(|| format!("{wire:#x} is not an epoch"))
 }
@@ -47,14 +43,14 @@ fn until(
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    let last = seen.last().map(|b| (roster(b).to_vec(), b.lead));
+    let last = seen.last().map(|b| (b.roster_in_use().to_vec(), b.lead));
     bail!("no broadcast {what} within {timeout:?} (last roster and lead: {last:?})")
 }
 
 /// The newest broadcast of a complete roster of `n`, after the swarm has settled.
 fn settled(observer: &mut Observer, n: usize) -> anyhow::Result<GroupBroadcast> {
     until(observer, Duration::from_secs(60), "of a full roster", |b| {
-        b.kind == 0 && roster(b).len() == n && usize::from(b.count) == n
+        b.kind == 0 && b.roster_in_use().len() == n && usize::from(b.count) == n
     })?;
     // the last one seen, so that the succession is current
     std::thread::sleep(Duration::from_millis(60));
@@ -128,18 +124,19 @@ fn a_killed_follower_is_found_and_the_two_left_go_on() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("kill-follower", REALTIME)?;
     let mut observer = swarm.observer()?;
     let before = settled(&mut observer, 3)?;
-    let follower = *roster(&before)
+    let follower = *before
+        .roster_in_use()
         .iter()
         .find(|&&r| r != before.lead)
         .context("a follower")?;
     let killed = Instant::now();
     swarm.running().kill_robot(follower)?;
     let (_, reformed) = until(&mut observer, Duration::from_secs(10), "without it", |b| {
-        !roster(b).contains(&follower)
+        !b.roster_in_use().contains(&follower)
     })?;
     let found = killed.elapsed();
     let survivors: Vec<u16> = (1..=3).filter(|&r| r != follower).collect();
-    let mut left = roster(&reformed).to_vec();
+    let mut left = reformed.roster_in_use().to_vec();
     left.sort_unstable();
     assert_eq!(left, survivors);
     assert!(epoch_of(reformed.next_epoch)? > epoch_of(before.next_epoch)?);
@@ -198,7 +195,7 @@ fn a_killed_pivot_gives_one_new_pivot_and_the_relay_reforms_over_the_survivors()
         &mut observer,
         Duration::from_secs(10),
         "from a new pivot",
-        |b| b.pivot != old && !roster(b).contains(&old),
+        |b| b.pivot != old && !b.roster_in_use().contains(&old),
     )?;
     assert_eq!(
         reformed.pivot,
@@ -236,7 +233,7 @@ fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> 
         |b| b.pivot != old,
     )?;
     let found = stopped.elapsed();
-    assert!(!roster(&replaced).contains(&old));
+    assert!(!replaced.roster_in_use().contains(&old));
     // hung well past the deadline, then back
     std::thread::sleep((deadline * 4).saturating_sub(stopped.elapsed()));
     swarm.running().signal_robot(old, Signal::SIGCONT)?;
@@ -244,10 +241,10 @@ fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> 
         &mut observer,
         Duration::from_secs(10),
         "with the old pivot back",
-        |b| roster(b).contains(&old),
+        |b| b.roster_in_use().contains(&old),
     )?;
     assert_ne!(back.lead, old, "it came back as a follower");
-    assert_eq!(roster(&back).len(), 3);
+    assert_eq!(back.roster_in_use().len(), 3);
     next_rounds(&mut observer, 5)?;
     let logs = swarm.logs();
     drop(observer);

@@ -19,7 +19,9 @@ use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
     self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
 };
-use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
+use ipc_types::{
+    IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, robot_of_process, robot_process,
+};
 use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
@@ -394,14 +396,11 @@ impl Liveness {
                         services::notifier(&service).ok()
                     })
                     .collect();
-                let mut told: Vec<String> = Vec::new();
+                let mut told: Vec<NodeEntry> = Vec::new();
                 while !st.load(Ordering::Relaxed) {
                     if let Ok(nodes) = ns.nodes() {
-                        let dead: Vec<String> = nodes
-                            .iter()
-                            .filter(|n| !n.alive)
-                            .map(|n| format!("{:?}/{:?}", n.name, n.pid))
-                            .collect();
+                        let dead: Vec<NodeEntry> =
+                            nodes.iter().filter(|n| !n.alive).cloned().collect();
                         if dead.iter().any(|d| !told.contains(d)) {
                             for n in &tell {
                                 let _ = n.notify_with_custom_event_id(PEER_GONE);
