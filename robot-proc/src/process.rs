@@ -43,6 +43,8 @@ const WAIT_SLICE: Duration = Duration::from_millis(10);
 /// dear (iceoryx2 reads every node's details), so deaths come as events: the world removes a
 /// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to.
 const LIVENESS_PERIOD: Duration = Duration::from_millis(500);
+/// Longest a stream of wake-ups defers the housekeeping (heartbeats in and out, deadlines).
+const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(1);
 
 /// How to run a robot.
 #[derive(Debug, Clone)]
@@ -338,64 +340,41 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let mut waiting_since: Option<Instant> = None;
     let mut last_liveness: Option<Instant> = None;
     let mut spin = Spinner::default();
+    let mut last_housekeeping = Instant::now();
     let mut frame_times = FrameTimes::default();
     info!(id = id.get(), swarm = %options.swarm, "robot up");
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
     loop {
-        let slice = match waiting_since {
-            Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
-            None => WAIT_SLICE,
-        };
         let wake = match config.swarm.wait {
-            WaitMode::Event => wait_for_wake(&waitset, &listener, slice)?,
+            WaitMode::Event => {
+                let slice = match waiting_since {
+                    Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
+                    None => WAIT_SLICE,
+                };
+                wait_for_wake(&waitset, &listener, slice)?
+            }
             WaitMode::Spin => spin.look(&node, &listener),
         };
         if wake == Wake::Stop {
             break;
         }
+        // the round's traffic first, each message's outcome carried out at once: the next
+        // hop waits on this one, the housekeeping below waits on nobody
         let mut outputs = Vec::new();
-        while let Ok(Some(hb)) = ports.heartbeat_in.receive() {
-            let from = RobotId::new(hb.robot_id)
-                .ok()
-                .filter(|r| *r != id && hb.protocol == PROTOCOL_VERSION);
-            if let Some(from) = from {
-                let beat = PeerBeat {
-                    robot: from,
-                    joining: hb.status == Status::Joining as u8,
-                    incarnation: hb.incarnation,
-                    epoch: Epoch::from_wire(hb.epoch),
-                };
-                // the deadline runs from when the peer sent it (CLOCK_MONOTONIC is one clock
-                // for the host), so that this robot's own polling does not lengthen it
-                brain.on_heartbeat(beat, hb.sent_ns.min(monotonic_ns()));
-            }
-        }
-        if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
-            last_liveness = Some(Instant::now());
-            let alive: MemberSet = ns
-                .nodes()?
-                .into_iter()
-                .filter(|n| n.alive)
-                .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
-                .filter_map(|r| RobotId::new(r).ok())
-                .collect();
-            brain.on_liveness(alive);
-            ports.forget_the_departed();
-        }
-        // heartbeat deadlines are checked on every pass; it costs no system call
-        outputs.extend(brain.on_poll(monotonic_ns()));
         while let Ok(Some(sample)) = ports.broadcast_in.receive() {
             let result =
                 broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, monotonic_ns()));
             drop(sample);
             take(result, &mut outputs, &mut dropped, "broadcast");
         }
+        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
         while let Ok(Some(sample)) = ports.relay_in.receive() {
             let result = relay_msg(&sample, robots).and_then(|m| brain.on_relay(m, monotonic_ns()));
             drop(sample);
             take(result, &mut outputs, &mut dropped, "relay");
         }
+        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
         while let Ok(Some(sample)) = ports.sensors.receive() {
             let frame = *sample;
             drop(sample);
@@ -415,23 +394,45 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             let now = monotonic_ns();
             frame_times.record(frame.tick, now);
             outputs.extend(brain.on_frame(frame.tick, sensation, now));
+            carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
         }
-        keep(&mut journal, &outputs)?;
-        carry_out(&mut ports, &brain, &frame_times, outputs);
-        if brain.waiting() {
-            let since = *waiting_since.get_or_insert_with(Instant::now);
-            if since.elapsed() >= relay_timeout {
-                debug!(
-                    tick = last_tick,
-                    "no relay or broadcast in time: going on without it"
-                );
-                let outputs = brain.on_timeout(monotonic_ns());
-                keep(&mut journal, &outputs)?;
-                carry_out(&mut ports, &brain, &frame_times, outputs);
-                waiting_since = brain.waiting().then(Instant::now);
-            }
-        } else {
+
+        // housekeeping: heartbeats, liveness, deadlines. They matter on a scale of tens of
+        // milliseconds, so a stream of wake-ups (a round per tick) does not pay for them each
+        // time; a death, a timeout or a quiet millisecond does.
+        let now = Instant::now();
+        if !brain.waiting() {
             waiting_since = None;
+        } else if waiting_since.is_none() {
+            waiting_since = Some(now);
+        }
+        if wake == Wake::Woken && now.duration_since(last_housekeeping) < HOUSEKEEPING_PERIOD {
+            continue;
+        }
+        last_housekeeping = now;
+        take_heartbeats(&ports.heartbeat_in, &mut brain);
+        if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
+            last_liveness = Some(now);
+            let alive: MemberSet = ns
+                .nodes()?
+                .into_iter()
+                .filter(|n| n.alive)
+                .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+                .filter_map(|r| RobotId::new(r).ok())
+                .collect();
+            brain.on_liveness(alive);
+            ports.forget_the_departed();
+        }
+        outputs.extend(brain.on_poll(monotonic_ns()));
+        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+        if brain.waiting() && waiting_since.is_some_and(|t| t.elapsed() >= relay_timeout) {
+            debug!(
+                tick = last_tick,
+                "no relay or broadcast in time: going on without it"
+            );
+            outputs.extend(brain.on_timeout(monotonic_ns()));
+            carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+            waiting_since = brain.waiting().then(Instant::now);
         }
         if let Some(j) = journal.as_mut()
             && j.wants_compaction()
@@ -465,18 +466,25 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     })
 }
 
-/// Journals what the outputs' answers learned, before they are carried out: a robot never acts
-/// on a change it has not written down.
-fn keep(journal: &mut Option<Journal>, outputs: &[Output]) -> Result<(), PersistError> {
-    let Some(j) = journal.as_mut() else {
-        return Ok(());
-    };
-    for o in outputs {
-        if let Output::Answer(a) = o {
-            j.append(&a.learned)?;
+/// Hands the peers' heartbeats to the brain.
+fn take_heartbeats(heartbeats: &Receiver<Heartbeat>, brain: &mut Brain) {
+    let me = brain.id();
+    while let Ok(Some(hb)) = heartbeats.receive() {
+        let from = RobotId::new(hb.robot_id)
+            .ok()
+            .filter(|r| *r != me && hb.protocol == PROTOCOL_VERSION);
+        if let Some(from) = from {
+            let beat = PeerBeat {
+                robot: from,
+                joining: hb.status == Status::Joining as u8,
+                incarnation: hb.incarnation,
+                epoch: Epoch::from_wire(hb.epoch),
+            };
+            // the deadline runs from when the peer sent it (CLOCK_MONOTONIC is one clock for
+            // the host), so that this robot's own polling does not lengthen it
+            brain.on_heartbeat(beat, hb.sent_ns.min(monotonic_ns()));
         }
     }
-    Ok(())
 }
 
 /// Takes a message's outputs, or counts it as dropped.
@@ -497,11 +505,19 @@ fn take(
     }
 }
 
-/// Does what the brain asked. Failing to reach a peer (its services gone while it dies or
-/// shuts down) is logged, never fatal: the swarm goes on without that message.
-fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs: Vec<Output>) {
+/// Does what the brain asked, in its order, and empties `outputs`. Failing to reach a peer (its
+/// services gone while it dies or shuts down) is logged, never fatal: the swarm goes on
+/// without that message. What an answer learned is journaled before the answer is sent (a
+/// robot never acts on a change it has not written down); failing that is fatal.
+fn carry_out(
+    ports: &mut Ports<'_>,
+    journal: &mut Option<Journal>,
+    brain: &Brain,
+    frames: &FrameTimes,
+    outputs: &mut Vec<Output>,
+) -> Result<(), PersistError> {
     let me = brain.id().get();
-    for output in outputs {
+    for output in outputs.drain(..) {
         let reached = match output {
             Output::Relay(m) => {
                 let mut frame = relay_frame(&m);
@@ -536,6 +552,9 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs:
                 Ok(())
             }
             Output::Answer(a) => {
+                if let Some(j) = journal.as_mut() {
+                    j.append(&a.learned)?;
+                }
                 let mut frame = actuation_frame(me, &a);
                 frame.sent_ns = monotonic_ns();
                 // a real-time world takes the answers at its next tick: waking it would only
@@ -550,6 +569,7 @@ fn carry_out(ports: &mut Ports<'_>, brain: &Brain, frames: &FrameTimes, outputs:
             warn!(%e, "could not reach a peer; going on without it");
         }
     }
+    Ok(())
 }
 
 /// The robot's heartbeat.
