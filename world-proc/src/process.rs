@@ -230,7 +230,9 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         waited = false;
 
         let mut pending = Vec::new();
-        for mut frame in runner.frames() {
+        let mut frames = runner.frames();
+        runner.handout_order(&mut frames);
+        for mut frame in frames {
             let l = &links[usize::from(frame.robot_id) - 1];
             frame.sent_ns = monotonic_ns();
             if l.frames.send_copy(frame).is_ok() {

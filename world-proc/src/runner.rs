@@ -3,7 +3,7 @@
 //! both drive a [`WorldRunner`], so they produce the same recording.
 
 use ipc_types::messages::{
-    ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, SensorFrame,
+    ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, Role, SensorFrame,
 };
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
@@ -123,6 +123,8 @@ pub struct WorldRunner {
     frames: Vec<FrameRecord>,
     actuations: Vec<ActuationRecord>,
     asked: Vec<bool>,
+    /// The robot whose latest answer said it leads, if any.
+    pivot: Option<u16>,
 }
 
 impl WorldRunner {
@@ -137,6 +139,7 @@ impl WorldRunner {
             frames: Vec::new(),
             actuations: Vec::new(),
             asked: vec![false; robots],
+            pivot: None,
         }
     }
 
@@ -209,9 +212,28 @@ impl WorldRunner {
             return false;
         };
         self.world.command(i, cmd);
+        if a.role == Role::Pivot as u8 {
+            self.pivot = Some(a.robot_id);
+        } else if self.pivot == Some(a.robot_id) {
+            self.pivot = None;
+        }
         self.actuations.retain(|r| r.robot != a.robot_id);
         self.actuations.push(actuation_record(a));
         true
+    }
+
+    /// Puts a tick's frames in the order to hand them out: the reverse of the relay (which runs
+    /// through the followers by id and ends at the pivot), so the pivot's frame goes first and
+    /// the first member's last. Each member then has its own frame in hand when the relay
+    /// reaches it, instead of the relay waiting on it. Only the sending order changes; the
+    /// recording keeps the frames by id.
+    pub fn handout_order(&self, frames: &mut [SensorFrame]) {
+        frames.sort_by_key(|f| {
+            (
+                Some(f.robot_id) != self.pivot,
+                std::cmp::Reverse(f.robot_id),
+            )
+        });
     }
 
     /// Whether robot `id` was sent a frame this tick.
@@ -242,5 +264,54 @@ impl WorldRunner {
     /// What the robots have done so far.
     pub fn stats(&self) -> &RunStats {
         &self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn answer_of(robot_id: u16, role: Role) -> ActuationFrame {
+        ActuationFrame {
+            protocol: PROTOCOL_VERSION,
+            robot_id,
+            role: role as u8,
+            torque: 0.0,
+            speed: 0.0,
+            ..ActuationFrame::default()
+        }
+    }
+
+    fn ids(frames: &[SensorFrame]) -> Vec<u16> {
+        frames.iter().map(|f| f.robot_id).collect()
+    }
+
+    #[test]
+    fn frames_go_out_against_the_relay_pivot_first() {
+        let mut config = SwarmConfig::default();
+        config.swarm.robots = 4;
+        let mut runner = WorldRunner::new(&config);
+        for id in 1..=4 {
+            runner.set_present(id, true);
+        }
+        let mut frames = runner.frames();
+        assert_eq!(ids(&frames), [1, 2, 3, 4], "recorded and made by id");
+        // no pivot known yet: the followers' relay order (by id) reversed
+        runner.handout_order(&mut frames);
+        assert_eq!(ids(&frames), [4, 3, 2, 1]);
+        for (id, role) in [(1, Role::Follower), (2, Role::Pivot), (3, Role::Follower)] {
+            assert!(runner.answer(&answer_of(id, role), false));
+        }
+        runner.handout_order(&mut frames);
+        assert_eq!(
+            ids(&frames),
+            [2, 4, 3, 1],
+            "the relay 1 → 3 → 4 → 2, reversed"
+        );
+        // the lead moves on: robot 2 answers as a follower, robot 4 as the pivot
+        assert!(runner.answer(&answer_of(2, Role::Follower), false));
+        assert!(runner.answer(&answer_of(4, Role::Pivot), false));
+        runner.handout_order(&mut frames);
+        assert_eq!(ids(&frames), [4, 3, 2, 1]);
     }
 }
