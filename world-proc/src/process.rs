@@ -5,9 +5,10 @@
 //! has died, or its answer deadline has passed (it is then held still until it heartbeats
 //! again). In real time, ticks follow the wall clock and a late robot's last command is held.
 
+use std::os::fd::OwnedFd;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
@@ -22,6 +23,8 @@ use ipc_types::services::{
 use ipc_types::{
     IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, robot_of_process, robot_process,
 };
+use rustix::event::{PollFd, PollFlags, Timespec, poll};
+use rustix::process::{Pid, PidfdFlags, pidfd_open};
 use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
@@ -29,9 +32,16 @@ use crate::recording::{Record, Recorder, RecordingError};
 use crate::runner::WorldRunner;
 use crate::stats::RunSummary;
 
-/// How often the world's liveness thread lists the nodes and removes the dead ones' resources
-/// (removing them is what tells every robot the dead one had a notifier to).
-const LIVENESS_PERIOD: Duration = Duration::from_millis(15);
+/// How long the liveness thread sleeps on the robots' process handles before it looks for
+/// newly announced robots.
+const WATCH_SLICE: Duration = Duration::from_millis(5);
+/// How often the liveness thread lists the nodes when no death and no new robot asked for it:
+/// the backstop for a process it holds no handle to (one that died before its first heartbeat).
+/// Listing is dear (about half a millisecond of a core), so it is not the way deaths are found.
+const LISTING_BACKSTOP: Duration = Duration::from_millis(250);
+/// How long after a process ended the liveness thread keeps listing (every [`WATCH_SLICE`])
+/// until the node shows as dead.
+const CHASE: Duration = Duration::from_millis(200);
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(5);
 /// How often the world, waiting for answers, looks for robots gone silent.
@@ -168,7 +178,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let started_waiting = Instant::now();
     let mut stopped_by_signal = false;
     loop {
-        drain_heartbeats(&heartbeats, &mut links);
+        drain_heartbeats(&heartbeats, &mut links, &liveness);
         publish_status(&runner, true);
         // heard, and seen alive by a listing: else a listing taken just before a robot's node
         // was made would keep it out of tick 0
@@ -202,7 +212,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     {
         let tick = runner.world().tick();
         // joins: a robot that heartbeats takes part from this tick on
-        drain_heartbeats(&heartbeats, &mut links);
+        drain_heartbeats(&heartbeats, &mut links, &liveness);
         for l in &links {
             if l.heard && !runner.present(l.id) && liveness.alive(l.id) {
                 info!(robot = l.id, tick, "robot joins");
@@ -267,7 +277,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
                 hold_the_dead(&liveness, &mut links, &mut runner, tick);
                 if last_silence_check.elapsed() >= SILENCE_CHECK {
                     last_silence_check = Instant::now();
-                    drain_heartbeats(&heartbeats, &mut links);
+                    drain_heartbeats(&heartbeats, &mut links, &liveness);
                     // stopped or hung: alive, but silent past the heartbeat deadline
                     for l in links.iter_mut() {
                         let silent = l.heard_at.is_some_and(|t| t.elapsed() > silence);
@@ -332,8 +342,13 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     })
 }
 
-/// Marks every robot that has sent a heartbeat since the last call.
-fn drain_heartbeats(heartbeats: &Receiver<Heartbeat>, links: &mut [RobotLink]) {
+/// Marks every robot that has sent a heartbeat since the last call, and has the liveness
+/// thread watch the process each one says it runs in.
+fn drain_heartbeats(
+    heartbeats: &Receiver<Heartbeat>,
+    links: &mut [RobotLink],
+    liveness: &Liveness,
+) {
     while let Ok(Some(hb)) = heartbeats.receive() {
         if hb.protocol != PROTOCOL_VERSION {
             continue;
@@ -342,6 +357,9 @@ fn drain_heartbeats(heartbeats: &Receiver<Heartbeat>, links: &mut [RobotLink]) {
             // a robot that said it is leaving is not coming back on this heartbeat
             l.heard = hb.status != Status::Leaving as u8;
             l.heard_at = Some(Instant::now());
+            if l.heard {
+                liveness.watch(l.id, hb.pid);
+            }
         }
     }
 }
@@ -364,18 +382,72 @@ fn take_answers(
     }
 }
 
-/// Watches the swarm's nodes from a thread of its own: listing them is dear (iceoryx2 reads
-/// every node's details), so it stays off the tick loop. When it sees a dead robot it tells
-/// every robot at once (removing a dead node's resources takes iceoryx2 longer than finding
-/// it, and robots list the nodes themselves on that word), then removes the stale resources,
-/// and publishes which robots are alive.
+/// Watches the swarm's robots from a thread of its own. It holds a handle (a pidfd) on every
+/// robot's process, as announced in its heartbeats, and sleeps on them: a death wakes it at
+/// once. Then, and when a robot (re)appears, it lists the nodes (dear: iceoryx2 reads every
+/// node's details, so this stays off the tick loop and off the rounds' cores), tells every
+/// robot that a peer has gone (removing a dead node's resources takes iceoryx2 longer than
+/// finding it, and robots list the nodes themselves on that word), removes the stale
+/// resources, and publishes which robots are alive.
 struct Liveness {
     /// Bit `id - 1` set: robot `id`'s node is alive.
     alive: Arc<AtomicU64>,
     /// Increases with every listing; 0 before the first.
     listings: Arc<AtomicU64>,
+    /// The process id robot `id` last announced, at `id - 1`; 0 before its first heartbeat.
+    pids: Arc<Vec<AtomicU32>>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// A robot's process, as the liveness thread watches it.
+struct WatchedProcess {
+    pid: u32,
+    /// `None` once it has ended (or could not be opened: it had ended already).
+    handle: Option<OwnedFd>,
+}
+
+impl WatchedProcess {
+    fn open(pid: u32) -> Self {
+        let handle = i32::try_from(pid)
+            .ok()
+            .and_then(Pid::from_raw)
+            .and_then(|p| pidfd_open(p, PidfdFlags::empty()).ok());
+        Self { pid, handle }
+    }
+}
+
+/// Sleeps up to `timeout` on the processes' handles; returns whether any of them ended (the
+/// ended ones let go of their handle).
+fn await_an_end(watched: &mut [Option<WatchedProcess>], timeout: Duration) -> bool {
+    let timeout = Timespec {
+        tv_sec: timeout.as_secs() as _,
+        tv_nsec: timeout.subsec_nanos() as _,
+    };
+    let open: Vec<usize> = (0..watched.len())
+        .filter(|&i| watched[i].as_ref().is_some_and(|w| w.handle.is_some()))
+        .collect();
+    let ended: Vec<usize> = {
+        let mut fds: Vec<PollFd<'_>> = open
+            .iter()
+            .filter_map(|&i| watched[i].as_ref()?.handle.as_ref())
+            .map(|fd| PollFd::new(fd, PollFlags::IN))
+            .collect();
+        if poll(&mut fds, Some(&timeout)).unwrap_or(0) == 0 {
+            return false;
+        }
+        fds.iter()
+            .zip(&open)
+            .filter(|(fd, _)| !fd.revents().is_empty())
+            .map(|(_, &i)| i)
+            .collect()
+    };
+    for i in &ended {
+        if let Some(w) = watched[*i].as_mut() {
+            w.handle = None;
+        }
+    }
+    !ended.is_empty()
 }
 
 impl Liveness {
@@ -387,8 +459,9 @@ impl Liveness {
     ) -> Self {
         let alive = Arc::new(AtomicU64::new(0));
         let listings = Arc::new(AtomicU64::new(0));
+        let pids: Arc<Vec<AtomicU32>> = Arc::new((0..robots).map(|_| AtomicU32::new(0)).collect());
         let stop = Arc::new(AtomicBool::new(false));
-        let (a, l, st) = (alive.clone(), listings.clone(), stop.clone());
+        let (a, l, p, st) = (alive.clone(), listings.clone(), pids.clone(), stop.clone());
         let thread = std::thread::Builder::new()
             .name("liveness".to_string())
             .spawn(move || {
@@ -398,40 +471,76 @@ impl Liveness {
                         services::notifier(&service).ok()
                     })
                     .collect();
+                let mut watched: Vec<Option<WatchedProcess>> = (0..robots).map(|_| None).collect();
                 let mut told: Vec<NodeEntry> = Vec::new();
+                let mut last_listing: Option<Instant> = None;
+                // after a process ended: list on every pass until its node shows as dead
+                let mut chase_until: Option<Instant> = None;
                 while !st.load(Ordering::Relaxed) {
-                    if let Ok(nodes) = ns.nodes() {
-                        let dead: Vec<NodeEntry> =
-                            nodes.iter().filter(|n| !n.alive).cloned().collect();
-                        if dead.iter().any(|d| !told.contains(d)) {
-                            for n in &tell {
-                                let _ = n.notify_with_custom_event_id(PEER_GONE);
-                            }
-                        }
-                        told = dead;
-                        let mask = nodes
-                            .iter()
-                            .filter(|n| n.alive)
-                            .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
-                            .filter(|&r| (1..=64).contains(&r))
-                            .fold(0u64, |m, r| m | (1 << (r - 1)));
-                        a.store(mask, Ordering::Release);
-                        l.fetch_add(1, Ordering::Release);
-                        if nodes.iter().any(|n| !n.alive) {
-                            for name in ns.remove_dead_nodes().unwrap_or_default() {
-                                info!(node = %name, "removed the stale resources of a dead process");
-                            }
+                    let chasing = chase_until.is_some_and(|t| Instant::now() < t);
+                    let mut list_now =
+                        chasing || last_listing.is_none_or(|t| t.elapsed() >= LISTING_BACKSTOP);
+                    for (w, pid) in watched.iter_mut().zip(p.iter()) {
+                        let pid = pid.load(Ordering::Acquire);
+                        if pid != 0 && w.as_ref().is_none_or(|w| w.pid != pid) {
+                            // a robot (re)started: watch it, and list now so that it can join
+                            *w = Some(WatchedProcess::open(pid));
+                            list_now = true;
                         }
                     }
-                    std::thread::sleep(LIVENESS_PERIOD);
+                    // sleep on the handles unless a listing is due at once; a chase is paced
+                    // like a watch
+                    if (!list_now || chasing) && await_an_end(&mut watched, WATCH_SLICE) {
+                        chase_until = Some(Instant::now() + CHASE);
+                        list_now = true;
+                    }
+                    if !list_now {
+                        continue;
+                    }
+                    last_listing = Some(Instant::now());
+                    let Ok(nodes) = ns.nodes() else { continue };
+                    let dead: Vec<NodeEntry> = nodes.iter().filter(|n| !n.alive).cloned().collect();
+                    if dead.iter().any(|d| !told.contains(d)) {
+                        for n in &tell {
+                            let _ = n.notify_with_custom_event_id(PEER_GONE);
+                        }
+                    }
+                    if !dead.is_empty() {
+                        chase_until = None;
+                    }
+                    told = dead;
+                    let mask = nodes
+                        .iter()
+                        .filter(|n| n.alive)
+                        .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+                        .filter(|&r| (1..=64).contains(&r))
+                        .fold(0u64, |m, r| m | (1 << (r - 1)));
+                    a.store(mask, Ordering::Release);
+                    l.fetch_add(1, Ordering::Release);
+                    if nodes.iter().any(|n| !n.alive) {
+                        for name in ns.remove_dead_nodes().unwrap_or_default() {
+                            info!(node = %name, "removed the stale resources of a dead process");
+                        }
+                    }
                 }
             })
             .ok();
         Self {
             alive,
             listings,
+            pids,
             stop,
             thread,
+        }
+    }
+
+    /// Watches `pid` as robot `id`'s process from now on.
+    fn watch(&self, id: u16, pid: u32) {
+        if let Some(slot) = usize::from(id)
+            .checked_sub(1)
+            .and_then(|i| self.pids.get(i))
+        {
+            slot.store(pid, Ordering::Release);
         }
     }
 
@@ -472,5 +581,36 @@ fn hold_the_dead(
             runner.set_present(l.id, false);
             l.heard = false;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_watched_process_that_ends_wakes_the_watch_and_lets_go_of_its_handle() -> anyhow::Result<()>
+    {
+        let mut child = std::process::Command::new("sleep").arg("30").spawn()?;
+        let mut watched = vec![None, Some(WatchedProcess::open(child.id()))];
+        let live = await_an_end(&mut watched, Duration::from_millis(20));
+        child.kill()?;
+        let ended = await_an_end(&mut watched, Duration::from_secs(5));
+        child.wait()?;
+        assert!(!live, "a live process is no end");
+        assert!(ended, "the kill is seen");
+        assert!(watched[1].as_ref().is_some_and(|w| w.handle.is_none()));
+        // with nothing left to watch it only sleeps
+        assert!(!await_an_end(&mut watched, Duration::from_millis(1)));
+        Ok(())
+    }
+
+    #[test]
+    fn a_process_gone_before_it_is_watched_has_no_handle() -> anyhow::Result<()> {
+        let mut child = std::process::Command::new("true").spawn()?;
+        let pid = child.id();
+        child.wait()?;
+        assert!(WatchedProcess::open(pid).handle.is_none());
+        Ok(())
     }
 }
