@@ -590,6 +590,9 @@ fn floor_rounds(
     let id = crate::launch::fresh_swarm_id();
     let me = std::env::current_exe().context("finding this program")?;
     let total = options.warmup + rounds;
+    // a node of its own, for pauses that Ctrl-C and SIGTERM end
+    let pause_ns = ipc_types::Namespace::new(&crate::launch::fresh_swarm_id())?;
+    let pause = pause_ns.create_node("profile-pause")?;
     let mut children: Vec<Child> = Vec::new();
     let spawned: anyhow::Result<()> = (|| {
         for index in 0..members {
@@ -624,7 +627,7 @@ fn floor_rounds(
     let end = Instant::now() + limit;
     let mut failed = spawned.err();
     for c in &mut children {
-        loop {
+        while failed.is_none() {
             match c.try_wait() {
                 Ok(Some(status)) if !status.success() && failed.is_none() => {
                     failed = Some(anyhow::anyhow!(
@@ -642,10 +645,16 @@ fn floor_rounds(
                     ));
                     break;
                 }
-                _ => std::thread::sleep(Duration::from_millis(5)),
+                _ => {
+                    if pause.wait(Duration::from_millis(5)).is_err() {
+                        failed = Some(anyhow::anyhow!("interrupted"));
+                    }
+                }
             }
         }
     }
+    drop(pause);
+    let _ = pause_ns.remove_files();
     let _ = ipc_types::Namespace::new(&id).and_then(|ns| ns.remove_files());
     if let Some(e) = failed {
         for c in &mut children {
