@@ -340,15 +340,25 @@ impl IoxLinks {
     }
 }
 
+/// Stamps `round` into `buf` and publishes a copy of it in a loaned sample.
+fn publish_round(
+    p: &Publisher<Transport, [u8], ()>,
+    buf: &mut [u8],
+    round: u64,
+) -> anyhow::Result<()> {
+    stamp_round(buf, round);
+    p.loan_slice_uninit(buf.len())
+        .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
+        .write_from_slice(buf)
+        .send()
+        .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+    Ok(())
+}
+
 impl Links for IoxLinks {
     fn relay(&mut self, round: u64) -> anyhow::Result<()> {
         if let Some(p) = &self.relay_out {
-            stamp_round(&mut self.relay_buf, round);
-            p.loan_slice_uninit(self.relay_buf.len())
-                .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
-                .write_from_slice(&self.relay_buf)
-                .send()
-                .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+            publish_round(p, &mut self.relay_buf, round)?;
         }
         if let Some(n) = &self.wake_next {
             let _ = n.notify();
@@ -358,12 +368,7 @@ impl Links for IoxLinks {
 
     fn broadcast(&mut self, round: u64) -> anyhow::Result<()> {
         if let Some(p) = &self.broadcast_out {
-            stamp_round(&mut self.broadcast_buf, round);
-            p.loan_slice_uninit(self.broadcast_buf.len())
-                .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
-                .write_from_slice(&self.broadcast_buf)
-                .send()
-                .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+            publish_round(p, &mut self.broadcast_buf, round)?;
         }
         for n in &self.wake_all {
             let _ = n.notify();
