@@ -424,22 +424,21 @@ fn await_an_end(watched: &mut [Option<WatchedProcess>], timeout: Duration) -> bo
         tv_sec: timeout.as_secs() as _,
         tv_nsec: timeout.subsec_nanos() as _,
     };
-    let open: Vec<usize> = (0..watched.len())
-        .filter(|&i| watched[i].as_ref().is_some_and(|w| w.handle.is_some()))
-        .collect();
     let ended: Vec<usize> = {
-        let mut fds: Vec<PollFd<'_>> = open
+        let (open, mut fds): (Vec<usize>, Vec<PollFd<'_>>) = watched
             .iter()
-            .filter_map(|&i| watched[i].as_ref()?.handle.as_ref())
-            .map(|fd| PollFd::new(fd, PollFlags::IN))
-            .collect();
+            .enumerate()
+            .filter_map(|(i, w)| {
+                Some((i, PollFd::new(w.as_ref()?.handle.as_ref()?, PollFlags::IN)))
+            })
+            .unzip();
         if poll(&mut fds, Some(&timeout)).unwrap_or(0) == 0 {
             return false;
         }
         fds.iter()
-            .zip(&open)
+            .zip(open)
             .filter(|(fd, _)| !fd.revents().is_empty())
-            .map(|(_, &i)| i)
+            .map(|(_, i)| i)
             .collect()
     };
     for i in &ended {
