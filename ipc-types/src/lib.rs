@@ -6,13 +6,16 @@
 //! - [`services`]: the one place that sets every service's limits and opens it;
 //! - [`Namespace`]: the iceoryx2 configuration of one swarm, its process locks, node list and
 //!   files;
+//! - [`FutexTransport`]: the service variant with the semaphore event, for the transport floor;
 //! - [`process`]: logging, the monotonic clock and file-descriptor limits of a swarm process.
 
+mod futex;
 pub mod messages;
 mod namespace;
 pub mod process;
 pub mod services;
 
+pub use futex::FutexTransport;
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
 pub use namespace::{
     MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, Transport, WORLD_PROCESS,

@@ -133,11 +133,19 @@ impl Namespace {
     /// A node named `name` in this namespace. Signals are left to the WaitSets, which report
     /// SIGINT and SIGTERM as termination requests.
     pub fn create_node(&self, name: &str) -> Result<Node<Transport>, IpcError> {
+        self.create_node_of::<Transport>(name)
+    }
+
+    /// A node of service variant `S` named `name` in this namespace.
+    pub fn create_node_of<S: iceoryx2::service::Service>(
+        &self,
+        name: &str,
+    ) -> Result<Node<S>, IpcError> {
         let node_name = NodeName::new(name).map_err(|e| IpcError::port("name node", name, e))?;
         NodeBuilder::new()
             .name(&node_name)
             .config(&self.config)
-            .create::<Transport>()
+            .create::<S>()
             .map_err(|e| IpcError::port("create node", name, e))
     }
 

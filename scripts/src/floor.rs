@@ -18,8 +18,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 use ipc_types::process::monotonic_ns;
-use ipc_types::{Namespace, Transport};
+use ipc_types::{FutexTransport, Namespace, Transport};
 use serde::Serialize;
 pub use swarm_config::WaitMode;
 
@@ -29,6 +30,11 @@ pub use swarm_config::WaitMode;
 pub enum FloorTransport {
     /// iceoryx2 publish-subscribe with one wake event per member, waited on directly.
     Iceoryx2,
+    /// The same over a service variant whose event is a semaphore in shared memory (a futex):
+    /// the fastest wake-up iceoryx2 offers, at the price of blocking waits.
+    #[value(name = "iceoryx2-futex")]
+    #[serde(rename = "iceoryx2-futex")]
+    Iceoryx2Futex,
     /// Unix domain stream sockets, one per link.
     Uds,
 }
@@ -102,7 +108,8 @@ pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
         );
     }
     let mut links: Box<dyn Links> = match m.transport {
-        FloorTransport::Iceoryx2 => Box::new(IoxLinks::open(m)?),
+        FloorTransport::Iceoryx2 => Box::new(IoxLinks::<Transport>::open(m, false)?),
+        FloorTransport::Iceoryx2Futex => Box::new(IoxLinks::<FutexTransport>::open(m, true)?),
         FloorTransport::Uds => Box::new(UdsLinks::open(m)?),
     };
     // up: then every link is made before the first round
@@ -218,23 +225,28 @@ fn round_of(bytes: &[u8]) -> Option<u64> {
     Some(u64::from_le_bytes(head))
 }
 
-struct IoxLinks {
-    _node: Node<Transport>,
-    relay_out: Option<Publisher<Transport, [u8], ()>>,
-    relay_in: Option<Subscriber<Transport, [u8], ()>>,
-    broadcast_out: Option<Publisher<Transport, [u8], ()>>,
-    broadcast_in: Option<Subscriber<Transport, [u8], ()>>,
-    wake_next: Option<Notifier<Transport>>,
-    wake_all: Vec<Notifier<Transport>>,
-    listener: Listener<Transport>,
+struct IoxLinks<S: Service> {
+    _node: Node<S>,
+    relay_out: Option<Publisher<S, [u8], ()>>,
+    relay_in: Option<Subscriber<S, [u8], ()>>,
+    broadcast_out: Option<Publisher<S, [u8], ()>>,
+    broadcast_in: Option<Subscriber<S, [u8], ()>>,
+    wake_next: Option<Notifier<S>>,
+    wake_all: Vec<Notifier<S>>,
+    listener: Listener<S>,
     relay_buf: Vec<u8>,
     broadcast_buf: Vec<u8>,
+    /// Sleep in the listener's blocking wait whenever a message is owed (the semaphore
+    /// event's timed wait is a busy one), and in `nanosleep` otherwise.
+    blocking: bool,
+    /// Broadcasts owed to the first member: relays it started that have not come back.
+    owed: u64,
 }
 
-impl IoxLinks {
-    fn open(m: &FloorMember) -> anyhow::Result<Self> {
+impl<S: Service> IoxLinks<S> {
+    fn open(m: &FloorMember, blocking: bool) -> anyhow::Result<Self> {
         let ns = Namespace::new(&m.swarm)?;
-        let node = ns.create_node(&format!("floor-{}", m.index))?;
+        let node = ns.create_node_of::<S>(&format!("floor-{}", m.index))?;
         let members = m.members;
         let pubsub = |name: &str| -> anyhow::Result<_> {
             node.service_builder(&ServiceName::new(name)?)
@@ -260,19 +272,16 @@ impl IoxLinks {
                 .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
         };
         let pivot = m.index == members - 1;
-        let publisher = |svc: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            Transport,
-            [u8],
-            (),
-        >,
-                         bytes: usize|
-         -> anyhow::Result<_> {
-            svc.publisher_builder()
-                .initial_max_slice_len(bytes)
-                .backpressure_strategy(BackpressureStrategy::DiscardData)
-                .create()
-                .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))
-        };
+        let publisher =
+            |svc: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
+             bytes: usize|
+             -> anyhow::Result<_> {
+                svc.publisher_builder()
+                    .initial_max_slice_len(bytes)
+                    .backpressure_strategy(BackpressureStrategy::DiscardData)
+                    .create()
+                    .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))
+            };
         let listener = event(m.index)?
             .listener_builder()
             .create()
@@ -336,13 +345,15 @@ impl IoxLinks {
             listener,
             relay_buf: vec![1; m.relay_bytes.max(8)],
             broadcast_buf: vec![2; m.broadcast_bytes.max(8)],
+            blocking,
+            owed: 0,
         })
     }
 }
 
 /// Stamps `round` into `buf` and publishes a copy of it in a loaned sample.
-fn publish_round(
-    p: &Publisher<Transport, [u8], ()>,
+fn publish_round<S: Service>(
+    p: &Publisher<S, [u8], ()>,
     buf: &mut [u8],
     round: u64,
 ) -> anyhow::Result<()> {
@@ -355,10 +366,13 @@ fn publish_round(
     Ok(())
 }
 
-impl Links for IoxLinks {
+impl<S: Service> Links for IoxLinks<S> {
     fn relay(&mut self, round: u64) -> anyhow::Result<()> {
         if let Some(p) = &self.relay_out {
             publish_round(p, &mut self.relay_buf, round)?;
+        }
+        if self.relay_in.is_none() {
+            self.owed += 1;
         }
         if let Some(n) = &self.wake_next {
             let _ = n.notify();
@@ -381,12 +395,24 @@ impl Links for IoxLinks {
     }
 
     fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>> {
-        take(self.broadcast_in.as_ref())
+        let got = take(self.broadcast_in.as_ref())?;
+        if got.is_some() {
+            self.owed = self.owed.saturating_sub(1);
+        }
+        Ok(got)
     }
 
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
-        // a zero timeout would be taken as none at all: the socket would block for good
-        let waited = if timeout < Duration::from_micros(1) {
+        // the first member owes nothing between a round's broadcast and the next round's start;
+        // every other member always waits for a message
+        let owed = self.relay_in.is_some() || self.owed > 0;
+        let waited = if self.blocking && !owed {
+            std::thread::sleep(timeout);
+            Ok(0)
+        } else if self.blocking {
+            self.listener.blocking_wait(|_| {})
+        } else if timeout < Duration::from_micros(1) {
+            // a zero timeout would be taken as none at all: the socket would block for good
             self.listener.try_wait(|_| {})
         } else {
             self.listener.timed_wait(|_| {}, timeout)
@@ -399,7 +425,7 @@ impl Links for IoxLinks {
     }
 }
 
-fn take(sub: Option<&Subscriber<Transport, [u8], ()>>) -> anyhow::Result<Option<u64>> {
+fn take<S: Service>(sub: Option<&Subscriber<S, [u8], ()>>) -> anyhow::Result<Option<u64>> {
     let Some(sub) = sub else { return Ok(None) };
     match sub.receive() {
         Ok(Some(sample)) => Ok(round_of(sample.payload())),

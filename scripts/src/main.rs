@@ -132,13 +132,14 @@ enum Command {
     },
     /// Profile the latency of group decisions, hop by hop, in one run: the real swarm's rounds
     /// in real time, a bare iceoryx2 relay of the same topology and message sizes (the
-    /// transport floor), and the same relay over Unix domain sockets. Prints one table of
-    /// p50/p90/p99/p99.9/max per leg, writes latency.csv, latency.json and latency.png.
+    /// transport floor), the same relay over iceoryx2 with the semaphore (futex) event, and
+    /// over Unix domain sockets. Prints one table of p50/p90/p99/p99.9/max per leg, writes
+    /// latency.csv, latency.json and latency.png.
     ProfileLatency {
         /// Robots (members of the relay).
         #[arg(long, default_value_t = 3)]
         robots: u16,
-        /// Rounds measured in each of the three, after a warm-up of 200.
+        /// Rounds measured in each of the four, after a warm-up of 200.
         #[arg(long, default_value_t = 5000)]
         rounds: u64,
         /// Decision rounds per second.

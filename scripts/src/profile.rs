@@ -1,7 +1,8 @@
 //! `swarm profile-latency`: the latency of group decisions, hop by hop, against the transport
 //! floor, in one invocation on one machine: (a) the real swarm's decision rounds in real time,
 //! (b) a bare iceoryx2 relay of the same topology and message sizes, (c) the same relay over
-//! Unix domain sockets.
+//! iceoryx2 with the semaphore (futex) event instead of the default socket one, (d) the same
+//! relay over Unix domain sockets.
 //!
 //! Every stamp is CLOCK_MONOTONIC, one clock for all processes of a host. A round's legs are
 //! its relay hops (from one member's send to the next one's; the last ends at the pivot's
@@ -78,7 +79,7 @@ impl Default for ProfileOptions {
 /// The latency of one system, microseconds.
 #[derive(Debug, Clone, Serialize)]
 pub struct SystemProfile {
-    /// `swarm`, `iceoryx2` or `uds`.
+    /// `swarm`, `iceoryx2`, `iceoryx2-futex` or `uds`.
     pub system: String,
     /// Rounds measured.
     pub rounds: usize,
@@ -137,8 +138,21 @@ pub struct SweepPoint {
     pub bytes: usize,
     /// iceoryx2.
     pub iceoryx2: Percentiles,
+    /// iceoryx2 with the semaphore event.
+    pub iceoryx2_futex: Percentiles,
     /// Unix domain sockets.
     pub uds: Percentiles,
+}
+
+impl SweepPoint {
+    /// The faster iceoryx2 path at p50: its name and figure.
+    pub fn best_iceoryx2(&self) -> (&'static str, f64) {
+        if self.iceoryx2_futex.p50 < self.iceoryx2.p50 {
+            ("iceoryx2-futex", self.iceoryx2_futex.p50)
+        } else {
+            ("iceoryx2", self.iceoryx2.p50)
+        }
+    }
 }
 
 /// Everything one profile measured.
@@ -154,12 +168,15 @@ pub struct ProfileReport {
     pub pin: Option<Vec<usize>>,
     /// Bytes of a relay frame and of a broadcast.
     pub message_bytes: (usize, usize),
-    /// The swarm, the iceoryx2 floor, the UDS floor.
+    /// The swarm, the iceoryx2 floor, the iceoryx2 floor with the semaphore event, the UDS
+    /// floor.
     pub systems: Vec<SystemProfile>,
     /// Swarm / iceoryx2 floor, end to end, at p50 and p99.
     pub swarm_over_floor: Option<(f64, f64)>,
     /// iceoryx2 floor / UDS, end to end, at p50 and p99.
     pub iceoryx2_over_uds: Option<(f64, f64)>,
+    /// iceoryx2 floor with the semaphore event / UDS, end to end, at p50 and p99.
+    pub futex_over_uds: Option<(f64, f64)>,
     /// The killed follower, with `--kill-at`.
     pub kill: Option<KillReport>,
     /// The payload sweep, with `--sweep`.
@@ -248,7 +265,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         std::mem::size_of::<RelayFrame>(),
         std::mem::size_of::<GroupBroadcast>(),
     );
-    let steps = 3 + u64::from(options.sweep) * SWEEP.len() as u64 * 2;
+    let steps = 1 + FLOORS.len() as u64 * (1 + u64::from(options.sweep) * SWEEP.len() as u64);
     let bar = crate::launch::count_bar(steps);
     let say = |text: &str| match &bar {
         Some(b) => b.set_message(text.to_string()),
@@ -259,7 +276,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     let (swarm_rounds, kill) = swarm_rounds(options)?;
     tick(&bar);
     let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
-    for transport in [FloorTransport::Iceoryx2, FloorTransport::Uds] {
+    for transport in FLOORS {
         say(&format!("the bare {} relay", name_of(transport)));
         let rounds = floor_rounds(options, transport, bytes, options.rounds)?;
         all.push((name_of(transport).to_string(), rounds));
@@ -269,17 +286,18 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     if options.sweep {
         for &size in SWEEP {
             let rounds = options.rounds.min(1000);
-            say(&format!("sweep: {size} B over iceoryx2"));
-            let iox = floor_rounds(options, FloorTransport::Iceoryx2, (size, size), rounds)?;
-            tick(&bar);
-            say(&format!("sweep: {size} B over UDS"));
-            let uds = floor_rounds(options, FloorTransport::Uds, (size, size), rounds)?;
-            tick(&bar);
-            let p = |r: &[RoundLegs], s| summarize(s, r).map(|p| p.end_to_end);
-            if let (Some(iceoryx2), Some(uds)) = (p(&iox, "iceoryx2"), p(&uds, "uds")) {
+            let mut p50s = Vec::new();
+            for transport in FLOORS {
+                say(&format!("sweep: {size} B over {}", name_of(transport)));
+                let r = floor_rounds(options, transport, (size, size), rounds)?;
+                tick(&bar);
+                p50s.push(summarize(name_of(transport), &r).map(|p| p.end_to_end));
+            }
+            if let [Some(iceoryx2), Some(iceoryx2_futex), Some(uds)] = p50s[..] {
                 sweep.push(SweepPoint {
                     bytes: size,
                     iceoryx2,
+                    iceoryx2_futex,
                     uds,
                 });
             }
@@ -301,6 +319,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         message_bytes: bytes,
         swarm_over_floor: ratio(find("swarm"), find("iceoryx2")),
         iceoryx2_over_uds: ratio(find("iceoryx2"), find("uds")),
+        futex_over_uds: ratio(find("iceoryx2-futex"), find("uds")),
         systems,
         kill,
         sweep,
@@ -329,12 +348,20 @@ fn find_system<'a>(r: &'a ProfileReport, name: &str) -> Option<&'a SystemProfile
     r.systems.iter().find(|s| s.system == name)
 }
 
+/// The bare relays, in the order they run.
+const FLOORS: [FloorTransport; 3] = [
+    FloorTransport::Iceoryx2,
+    FloorTransport::Iceoryx2Futex,
+    FloorTransport::Uds,
+];
+
 /// Payload sizes of the sweep, bytes.
 const SWEEP: &[usize] = &[128, 1024, 8 << 10, 64 << 10, 256 << 10, 1 << 20];
 
 fn name_of(t: FloorTransport) -> &'static str {
     match t {
         FloorTransport::Iceoryx2 => "iceoryx2",
+        FloorTransport::Iceoryx2Futex => "iceoryx2-futex",
         FloorTransport::Uds => "uds",
     }
 }
@@ -849,6 +876,14 @@ fn plot(
     Ok(())
 }
 
+/// The size from which the faster iceoryx2 path beats UDS at p50 at every larger size of the
+/// sweep, if it does at the largest.
+pub fn iceoryx2_ahead_from(sweep: &[SweepPoint]) -> Option<usize> {
+    let ahead = |p: &SweepPoint| p.best_iceoryx2().1 < p.uds.p50;
+    let first_ahead = sweep.iter().rposition(|p| !ahead(p)).map_or(0, |i| i + 1);
+    sweep.get(first_ahead).map(|p| p.bytes)
+}
+
 /// Prints the table of a profile.
 pub fn print_report(r: &ProfileReport, out: &Path) {
     crate::say!(
@@ -863,7 +898,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         r.message_bytes.1
     );
     crate::say!(
-        "{:10} {:12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:14} {:12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "system",
         "leg (µs)",
         "rounds",
@@ -885,7 +920,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             .map(|(l, p)| (l.as_str(), p))
             .chain([("end to end", &s.end_to_end)])
         {
-            crate::say!("{:10} {:12} {}", s.system, leg, p.columns());
+            crate::say!("{:14} {:12} {}", s.system, leg, p.columns());
         }
     }
     if let Some((p50, p99)) = r.swarm_over_floor {
@@ -893,6 +928,11 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+    }
+    if let Some((p50, p99)) = r.futex_over_uds {
+        crate::say!(
+            "iceoryx2 with the semaphore event / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99"
+        );
     }
     if let Some(k) = &r.kill {
         crate::say!(
@@ -909,23 +949,27 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
     }
     if !r.sweep.is_empty() {
         crate::say!("payload sweep, bare relays, end to end p50 (µs):");
-        crate::say!("{:>9} {:>10} {:>10}  faster", "bytes", "iceoryx2", "uds");
+        crate::say!(
+            "{:>9} {:>10} {:>15} {:>10}  fastest",
+            "bytes",
+            "iceoryx2",
+            "iceoryx2-futex",
+            "uds"
+        );
         for p in &r.sweep {
+            let (best, at) = p.best_iceoryx2();
             crate::say!(
-                "{:>9} {:>10.1} {:>10.1}  {}",
+                "{:>9} {:>10.1} {:>15.1} {:>10.1}  {}",
                 p.bytes,
                 p.iceoryx2.p50,
+                p.iceoryx2_futex.p50,
                 p.uds.p50,
-                if p.iceoryx2.p50 < p.uds.p50 {
-                    "iceoryx2"
-                } else {
-                    "uds"
-                }
+                if at < p.uds.p50 { best } else { "uds" }
             );
         }
-        match r.sweep.iter().find(|p| p.iceoryx2.p50 < p.uds.p50) {
-            Some(p) => crate::say!("iceoryx2 beats UDS from {} B", p.bytes),
-            None => crate::say!("iceoryx2 did not beat UDS at any size"),
+        match iceoryx2_ahead_from(&r.sweep) {
+            Some(bytes) => crate::say!("iceoryx2 beats UDS from {bytes} B on"),
+            None => crate::say!("iceoryx2 did not stay ahead of UDS up to the largest size"),
         }
     }
     crate::say!(
@@ -937,6 +981,34 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn point(bytes: usize, iceoryx2: f64, futex: f64, uds: f64) -> SweepPoint {
+        let p = |v: f64| Percentiles::of(&[v]).unwrap();
+        SweepPoint {
+            bytes,
+            iceoryx2: p(iceoryx2),
+            iceoryx2_futex: p(futex),
+            uds: p(uds),
+        }
+    }
+
+    #[test]
+    fn the_sweep_names_the_size_from_which_iceoryx2_stays_ahead() {
+        let sweep = [
+            point(128, 120.0, 125.0, 110.0),
+            point(1024, 100.0, 130.0, 110.0),
+            point(8192, 130.0, 125.0, 120.0),
+            point(65536, 140.0, 120.0, 165.0),
+            point(1 << 20, 500.0, 410.0, 720.0),
+        ];
+        assert_eq!(sweep[3].best_iceoryx2(), ("iceoryx2-futex", 120.0));
+        assert_eq!(sweep[1].best_iceoryx2(), ("iceoryx2", 100.0));
+        // ahead at 1 KiB, behind again at 8 KiB: it counts from 64 KiB
+        assert_eq!(iceoryx2_ahead_from(&sweep), Some(65536));
+        assert_eq!(iceoryx2_ahead_from(&sweep[3..]), Some(65536));
+        assert_eq!(iceoryx2_ahead_from(&sweep[..3]), None);
+        assert_eq!(iceoryx2_ahead_from(&[]), None);
+    }
 
     #[test]
     fn budgets_and_cpu_lists_parse_or_say_why_not() {

@@ -29,7 +29,7 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "the budget was exceeded: {stdout}");
     assert!(stderr.contains("budget exceeded"), "{stderr}");
-    for system in ["swarm", "iceoryx2", "uds"] {
+    for system in ["swarm", "iceoryx2 ", "iceoryx2-futex", "uds"] {
         assert!(
             stdout
                 .lines()
@@ -41,7 +41,7 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("latency.json"))?)?;
     let systems = report["systems"].as_array().context("systems")?;
-    assert_eq!(systems.len(), 3);
+    assert_eq!(systems.len(), 4);
     for s in systems {
         assert_eq!(s["rounds"], 300, "{}", s["system"]);
         let legs: Vec<&str> = s["legs"]
@@ -66,7 +66,7 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
             .or_default()
             .push((leg.to_string(), ns.parse()?));
     }
-    assert_eq!(rounds.len(), 900, "300 rounds of each of the three");
+    assert_eq!(rounds.len(), 1200, "300 rounds of each of the four");
     for ((system, round), legs) in &rounds {
         let names: Vec<&str> = legs.iter().map(|(l, _)| l.as_str()).collect();
         assert_eq!(
