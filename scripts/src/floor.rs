@@ -309,6 +309,9 @@ impl<S: Service> IoxLinks<S> {
         };
         // the subscribers exist before anyone publishes
         barrier(m, "ready")?;
+        // spinning members look for themselves, as the swarm's robots do: a notification would
+        // be a system call per hop for nothing
+        let wakes = m.mode == WaitMode::Event;
         let (relay_out, wake_next) = if pivot {
             (None, None)
         } else {
@@ -318,7 +321,10 @@ impl<S: Service> IoxLinks<S> {
                 .notifier_builder()
                 .create()
                 .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?;
-            (Some(publisher(&svc, m.relay_bytes)?), Some(notifier))
+            (
+                Some(publisher(&svc, m.relay_bytes)?),
+                wakes.then_some(notifier),
+            )
         };
         let (broadcast_out, wake_all) = if pivot {
             let mut all = Vec::new();
@@ -329,6 +335,9 @@ impl<S: Service> IoxLinks<S> {
                         .create()
                         .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?,
                 );
+            }
+            if !wakes {
+                all.clear();
             }
             (Some(publisher(&broadcast, m.broadcast_bytes)?), all)
         } else {
