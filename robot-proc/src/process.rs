@@ -363,8 +363,11 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         // hop waits on this one, the housekeeping below waits on nobody
         let mut outputs = Vec::new();
         while let Ok(Some(sample)) = ports.broadcast_in.receive() {
+            // received when taken from the service, as the bare relays stamp theirs: decoding
+            // and checking it is this member's own work, after the receipt
+            let received_ns = monotonic_ns();
             let result =
-                broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, monotonic_ns()));
+                broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, received_ns));
             drop(sample);
             take(result, &mut outputs, &mut dropped, "broadcast");
         }
