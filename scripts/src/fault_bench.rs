@@ -537,18 +537,37 @@ impl Bench<'_> {
 
         for (i, kind) in kinds.into_iter().enumerate() {
             // the supervisor gives up on a robot after more than 3 deaths in 5 s: keep within
-            // that (with a margin), or the benchmark would measure giving up
-            let now = Instant::now();
+            // that (with a margin), or the benchmark would measure giving up; when every robot
+            // has used its deaths, wait for the oldest to leave the window
             let window = self.policy.window + self.policy.window / 10;
-            let eligible: Vec<u16> = (1..=robots)
-                .filter(|r| {
-                    let recent = kills_at.get(r).map_or(0, |v| {
-                        v.iter()
-                            .filter(|t| now.duration_since(**t) < window)
-                            .count()
-                    });
-                    recent < self.policy.max_deaths
+            let in_window = |r: u16, now: Instant| -> Vec<Instant> {
+                kills_at.get(&r).map_or_else(Vec::new, |v| {
+                    v.iter()
+                        .copied()
+                        .filter(|t| now.duration_since(*t) < window)
+                        .collect()
                 })
+            };
+            let now = Instant::now();
+            let ready = (1..=robots)
+                .map(|r| {
+                    let recent = in_window(r, now);
+                    match recent.len().checked_sub(self.policy.max_deaths) {
+                        None => now,
+                        Some(over) => recent[over] + window,
+                    }
+                })
+                .min()
+                .context("a swarm without robots")?;
+            if ready > now {
+                self.until(running, watch, ready - now + window, |_| {
+                    Instant::now() >= ready
+                })
+                .context("waiting for a robot the supervisor would not give up on")?;
+            }
+            let now = Instant::now();
+            let eligible: Vec<u16> = (1..=robots)
+                .filter(|&r| in_window(r, now).len() < self.policy.max_deaths)
                 .collect();
             if eligible.is_empty() {
                 bail!("no robot may be killed without the supervisor giving up on it");
