@@ -279,6 +279,12 @@ impl Namespace {
             if !wanted(name.as_deref()) {
                 continue;
             }
+            finish_half_made_tags(
+                &self
+                    .root()
+                    .join("nodes")
+                    .join(view.id().value().to_string()),
+            );
             // another process may be cleaning the same node: that is not a failure
             if view.try_remove_stale_resources().is_ok() {
                 removed.push(name.unwrap_or_default());
@@ -427,9 +433,71 @@ impl Namespace {
     }
 }
 
+/// Mode of an iceoryx2 0.10 static storage (a node's service and port tags) while it is made.
+const TAG_MODE_MAKING: u32 = 0o600;
+/// Mode of a finished one: read-only for its owner.
+const TAG_MODE_DONE: u32 = 0o400;
+
+/// Makes the tags a dead node was killed in the middle of making look finished, so that
+/// iceoryx2's cleanup sees them. iceoryx2 0.10 makes a tag read-write, fsyncs it, then makes it
+/// read-only, and lists only read-only ones: a process killed in between (opening a service or
+/// a port) leaves a tag the cleanup skips, and the cleanup then fails to remove the node's
+/// directory and gives the node up for good. Tags are empty, so nothing is half-written.
+fn finish_half_made_tags(node_dir: &Path) {
+    use std::os::unix::fs::PermissionsExt as _;
+    for entry in std::fs::read_dir(node_dir).into_iter().flatten().flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.ends_with(".service_tag") || name.ends_with(".port_tag")) {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else { continue };
+        if meta.is_file() && meta.permissions().mode() & 0o777 == TAG_MODE_MAKING {
+            let _ = std::fs::set_permissions(
+                entry.path(),
+                std::fs::Permissions::from_mode(TAG_MODE_DONE),
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use std::os::unix::fs::PermissionsExt as _;
+
     use super::*;
+
+    #[test]
+    fn a_dead_nodes_half_made_tags_are_finished_and_nothing_else_is_touched() {
+        let dir = std::env::temp_dir().join(format!("cirba-tags-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = |name: &str, mode: u32| {
+            let path = dir.join(name);
+            std::fs::write(&path, b"").unwrap();
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode)).unwrap();
+            path
+        };
+        let mode = |path: &Path| std::fs::metadata(path).unwrap().permissions().mode() & 0o777;
+        let half_service = file("p_c6a6.service_tag", 0o600);
+        let half_port = file("p_1029.port_tag", 0o600);
+        let done = file("p_084b.service_tag", 0o400);
+        let details = file("p_node.details", 0o600);
+        let other = file("p_other.service_tag", 0o644);
+
+        finish_half_made_tags(&dir);
+
+        assert_eq!(mode(&half_service), 0o400);
+        assert_eq!(mode(&half_port), 0o400);
+        assert_eq!(mode(&done), 0o400);
+        assert_eq!(
+            mode(&details),
+            0o600,
+            "details may be half-written: left alone"
+        );
+        assert_eq!(mode(&other), 0o644, "not a mode iceoryx2 makes: left alone");
+        std::fs::remove_dir_all(&dir).unwrap();
+        finish_half_made_tags(&dir); // a node without a directory is no error
+    }
 
     #[test]
     fn an_adopted_namespace_is_the_global_configuration() {
