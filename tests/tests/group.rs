@@ -437,7 +437,11 @@ fn a_lone_robot_has_no_relay_and_decides_alone() -> anyhow::Result<()> {
 
 #[test]
 fn sixteen_robots_complete_every_round_in_a_wedge() -> anyhow::Result<()> {
-    let overlay = format!("[swarm]\nrobots = 16\nduration = 10.0\n{PATIENT}{PATIENT_RELAY}");
+    // sixteen robots and a world on two cores: a robot starved past the 300 ms heartbeat
+    // deadline would be dropped from the roster, which is not what this test is about
+    let overlay = format!(
+        "[swarm]\nrobots = 16\nduration = 10.0\n{PATIENT}{PATIENT_RELAY}[liveness]\ndeadline_ms = 30000\n"
+    );
     let (mut swarm, records) = run("wedge", &overlay)?;
     swarm.finish(Duration::from_secs(2))?;
     let mut rounds = 0;
@@ -445,8 +449,12 @@ fn sixteen_robots_complete_every_round_in_a_wedge() -> anyhow::Result<()> {
         assert_eq!(t.actuations.len(), 16, "tick {}", t.tick);
         assert!(
             t.actuations.iter().all(|a| a.round == t.tick / 5),
-            "tick {}",
-            t.tick
+            "tick {}: (robot, epoch, round) {:?}",
+            t.tick,
+            t.actuations
+                .iter()
+                .map(|a| (a.robot, a.epoch, a.round))
+                .collect::<Vec<_>>()
         );
         let pivots: Vec<u16> = t
             .actuations
