@@ -292,8 +292,6 @@ pub struct Brain {
     highest_epoch: u32,
     /// Since when it has waited to join (CLOCK_MONOTONIC ns).
     joining_since: Option<u64>,
-    /// A robot listed dead spoke from a new process: the nodes should be listed again.
-    listing_due: bool,
 }
 
 /// Relays that arrive before their tick's frame are kept, up to this many.
@@ -363,7 +361,6 @@ impl Brain {
             last_pose: Pose2::default(),
             highest_epoch: 1,
             joining_since: None,
-            listing_due: false,
         }
     }
 
@@ -381,25 +378,14 @@ impl Brain {
         if let Some(e) = beat.epoch {
             self.highest_epoch = self.highest_epoch.max(e.number);
         }
-        let mut reappeared = false;
         if let Some(p) = self.peer(beat.robot) {
             p.heard_ns = Some(now_ns);
             p.joining = beat.joining;
             if p.incarnation.is_some_and(|i| i != beat.incarnation) {
                 p.restarted = true;
             }
-            // a restarted robot is still listed dead until the nodes are listed again, and
-            // that listing is rare: its first beat asks for it rather than wait
-            reappeared = p.alive == Some(false) && p.incarnation != Some(beat.incarnation);
             p.incarnation = Some(beat.incarnation);
         }
-        self.listing_due |= reappeared;
-    }
-
-    /// Whether a robot listed dead was heard from a new process since the last call: the
-    /// nodes should be listed now, for [`Brain::on_liveness`].
-    pub fn take_listing_due(&mut self) -> bool {
-        std::mem::take(&mut self.listing_due)
     }
 
     /// The robots whose nodes are alive, as iceoryx2 lists them.
@@ -984,82 +970,5 @@ impl Brain {
                 .then_some(self.group.verdict)
                 .flatten(),
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use rand::SeedableRng;
-
-    use super::*;
-
-    fn robot(id: u16) -> RobotId {
-        RobotId::new(id).expect("a valid robot id")
-    }
-
-    fn beat(from: u16, incarnation: u64) -> PeerBeat {
-        PeerBeat {
-            robot: robot(from),
-            joining: true,
-            incarnation,
-            epoch: None,
-        }
-    }
-
-    /// The rosters a set of outputs announces.
-    fn rosters(outputs: &[Output]) -> Vec<MemberSet> {
-        outputs
-            .iter()
-            .filter_map(|o| match o {
-                Output::Broadcast(b) if b.kind == BroadcastKind::Roster => {
-                    Some(b.outcome.next.members())
-                }
-                _ => None,
-            })
-            .collect()
-    }
-
-    #[test]
-    fn a_robot_listed_dead_that_beats_from_a_new_process_is_listed_again_and_taken_back() {
-        let mut pivot = Brain::new(
-            robot(3),
-            &SwarmConfig::default(),
-            RobotState::newborn(),
-            Start::Fresh,
-            ChaCha8Rng::seed_from_u64(7),
-        );
-        let ms = 1_000_000;
-        pivot.on_heartbeat(beat(1, 10), ms);
-        pivot.on_heartbeat(beat(2, 20), ms);
-        assert!(
-            !pivot.take_listing_due(),
-            "never listed dead: nothing to ask"
-        );
-
-        pivot.on_liveness([robot(2), robot(3)].into_iter().collect());
-        let without = rosters(&pivot.on_poll(2 * ms));
-        assert_eq!(without, vec![[robot(2), robot(3)].into_iter().collect()]);
-
-        pivot.on_heartbeat(beat(1, 10), 3 * ms);
-        assert!(
-            !pivot.take_listing_due(),
-            "a late beat of the dead process is no news"
-        );
-        pivot.on_heartbeat(beat(1, 11), 4 * ms);
-        assert!(pivot.take_listing_due(), "a new process asks for a listing");
-        assert!(!pivot.take_listing_due(), "once");
-        assert!(
-            rosters(&pivot.on_poll(4 * ms)).is_empty(),
-            "still listed dead: not taken back before the listing"
-        );
-
-        pivot.on_liveness(RobotId::all(3).collect());
-        let back = rosters(&pivot.on_poll(5 * ms));
-        assert_eq!(back, vec![RobotId::all(3).collect()]);
-        pivot.on_heartbeat(beat(1, 11), 6 * ms);
-        assert!(
-            !pivot.take_listing_due(),
-            "listed alive: its beats are no news"
-        );
     }
 }

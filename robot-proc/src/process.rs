@@ -40,12 +40,12 @@ use crate::wire::{
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(10);
 /// How often the robot lists the swarm's nodes when nothing told it a peer died. Listing is
-/// dear (iceoryx2 reads every node's details: a few hundred µs of a core), so deaths come as
-/// events: the world removes a dead node's resources, and iceoryx2 wakes everyone the dead
-/// process had a notifier to; a robot listed dead that heartbeats from a new process asks
-/// for a listing; a peer that goes silent is dropped at its heartbeat deadline. The periodic
-/// listing is only a backstop: every 500 ms it set the spin-mode p99 of the rounds.
-const LIVENESS_PERIOD: Duration = Duration::from_secs(5);
+/// dear (iceoryx2 reads every node's details), so deaths come as events: the world removes a
+/// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to.
+/// The listing is also what shows a restarted robot alive again. It is not made rarer: with
+/// restarted robots taken back within ~20 ms, robots killed while they open their ports to
+/// the roster left shared memory that no cleaner removed (faults test, 100 kill cycles).
+const LIVENESS_PERIOD: Duration = Duration::from_millis(500);
 /// Longest a stream of wake-ups defers the housekeeping (heartbeats in and out, deadlines).
 const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(1);
 
@@ -417,11 +417,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         }
         last_housekeeping = now;
         take_heartbeats(&ports.heartbeat_in, &mut brain);
-        let listing_due = brain.take_listing_due();
-        if wake == Wake::PeerGone
-            || listing_due
-            || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD)
-        {
+        if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
             last_liveness = Some(now);
             let alive: MemberSet = ns
                 .nodes()?
