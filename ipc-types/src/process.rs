@@ -59,6 +59,35 @@ pub fn monotonic_ns() -> u64 {
     }
 }
 
+/// Set for good once SIGINT or SIGTERM asked this process to stop: iceoryx2 forgets the
+/// request as soon as it has been looked at once.
+static STOP_ASKED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Sleeps `duration` on `node`, as a supervisor's loop does between looks; `false` once SIGINT
+/// or SIGTERM asked the process to stop, and on every call after. iceoryx2 catches other
+/// signals too (SIGCONT, SIGURG, SIGUSR1, …), and one of those only cuts the sleep short: a
+/// fault benchmark that took it for Ctrl-C gave up a fault.
+pub fn pause<S: iceoryx2::service::Service>(
+    node: &iceoryx2::node::Node<S>,
+    duration: std::time::Duration,
+) -> bool {
+    use iceoryx2::node::NodeWaitFailure;
+    use std::sync::atomic::Ordering;
+    if STOP_ASKED.load(Ordering::Relaxed) {
+        return false;
+    }
+    let go_on = match node.wait(duration) {
+        Ok(()) => true,
+        // a zero wait looks at the termination request before it sleeps
+        Err(NodeWaitFailure::Interrupt) => node.wait(std::time::Duration::ZERO).is_ok(),
+        Err(_) => false,
+    };
+    if !go_on {
+        STOP_ASKED.store(true, Ordering::Relaxed);
+    }
+    go_on
+}
+
 /// Set by a supervisor (the launcher, the test harness) in its children's environment: a child
 /// that sees it dies with its supervisor, however the supervisor dies.
 pub const EXIT_WITH_PARENT_ENV: &str = "CIRBA_EXIT_WITH_PARENT";
@@ -96,6 +125,40 @@ mod tests {
         let a = monotonic_ns();
         let b = monotonic_ns();
         assert!(a > 0 && b >= a);
+    }
+
+    #[test]
+    fn a_signal_that_asks_nothing_only_cuts_a_pause_short() {
+        use std::sync::Arc;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::time::{Duration, Instant};
+
+        let ns = crate::Namespace::new("pause-test").unwrap();
+        let node = ns.create_node("pause").unwrap();
+        let main = nix::sys::pthread::pthread_self();
+        let done = Arc::new(AtomicBool::new(false));
+        let poker = {
+            let done = done.clone();
+            std::thread::spawn(move || {
+                while !done.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(10));
+                    let _ =
+                        nix::sys::pthread::pthread_kill(main, nix::sys::signal::Signal::SIGCONT);
+                }
+            })
+        };
+        let start = Instant::now();
+        // iceoryx2 catches SIGCONT: the plain wait ends with an error, as for Ctrl-C
+        let plain = node.wait(Duration::from_secs(5));
+        let paused = pause(&node, Duration::from_secs(5));
+        let took = start.elapsed();
+        done.store(true, Ordering::Relaxed);
+        poker.join().unwrap();
+        drop(node);
+        ns.remove_files().unwrap();
+        assert!(plain.is_err(), "SIGCONT did not cut the wait short");
+        assert!(paused, "SIGCONT was taken for a request to stop");
+        assert!(took < Duration::from_secs(5), "{took:?}");
     }
 
     #[test]

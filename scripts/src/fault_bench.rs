@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use iceoryx2::node::Node;
 use ipc_types::messages::{GroupBroadcast, Heartbeat, Note};
-use ipc_types::process::monotonic_ns;
+use ipc_types::process::{monotonic_ns, pause};
 use ipc_types::services::{self, Receiver, ServiceLimits};
 use ipc_types::{Namespace, Transport};
 use nix::sys::signal::Signal;
@@ -595,7 +595,7 @@ impl Bench<'_> {
                 }
                 None => {}
             }
-            if self.node.wait(Duration::ZERO).is_err() {
+            if !pause(self.node, Duration::ZERO) {
                 eprintln!("interrupted: reporting the {} faults done", cycles.len());
                 break;
             }
@@ -627,7 +627,7 @@ impl Bench<'_> {
                 bail!("not within {timeout:?}");
             }
             // a signal-aware pause: Ctrl-C ends the benchmark
-            if self.node.wait(Duration::from_micros(500)).is_err() {
+            if !pause(self.node, Duration::from_micros(500)) {
                 bail!("interrupted");
             }
         }

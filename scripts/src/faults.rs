@@ -23,7 +23,7 @@ use ipc_types::Namespace;
 use ipc_types::services::{self, ServiceLimits};
 
 use ipc_types::messages::Note;
-use ipc_types::process::monotonic_ns;
+use ipc_types::process::{monotonic_ns, pause};
 use ipc_types::services::Sender;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
@@ -319,7 +319,7 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
                 "the world stopped before the plan was done"
             ));
         }
-        if node.wait(Duration::from_millis(5)).is_err() {
+        if !pause(&node, Duration::from_millis(5)) {
             break Err(anyhow::anyhow!("interrupted before the plan was done"));
         }
     };

@@ -18,7 +18,7 @@ use crate::plot::write_trajectory;
 use crate::rounds::{Percentiles, RoundTracker};
 use crate::supervise::{Ending, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
 use ipc_types::messages::Note;
-use ipc_types::process::monotonic_ns;
+use ipc_types::process::{monotonic_ns, pause};
 
 /// What to launch.
 #[derive(Debug, Clone, Default)]
@@ -278,7 +278,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
             break;
         }
         // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
-        if node.wait(Duration::from_millis(20)).is_err() {
+        if !pause(&node, Duration::from_millis(20)) {
             interrupted = true;
             break;
         }

@@ -498,7 +498,7 @@ fn observe_rounds(
                 options.rounds
             );
         }
-        if node.wait(Duration::from_millis(2)).is_err() {
+        if !ipc_types::process::pause(node, Duration::from_millis(2)) {
             bail!("interrupted");
         }
     }
@@ -673,7 +673,7 @@ fn floor_rounds(
                     break;
                 }
                 _ => {
-                    if pause.wait(Duration::from_millis(5)).is_err() {
+                    if !ipc_types::process::pause(&pause, Duration::from_millis(5)) {
                         failed = Some(anyhow::anyhow!("interrupted"));
                     }
                 }
