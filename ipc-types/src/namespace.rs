@@ -130,6 +130,16 @@ impl Namespace {
         Self::root_of(&self.id)
     }
 
+    /// The directory of the nodes' records and monitors.
+    fn nodes_dir(&self) -> PathBuf {
+        self.root().join("nodes")
+    }
+
+    /// The directory of node `id`'s records (its details, service and port tags).
+    fn node_dir(&self, id: &str) -> PathBuf {
+        self.nodes_dir().join(id)
+    }
+
     /// A node named `name` in this namespace. Signals are left to the WaitSets, which report
     /// SIGINT and SIGTERM as termination requests.
     pub fn create_node(&self, name: &str) -> Result<Node<Transport>, IpcError> {
@@ -279,12 +289,7 @@ impl Namespace {
             if !wanted(name.as_deref()) {
                 continue;
             }
-            finish_half_made_tags(
-                &self
-                    .root()
-                    .join("nodes")
-                    .join(view.id().value().to_string()),
-            );
+            finish_half_made_tags(&self.node_dir(&view.id().value().to_string()));
             // another process may be cleaning the same node: that is not a failure
             if view.try_remove_stale_resources().is_ok() {
                 removed.push(name.unwrap_or_default());
@@ -336,10 +341,9 @@ impl Namespace {
         })
         .map_err(|e| IpcError::port("list nodes of", &self.id, e))?;
         let prefix = self.prefix();
-        let nodes_dir = self.root().join("nodes");
         let mut ports = std::collections::HashSet::new();
         for id in &alive {
-            for e in std::fs::read_dir(nodes_dir.join(id))
+            for e in std::fs::read_dir(self.node_dir(id))
                 .into_iter()
                 .flatten()
                 .flatten()
@@ -354,6 +358,7 @@ impl Namespace {
             }
         }
         let mut stale = Vec::new();
+        let nodes_dir = self.nodes_dir();
         for e in std::fs::read_dir(&nodes_dir)
             .into_iter()
             .flatten()
