@@ -121,6 +121,31 @@ impl std::str::FromStr for WaitMode {
     }
 }
 
+/// The Linux scheduling policy robot processes ask for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RobotScheduling {
+    /// `SCHED_BATCH`: a robot woken by a message does not preempt the process running on its
+    /// CPU, so a pivot tells every member before any of them runs; a member that has taken a
+    /// broadcast hands the CPU on to those still to take it.
+    Batch,
+    /// `SCHED_OTHER`: a woken robot may preempt its sender at once (for CPUs shared with work
+    /// the robots must cut in on).
+    Normal,
+}
+
+impl std::str::FromStr for RobotScheduling {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "batch" => Ok(RobotScheduling::Batch),
+            "normal" => Ok(RobotScheduling::Normal),
+            other => Err(format!("`{other}` is neither `batch` nor `normal`")),
+        }
+    }
+}
+
 /// The swarm as a whole and its clock.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -143,6 +168,8 @@ pub struct SwarmSettings {
     pub mood_source: MoodSource,
     /// How robots wait for messages.
     pub wait: WaitMode,
+    /// The scheduling policy of robot processes.
+    pub scheduling: RobotScheduling,
 }
 
 /// How robots tell each other they are alive.
@@ -1019,6 +1046,7 @@ mod tests {
         assert_eq!(c.substeps(), 10);
         assert_eq!(c.lights.len(), 1);
         assert_eq!(c.obstacles.len(), 2);
+        assert_eq!(c.swarm.scheduling, RobotScheduling::Batch);
     }
 
     #[test]
@@ -1119,6 +1147,11 @@ mod tests {
         assert!(e.contains("`swarm.clock`"), "{e}");
         let e = err("[plant]\nmass = \"heavy\"\n");
         assert!(e.contains("`plant.mass`"), "{e}");
+        let e = err("[swarm]\nscheduling = \"fifo\"\n");
+        assert!(
+            e.contains("`swarm.scheduling`") && e.contains("batch"),
+            "{e}"
+        );
         let e = err("plant = 3\n");
         assert!(e.contains("`plant`: must be a table"), "{e}");
     }

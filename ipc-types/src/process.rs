@@ -116,9 +116,130 @@ pub fn raise_file_limit() -> Option<u64> {
     Some(hard.max(soft))
 }
 
+/// A Linux scheduling policy of a swarm process (sched(7)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SchedPolicy {
+    /// `SCHED_OTHER`: the default; a woken process may preempt the one running.
+    Other,
+    /// `SCHED_BATCH`: a woken process does not preempt the one running; it runs when that one
+    /// sleeps or its slice ends.
+    Batch,
+    /// Any other policy (`SCHED_FIFO`, `SCHED_IDLE`, …), by its number.
+    Unlisted(i32),
+}
+
+impl SchedPolicy {
+    fn code(self) -> i32 {
+        match self {
+            SchedPolicy::Other => libc::SCHED_OTHER,
+            SchedPolicy::Batch => libc::SCHED_BATCH,
+            SchedPolicy::Unlisted(n) => n,
+        }
+    }
+
+    fn of_code(code: i32) -> Self {
+        match code {
+            libc::SCHED_OTHER => SchedPolicy::Other,
+            libc::SCHED_BATCH => SchedPolicy::Batch,
+            n => SchedPolicy::Unlisted(n),
+        }
+    }
+}
+
+/// Why a scheduling policy could not be set or read.
+#[derive(Debug, thiserror::Error)]
+pub enum SchedError {
+    /// The kernel refused the policy (a seccomp filter, say).
+    #[error("the kernel refused scheduling policy {policy:?} for this thread: {source}")]
+    Refused {
+        /// The policy asked for.
+        policy: SchedPolicy,
+        /// What the kernel said.
+        source: std::io::Error,
+    },
+    /// `/proc/<pid>/stat` could not be read or did not hold a policy.
+    #[error("no scheduling policy readable for pid {pid} from /proc: {why}")]
+    Unreadable {
+        /// The process.
+        pid: u32,
+        /// What was wrong.
+        why: String,
+    },
+}
+
+/// Puts the calling thread (and the threads it starts later) under `policy`, at the normal
+/// priority. `Other` and `Batch` need no privilege.
+pub fn set_sched_policy(policy: SchedPolicy) -> Result<(), SchedError> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: `param` is a valid, initialised sched_param that outlives the call, and pid 0
+    // names the calling thread; the call reads nothing else of this process's memory.
+    #[allow(unsafe_code)]
+    let rc = unsafe { libc::sched_setscheduler(0, policy.code(), &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(SchedError::Refused {
+            policy,
+            source: std::io::Error::last_os_error(),
+        })
+    }
+}
+
+/// The scheduling policy of process `pid`'s main thread, as `/proc/<pid>/stat` gives it.
+pub fn sched_policy_of(pid: u32) -> Result<SchedPolicy, SchedError> {
+    let unreadable = |why: String| SchedError::Unreadable { pid, why };
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map_err(|e| unreadable(e.to_string()))?;
+    // the command name (field 2) may hold spaces and parentheses: count from its end
+    let rest = stat
+        .rsplit_once(')')
+        .map(|(_, r)| r)
+        .ok_or_else(|| unreadable("no `)` after the command name".into()))?;
+    // fields from 3 (state) on; the policy is field 41
+    let policy = rest
+        .split_whitespace()
+        .nth(41 - 3)
+        .ok_or_else(|| unreadable("fewer than 41 fields".into()))?;
+    let code = policy
+        .parse::<i32>()
+        .map_err(|e| unreadable(format!("policy field `{policy}`: {e}")))?;
+    Ok(SchedPolicy::of_code(code))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_thread_set_to_batch_reads_back_as_batch_and_others_keep_theirs() {
+        let before = sched_policy_of(std::process::id()).unwrap();
+        let (tid, seen) = std::thread::spawn(|| {
+            set_sched_policy(SchedPolicy::Batch).unwrap();
+            let tid = nix::unistd::gettid().as_raw() as u32;
+            // /proc/<tid>/stat names a thread as well as a process
+            (tid, sched_policy_of(tid).unwrap())
+        })
+        .join()
+        .unwrap();
+        assert_ne!(tid, std::process::id());
+        assert_eq!(seen, SchedPolicy::Batch);
+        assert_eq!(sched_policy_of(std::process::id()).unwrap(), before);
+        let back = std::thread::spawn(|| {
+            set_sched_policy(SchedPolicy::Batch).unwrap();
+            set_sched_policy(SchedPolicy::Other).unwrap();
+            sched_policy_of(nix::unistd::gettid().as_raw() as u32).unwrap()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(back, SchedPolicy::Other);
+    }
+
+    #[test]
+    fn a_pid_without_a_process_is_unreadable_not_a_policy() {
+        // pid_max is at most 2^22 on Linux
+        let err = sched_policy_of(u32::MAX).unwrap_err();
+        assert!(matches!(err, SchedError::Unreadable { .. }), "{err}");
+    }
 
     #[test]
     fn the_monotonic_clock_advances() {

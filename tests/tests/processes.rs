@@ -370,6 +370,31 @@ fn a_stopped_and_resumed_robot_is_not_mistaken_for_ctrl_c() -> anyhow::Result<()
 }
 
 #[test]
+fn robots_run_under_the_scheduling_policy_the_configuration_names() -> anyhow::Result<()> {
+    use ipc_types::process::{SchedPolicy, sched_policy_of};
+    for (scheduling, expected) in [
+        ("batch", SchedPolicy::Batch),
+        ("normal", SchedPolicy::Other),
+    ] {
+        let overlay = format!("[swarm]\nduration = 0.0\nscheduling = \"{scheduling}\"\n");
+        let mut swarm = TestSwarm::start(&format!("sched-{scheduling}"), &overlay)?;
+        let mut observer = swarm.observer()?;
+        // ticking: every robot is past its start-up
+        observer.wait_for_tick(20, Duration::from_secs(60))?;
+        let policies: Vec<_> = (1..=3)
+            .map(|r| {
+                let pid = swarm.running().robot_pid(r).context("robot pid")?;
+                Ok(sched_policy_of(pid)?)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        drop(observer);
+        swarm.finish(Duration::from_secs(2))?;
+        assert_eq!(policies, vec![expected; 3], "scheduling = {scheduling}");
+    }
+    Ok(())
+}
+
+#[test]
 fn real_time_paces_ticks_to_the_wall_clock() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("rt", "[swarm]\nduration = 2.0\nclock = \"realtime\"\n")?;
     swarm.wait_world(Duration::from_secs(60))?;
