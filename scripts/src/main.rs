@@ -151,6 +151,11 @@ enum Command {
         /// Pin every member to these CPUs (e.g. 0, or 0-1).
         #[arg(long, value_name = "CPUS")]
         pin: Option<String>,
+        /// The robots' Linux scheduling policy: batch (a woken robot waits for its sender to
+        /// finish telling the others) or normal (it preempts the sender). Default: the
+        /// configuration's `swarm.scheduling` (batch). The bare relays always run normal.
+        #[arg(long, value_name = "POLICY", value_parser = clap::value_parser!(swarm_config::RobotScheduling))]
+        scheduling: Option<swarm_config::RobotScheduling>,
         /// Output directory.
         #[arg(long, default_value = "runs/profile")]
         out: PathBuf,
@@ -322,6 +327,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             rate_hz,
             mode,
             pin,
+            scheduling,
             out,
             budget,
             kill_at,
@@ -340,6 +346,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 rate_hz,
                 mode,
                 pin,
+                scheduling,
                 out,
                 budget_p99: budget,
                 kill_at,

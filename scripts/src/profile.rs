@@ -21,7 +21,7 @@ use ipc_types::services::{self, ServiceLimits};
 use nix::sched::{CpuSet, sched_setaffinity};
 use nix::unistd::Pid;
 use serde::Serialize;
-use swarm_config::{ClockMode, SwarmConfig, WaitMode};
+use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
 use crate::floor::FloorTransport;
 use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
@@ -43,6 +43,8 @@ pub struct ProfileOptions {
     pub mode: WaitMode,
     /// CPUs every member is pinned to, if any.
     pub pin: Option<Vec<usize>>,
+    /// The robots' scheduling policy; `None` keeps the configuration's.
+    pub scheduling: Option<RobotScheduling>,
     /// Output directory.
     pub out: PathBuf,
     /// The end-to-end p99 the swarm must stay under.
@@ -66,6 +68,7 @@ impl Default for ProfileOptions {
             rate_hz: 1000.0,
             mode: WaitMode::Event,
             pin: None,
+            scheduling: None,
             out: PathBuf::from("runs/profile"),
             budget_p99: None,
             kill_at: None,
@@ -166,6 +169,8 @@ pub struct ProfileReport {
     pub mode: WaitMode,
     /// CPUs the members ran on, if pinned.
     pub pin: Option<Vec<usize>>,
+    /// The robots' scheduling policy (the bare relays run the default one).
+    pub scheduling: RobotScheduling,
     /// Bytes of a relay frame and of a broadcast.
     pub message_bytes: (usize, usize),
     /// The swarm, the iceoryx2 floor, the iceoryx2 floor with the semaphore event, the UDS
@@ -259,6 +264,8 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     if options.rounds == 0 || !(options.rate_hz > 0.0 && options.rate_hz <= 10_000.0) {
         bail!("--rounds must be positive and --rate between 0 and 10000 Hz");
     }
+    // a configuration that does not load fails here, before anything runs
+    let scheduling = profile_config(options)?.swarm.scheduling;
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
     let bytes = (
@@ -316,6 +323,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         rate_hz: options.rate_hz,
         mode: options.mode,
         pin: options.pin.clone(),
+        scheduling,
         message_bytes: bytes,
         swarm_over_floor: ratio(find("swarm"), find("iceoryx2")),
         iceoryx2_over_uds: ratio(find("iceoryx2"), find("uds")),
@@ -382,6 +390,9 @@ fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
     let dt = 1.0 / options.rate_hz;
     config.swarm.physics_dt = dt / (dt / 0.001).round().max(1.0);
     config.swarm.wait = options.mode;
+    if let Some(s) = options.scheduling {
+        config.swarm.scheduling = s;
+    }
     config.formation.round_ticks = 1;
     config
         .validate()
@@ -700,6 +711,13 @@ fn floor_rounds(
     Ok(floor_legs(&members_csv, options.warmup, rounds))
 }
 
+fn scheduling_name(s: RobotScheduling) -> &'static str {
+    match s {
+        RobotScheduling::Batch => "batch",
+        RobotScheduling::Normal => "normal",
+    }
+}
+
 fn mode_name(m: WaitMode) -> &'static str {
     match m {
         WaitMode::Event => "event",
@@ -887,13 +905,14 @@ pub fn iceoryx2_ahead_from(sweep: &[SweepPoint]) -> Option<usize> {
 /// Prints the table of a profile.
 pub fn print_report(r: &ProfileReport, out: &Path) {
     crate::say!(
-        "group decision latency: {} robots, {} rounds per s, {} mode{}; relay frame {} B, broadcast {} B",
+        "group decision latency: {} robots, {} rounds per s, {} mode{}, robots scheduled {}; relay frame {} B, broadcast {} B",
         r.robots,
         r.rate_hz,
         mode_name(r.mode),
         r.pin
             .as_ref()
             .map_or(String::new(), |p| format!(", pinned to CPUs {p:?}")),
+        scheduling_name(r.scheduling),
         r.message_bytes.0,
         r.message_bytes.1
     );
