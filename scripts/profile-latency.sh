@@ -6,7 +6,8 @@
 # (hop 1, hop 2, broadcast, end to end: p50 p90 p99 p99.9 max, µs) and the ratios; writes
 # latency.csv, latency.json and latency.png into DIR.
 #   scripts/profile-latency.sh [--robots N (3)] [--rounds R (5000)] [--rate HZ (1000)]
-#                              [--mode event|spin] [--pin CPUS] [--out DIR (runs/profile)]
+#                              [--mode event|spin] [--pin CPUS] [--scheduling batch|normal]
+#                              [--out DIR (runs/profile)]
 #                              [--budget p99=DURATION] [--kill-at ROUND] [--sweep]
 # --budget exits non-zero when the swarm's end-to-end p99 exceeds it (for CI).
 set -euo pipefail
