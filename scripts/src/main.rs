@@ -153,7 +153,8 @@ enum Command {
         pin: Option<String>,
         /// The robots' Linux scheduling policy: batch (a woken robot waits for its sender to
         /// finish telling the others) or normal (it preempts the sender). Default: the
-        /// configuration's `swarm.scheduling` (batch). The bare relays always run normal.
+        /// configuration's `swarm.scheduling` (batch). The bare relays keep the profiler's own
+        /// policy (normal, unless it was started under `chrt -b 0`).
         #[arg(long, value_name = "POLICY", value_parser = clap::value_parser!(swarm_config::RobotScheduling))]
         scheduling: Option<swarm_config::RobotScheduling>,
         /// Output directory.

@@ -169,7 +169,7 @@ pub struct ProfileReport {
     pub mode: WaitMode,
     /// CPUs the members ran on, if pinned.
     pub pin: Option<Vec<usize>>,
-    /// The robots' scheduling policy (the bare relays run the default one).
+    /// The robots' scheduling policy (the bare relays keep the profiler's own).
     pub scheduling: RobotScheduling,
     /// Bytes of a relay frame and of a broadcast.
     pub message_bytes: (usize, usize),
