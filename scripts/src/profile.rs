@@ -265,7 +265,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         bail!("--rounds must be positive and --rate between 0 and 10000 Hz");
     }
     // a configuration that does not load fails here, before anything runs
-    let scheduling = profile_config(options)?.swarm.scheduling;
+    let config = profile_config(options)?;
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
     let bytes = (
@@ -280,7 +280,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     };
 
     say("the swarm's rounds");
-    let (swarm_rounds, kill) = swarm_rounds(options)?;
+    let (swarm_rounds, kill) = swarm_rounds(options, &config)?;
     tick(&bar);
     let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
     for transport in FLOORS {
@@ -323,7 +323,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         rate_hz: options.rate_hz,
         mode: options.mode,
         pin: options.pin.clone(),
-        scheduling,
+        scheduling: config.swarm.scheduling,
         message_bytes: bytes,
         swarm_over_floor: ratio(find("swarm"), find("iceoryx2")),
         iceoryx2_over_uds: ratio(find("iceoryx2"), find("uds")),
@@ -401,8 +401,10 @@ fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
 }
 
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
-fn swarm_rounds(options: &ProfileOptions) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
-    let config = profile_config(options)?;
+fn swarm_rounds(
+    options: &ProfileOptions,
+    config: &SwarmConfig,
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
     let dir = options.out.join("swarm");
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
