@@ -177,9 +177,14 @@ struct Ports<'n> {
 }
 
 impl Ports<'_> {
-    /// After taking a broadcast: members woken with this one but queued behind it on its CPU
-    /// (batch scheduling) take theirs before this one acts on it. Measured on 2 vCPUs, 3
-    /// robots on one CPU: the broadcast leg's p50 went from ~23 to ~17 µs.
+    /// Steps aside for the robots woken with this one (batch scheduling only). A woken batch
+    /// robot waits until the running one sleeps, so without this the members queued on the
+    /// same CPU would wait for work the round does not need from this one. Called after taking
+    /// another robot's broadcast, before starting a round (the others take their sensor frames
+    /// first, so the relay does not wait on their perception) and after the pivot has told
+    /// every member (they take the decision before it answers the world). Measured on 2
+    /// vCPUs, 3 robots at 1 kHz, p50 end to end: pinned to one CPU 37 → 28 µs, unpinned 67 →
+    /// 46 µs, spinning 13.7 → 11.8 µs, against the broadcast receipt's yield alone.
     fn let_the_others_take_it(&self) {
         if self.batch {
             std::thread::yield_now();
@@ -383,7 +388,10 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             // received when taken from the service, as the bare relays stamp theirs: decoding
             // and checking it is this member's own work, after the receipt
             let received_ns = monotonic_ns();
-            ports.let_the_others_take_it();
+            // the pivot's own broadcast comes back to it through the service: nobody waits on it
+            if sample.pivot != id.get() {
+                ports.let_the_others_take_it();
+            }
             let result =
                 broadcast_msg(&sample, robots).and_then(|m| brain.on_broadcast(m, received_ns));
             drop(sample);
@@ -415,6 +423,13 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             let now = monotonic_ns();
             frame_times.record(frame.tick, now);
             outputs.extend(brain.on_frame(frame.tick, sensation, now));
+            // the first member's relay carries its contribution alone
+            let starts_a_round = outputs
+                .iter()
+                .any(|o| matches!(o, Output::Relay(m) if m.fold.len() == 1));
+            if starts_a_round {
+                ports.let_the_others_take_it();
+            }
             carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
         }
 
@@ -570,6 +585,7 @@ fn carry_out(
                             ports.notify_robot(r.get())?;
                         }
                     }
+                    ports.let_the_others_take_it();
                     Ok(())
                 })
             }
