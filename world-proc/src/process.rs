@@ -300,8 +300,18 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             } else {
                 due.saturating_duration_since(now)
             };
-            waited = true;
-            if wait_for_wake(&waitset, &listener, left.min(WAIT_SLICE))? == Wake::Stop {
+            let slice = left.min(WAIT_SLICE);
+            let stop = if lockstep {
+                // the answers wake it; the tick's start need not look at the signals again
+                waited = true;
+                wait_for_wake(&waitset, &listener, slice)? == Wake::Stop
+            } else {
+                // a timer, not the wake event: epoll rounds its timeout up to the next
+                // millisecond, which paced 1 kHz ticks unevenly (every eighth came at once
+                // after the seventh, and its round collided with the next frames)
+                !ipc_types::process::pause(&node, slice)
+            };
+            if stop {
                 stopped_by_signal = true;
                 break;
             }
