@@ -25,7 +25,7 @@ use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
 use crate::floor::FloorTransport;
 use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
-use crate::rounds::{Percentiles, RoundLegs, RoundTracker};
+use crate::rounds::{Percentiles, RoundLegs, RoundTracker, rounds_missing};
 use crate::supervise::{Programs, RunningSwarm, SwarmSpec};
 
 /// What to profile.
@@ -184,6 +184,9 @@ pub struct ProfileReport {
     pub futex_over_uds: Option<(f64, f64)>,
     /// The killed follower, with `--kill-at`.
     pub kill: Option<KillReport>,
+    /// The swarm's rounds never decided between the first and the last measured one of an
+    /// epoch (see [`rounds_missing`]), beside the rounds measured.
+    pub swarm_rounds_missing: u64,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
 }
@@ -280,7 +283,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     };
 
     say("the swarm's rounds");
-    let (swarm_rounds, kill) = swarm_rounds(options, &config)?;
+    let (swarm_rounds, kill, swarm_rounds_missing) = swarm_rounds(options, &config)?;
     tick(&bar);
     let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
     for transport in FLOORS {
@@ -330,6 +333,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         futex_over_uds: ratio(find("iceoryx2-futex"), find("uds")),
         systems,
         kill,
+        swarm_rounds_missing,
         sweep,
     };
     write_outputs(&options.out, &report, &all)?;
@@ -400,11 +404,12 @@ fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
     Ok(config)
 }
 
-/// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
+/// Runs the swarm until `rounds` full rounds (after the warm-up) were reported; also returns
+/// the rounds missing among them.
 fn swarm_rounds(
     options: &ProfileOptions,
     config: &SwarmConfig,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, u64)> {
     let dir = options.out.join("swarm");
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
@@ -447,8 +452,9 @@ fn observe_rounds(
     running: &mut RunningSwarm,
     node: &iceoryx2::node::Node<ipc_types::Transport>,
     stats: &services::Receiver<RoundReport>,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>)> {
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, u64)> {
     let full = options.robots;
+    let mut decided: Vec<(u64, u64)> = Vec::new();
     let mut tracker = RoundTracker::new();
     let mut seen = 0;
     let mut warm = 0u64;
@@ -471,6 +477,9 @@ fn observe_rounds(
             }
         }
         for t in &tracker.complete()[seen..] {
+            if warm >= options.warmup && (measured.len() as u64) < options.rounds {
+                decided.push((t.epoch, t.round));
+            }
             let Some(legs) = t.legs() else { continue };
             let hops = t.hops;
             let expected = if kill.is_some() { full - 1 } else { full };
@@ -548,7 +557,7 @@ fn observe_rounds(
         .filter(|(h, _, _)| *h == full || kill.is_none())
         .map(|(_, _, l)| l)
         .collect();
-    Ok((rounds, kill_report))
+    Ok((rounds, kill_report, rounds_missing(&decided)))
 }
 
 /// Rounds a trace shows.
@@ -946,6 +955,14 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
     }
     if let Some((p50, p99)) = r.swarm_over_floor {
         crate::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+    }
+    if let Some(swarm) = find_system(r, "swarm") {
+        let span = swarm.rounds as u64 + r.swarm_rounds_missing;
+        crate::say!(
+            "swarm rounds never decided between the measured ones: {} of {span} ({:.2}%)",
+            r.swarm_rounds_missing,
+            100.0 * r.swarm_rounds_missing as f64 / span.max(1) as f64
+        );
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");

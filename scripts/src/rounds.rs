@@ -151,6 +151,28 @@ impl RoundTracker {
     }
 }
 
+/// Rounds never decided among `rounds` (epoch, round number): in each epoch, the numbers
+/// between its first and its last that are not there. A round runs every tick it is due, so a
+/// gap is a round that no member completed: overtaken by the next tick's frames, or cut short
+/// by a member's loss.
+pub fn rounds_missing(rounds: &[(u64, u64)]) -> u64 {
+    let mut by_epoch: HashMap<u64, Vec<u64>> = HashMap::new();
+    for &(epoch, round) in rounds {
+        by_epoch.entry(epoch).or_default().push(round);
+    }
+    by_epoch
+        .into_values()
+        .map(|mut r| {
+            r.sort_unstable();
+            r.dedup();
+            match (r.first(), r.last()) {
+                (Some(first), Some(last)) => last - first + 1 - r.len() as u64,
+                _ => 0,
+            }
+        })
+        .sum()
+}
+
 /// Percentiles of a sample, in the sample's unit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Percentiles {
@@ -233,6 +255,19 @@ mod tests {
         assert_eq!(legs.end_to_end(), 8_000);
         t.observe(&report(1, 2, 9_000));
         assert_eq!(t.incomplete(), 1);
+    }
+
+    #[test]
+    fn missing_rounds_are_the_gaps_within_each_epoch() {
+        assert_eq!(rounds_missing(&[]), 0);
+        assert_eq!(rounds_missing(&[(1, 5), (1, 6), (1, 7)]), 0);
+        // 3 and 4 of epoch 1 missing; epoch 2 starts afresh at 40 and lacks 41
+        assert_eq!(
+            rounds_missing(&[(1, 2), (1, 5), (2, 40), (2, 42), (1, 6)]),
+            3
+        );
+        // a round reported twice is one round
+        assert_eq!(rounds_missing(&[(1, 2), (1, 2), (1, 3)]), 0);
     }
 
     #[test]

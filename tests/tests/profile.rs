@@ -80,6 +80,27 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     }
     assert!(out.join("latency.png").exists());
 
+    // rounds never decided are gaps among the measured round numbers, and are told
+    let missing = report["swarm_rounds_missing"]
+        .as_u64()
+        .context("swarm_rounds_missing")?;
+    let swarm: Vec<u64> = rounds
+        .keys()
+        .filter(|(system, _)| system == "swarm")
+        .map(|(_, round)| *round)
+        .collect();
+    let span = swarm.last().context("swarm rounds")? - swarm.first().context("swarm rounds")? + 1;
+    assert!(
+        missing <= span - 300,
+        "{missing} missing in a span of {span}"
+    );
+    assert!(
+        stdout.contains(&format!(
+            "never decided between the measured ones: {missing} of"
+        )),
+        "{stdout}"
+    );
+
     // the trace: a track per robot, spans that never run backwards
     let trace: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("trace.json"))?)?;
