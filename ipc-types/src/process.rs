@@ -124,7 +124,10 @@ pub enum SchedPolicy {
     /// `SCHED_BATCH`: a woken process does not preempt the one running; it runs when that one
     /// sleeps or its slice ends.
     Batch,
-    /// Any other policy (`SCHED_FIFO`, `SCHED_IDLE`, …), by its number.
+    /// `SCHED_IDLE`: runs only on a CPU nobody else wants, and gives it up to any other
+    /// policy's thread at once.
+    Idle,
+    /// Any other policy (`SCHED_FIFO`, `SCHED_RR`, …), by its number.
     Unlisted(i32),
 }
 
@@ -133,6 +136,7 @@ impl SchedPolicy {
         match self {
             SchedPolicy::Other => libc::SCHED_OTHER,
             SchedPolicy::Batch => libc::SCHED_BATCH,
+            SchedPolicy::Idle => libc::SCHED_IDLE,
             SchedPolicy::Unlisted(n) => n,
         }
     }
@@ -141,6 +145,7 @@ impl SchedPolicy {
         match code {
             libc::SCHED_OTHER => SchedPolicy::Other,
             libc::SCHED_BATCH => SchedPolicy::Batch,
+            libc::SCHED_IDLE => SchedPolicy::Idle,
             n => SchedPolicy::Unlisted(n),
         }
     }
@@ -168,7 +173,7 @@ pub enum SchedError {
 }
 
 /// Puts the calling thread (and the threads it starts later) under `policy`, at the normal
-/// priority. `Other` and `Batch` need no privilege.
+/// priority. `Other`, `Batch` and `Idle` need no privilege (leaving `Idle` may).
 pub fn set_sched_policy(policy: SchedPolicy) -> Result<(), SchedError> {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: `param` is a valid, initialised sched_param that outlives the call, and pid 0
@@ -232,6 +237,21 @@ mod tests {
         .join()
         .unwrap();
         assert_eq!(back, SchedPolicy::Other);
+    }
+
+    #[test]
+    fn a_thread_set_to_idle_reads_back_as_idle() {
+        let seen = std::thread::spawn(|| {
+            set_sched_policy(SchedPolicy::Idle).unwrap();
+            sched_policy_of(nix::unistd::gettid().as_raw() as u32).unwrap()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(seen, SchedPolicy::Idle);
+        assert_ne!(
+            sched_policy_of(std::process::id()).unwrap(),
+            SchedPolicy::Idle
+        );
     }
 
     #[test]

@@ -8,6 +8,7 @@
 pub mod brain;
 pub mod control;
 pub mod decision;
+pub mod liveness;
 pub mod memory;
 pub mod mind;
 pub mod persist;

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use formation::{Epoch, MemberSet, RobotId};
+use formation::{Epoch, RobotId};
 use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
 use ipc_types::messages::{
@@ -22,13 +22,14 @@ use ipc_types::services::{
     self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
     wait_for_wake,
 };
-use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_of_process, robot_process};
+use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use swarm_config::{ClockMode, MoodSource, RobotScheduling, SwarmConfig, WaitMode, derive_seed};
 use tracing::{debug, info, warn};
 
 use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected, Start};
+use crate::liveness::{BackgroundListing, alive_robots};
 use crate::memory::ConceptualMemory;
 use crate::mind::RobotState;
 use crate::persist::{Journal, PersistError, memory_digest};
@@ -41,7 +42,8 @@ use crate::wire::{
 const WAIT_SLICE: Duration = Duration::from_millis(10);
 /// How often the robot lists the swarm's nodes when nothing told it a peer died. Listing is
 /// dear (iceoryx2 reads every node's details), so deaths come as events: the world removes a
-/// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to.
+/// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to;
+/// the periodic listing runs in a thread of its own ([`BackgroundListing`]).
 /// The listing is also what shows a restarted robot alive again. It is not made rarer: with
 /// restarted robots taken back within ~20 ms, robots killed while they open their ports to
 /// the roster left shared memory that no cleaner removed (faults test, 100 kill cycles).
@@ -90,6 +92,9 @@ pub enum RobotError {
     /// Its memory could not be restored or kept.
     #[error(transparent)]
     Persist(#[from] PersistError),
+    /// The thread that lists the swarm's nodes could not be started.
+    #[error("could not start the liveness listing thread: {0}")]
+    Liveness(std::io::Error),
 }
 
 /// How long a robot waits for the world to free a dead predecessor's ports before it frees
@@ -360,7 +365,9 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let mut frames = 0u64;
     let mut dropped = 0u64;
     let mut waiting_since: Option<Instant> = None;
-    let mut last_liveness: Option<Instant> = None;
+    let mut own_listing_ns: Option<u64> = None;
+    let listing =
+        BackgroundListing::spawn(ns.clone(), LIVENESS_PERIOD).map_err(RobotError::Liveness)?;
     let mut spin = Spinner::default();
     let mut last_housekeeping = Instant::now();
     let mut frame_times = FrameTimes::default();
@@ -447,15 +454,14 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         }
         last_housekeeping = now;
         take_heartbeats(&ports.heartbeat_in, &mut brain);
-        if wake == Wake::PeerGone || last_liveness.is_none_or(|t| t.elapsed() >= LIVENESS_PERIOD) {
-            last_liveness = Some(now);
-            let alive: MemberSet = ns
-                .nodes()?
-                .into_iter()
-                .filter(|n| n.alive)
-                .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
-                .filter_map(|r| RobotId::new(r).ok())
-                .collect();
+        // a death told is listed at once; the periodic listing comes from its thread
+        let listed = if wake == Wake::PeerGone || own_listing_ns.is_none() {
+            own_listing_ns = Some(monotonic_ns());
+            Some(alive_robots(&ns)?)
+        } else {
+            listing.take_newer_than(own_listing_ns.unwrap_or(0))
+        };
+        if let Some(alive) = listed {
             brain.on_liveness(alive);
             ports.forget_the_departed();
         }

@@ -1,0 +1,148 @@
+//! Which robots' nodes are alive, as iceoryx2 lists them, and a listing off the robot's loop.
+//!
+//! Listing a namespace's nodes opens and reads a few files per node: 0.5 to 1.2 ms on the
+//! 2-vCPU machines here, longer than a 1 kHz tick, so a robot that listed in its loop every
+//! 500 ms let that tick's round be overtaken by the next frames. A robot lists in its loop only
+//! when told of a death (iceoryx2's "peer gone"), where the answer is urgent; the periodic
+//! listing, which catches what nobody told, runs in a thread under `SCHED_IDLE`, on CPU time
+//! nobody else wants.
+
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use formation::{MemberSet, RobotId};
+use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
+use ipc_types::robot_of_process;
+use ipc_types::{IpcError, Namespace};
+use tracing::debug;
+
+/// The robots of `ns` whose nodes are alive.
+pub fn alive_robots(ns: &Namespace) -> Result<MemberSet, IpcError> {
+    Ok(ns
+        .nodes()?
+        .into_iter()
+        .filter(|n| n.alive)
+        .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+        .filter_map(|r| RobotId::new(r).ok())
+        .collect())
+}
+
+/// A listing's outcome: when it began (CLOCK_MONOTONIC ns) and the robots alive.
+type Listing = (u64, MemberSet);
+
+#[derive(Default)]
+struct Shared {
+    /// The newest listing not yet taken.
+    newest: Mutex<Option<Listing>>,
+    /// Set when the listing should end.
+    stop: Mutex<bool>,
+    /// Wakes the thread to end.
+    ended: Condvar,
+}
+
+/// Lists a namespace's nodes every so often in a thread of its own, under `SCHED_IDLE`.
+pub struct BackgroundListing {
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl BackgroundListing {
+    /// Starts listing `ns` every `period`, the first listing one period from now.
+    pub fn spawn(ns: Namespace, period: Duration) -> std::io::Result<Self> {
+        let shared = Arc::new(Shared::default());
+        let theirs = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("liveness".into())
+            .spawn(move || list_until_stopped(&ns, period, &theirs))?;
+        Ok(Self {
+            shared,
+            thread: Some(thread),
+        })
+    }
+
+    /// The robots alive in the newest listing not yet taken, if that listing began after
+    /// `since_ns`: one begun before a listing of the robot's own could bring a death back.
+    pub fn take_newer_than(&self, since_ns: u64) -> Option<MemberSet> {
+        let mut newest = self
+            .shared
+            .newest
+            .try_lock()
+            .ok()
+            .and_then(|mut n| n.take())?;
+        newest = (newest.0 > since_ns).then_some(newest)?;
+        Some(newest.1)
+    }
+}
+
+impl Drop for BackgroundListing {
+    fn drop(&mut self) {
+        *self
+            .shared
+            .stop
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner) = true;
+        self.shared.ended.notify_all();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
+    if let Err(e) = set_sched_policy(SchedPolicy::Idle) {
+        debug!(error = %e, "the liveness listing runs under the robot's own policy");
+    }
+    let mut stop = shared.stop.lock().unwrap_or_else(PoisonError::into_inner);
+    loop {
+        stop = shared
+            .ended
+            .wait_timeout_while(stop, period, |stop| !*stop)
+            .unwrap_or_else(PoisonError::into_inner)
+            .0;
+        if *stop {
+            return;
+        }
+        let began = monotonic_ns();
+        match alive_robots(ns) {
+            Ok(alive) => {
+                *shared.newest.lock().unwrap_or_else(PoisonError::into_inner) =
+                    Some((began, alive));
+            }
+            Err(e) => debug!(error = %e, "a liveness listing failed; the next one may not"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_listing_finds_the_live_robot_nodes_and_ends_when_dropped() -> anyhow::Result<()> {
+        let ns = Namespace::new(&format!("liveness-{}", std::process::id()))?;
+        let node = ns.create_node("robot-2")?;
+        let _world = ns.create_node("world")?;
+        let two = MemberSet::from_iter([RobotId::new(2)?]);
+        assert_eq!(alive_robots(&ns)?, two);
+
+        let before = monotonic_ns();
+        let listing = BackgroundListing::spawn(ns.clone(), Duration::from_millis(5))?;
+        let mut got = None;
+        for _ in 0..400 {
+            got = got.or_else(|| listing.take_newer_than(before));
+            if got.is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(got, Some(two));
+        // a listing begun before the robot's own is not taken
+        std::thread::sleep(Duration::from_millis(50));
+        assert_eq!(listing.take_newer_than(u64::MAX), None);
+        drop(listing);
+        drop(node);
+        ns.remove_files()?;
+        Ok(())
+    }
+}
