@@ -7,6 +7,7 @@
 //! listing, which catches what nobody told, runs in a thread under `SCHED_IDLE`, on CPU time
 //! nobody else wants.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -35,6 +36,8 @@ type Listing = (u64, MemberSet);
 struct Shared {
     /// The newest listing not yet taken.
     newest: Mutex<Option<Listing>>,
+    /// When the latest listing, the robot's own or the thread's, began (CLOCK_MONOTONIC ns).
+    latest_ns: AtomicU64,
     /// Set when the listing should end.
     stop: Mutex<bool>,
     /// Wakes the thread to end.
@@ -48,9 +51,11 @@ pub struct BackgroundListing {
 }
 
 impl BackgroundListing {
-    /// Starts listing `ns` every `period`, the first listing one period from now.
+    /// Starts listing `ns` one `period` after the latest listing, the robot's own included
+    /// (the first one period from now).
     pub fn spawn(ns: Namespace, period: Duration) -> std::io::Result<Self> {
         let shared = Arc::new(Shared::default());
+        shared.latest_ns.store(monotonic_ns(), Ordering::Relaxed);
         let theirs = shared.clone();
         let thread = std::thread::Builder::new()
             .name("liveness".into())
@@ -59,6 +64,14 @@ impl BackgroundListing {
             shared,
             thread: Some(thread),
         })
+    }
+
+    /// The robot listed the nodes itself, beginning at `began_ns`: the next periodic listing
+    /// comes a period after it. (Timed from the latest death told, as it was when the loop
+    /// listed: a restarted robot is taken back ~300 ms after its restart, and taking it back
+    /// sooner left stale shared memory when it was killed again while opening its ports.)
+    pub fn listed_at(&self, began_ns: u64) {
+        self.shared.latest_ns.fetch_max(began_ns, Ordering::Relaxed);
     }
 
     /// The robots alive in the newest listing not yet taken, if that listing began after
@@ -94,16 +107,27 @@ fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
         debug!(error = %e, "the liveness listing runs under the robot's own policy");
     }
     let mut stop = shared.stop.lock().unwrap_or_else(PoisonError::into_inner);
+    let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX);
     loop {
-        stop = shared
-            .ended
-            .wait_timeout_while(stop, period, |stop| !*stop)
-            .unwrap_or_else(PoisonError::into_inner)
-            .0;
-        if *stop {
-            return;
+        let due = shared
+            .latest_ns
+            .load(Ordering::Relaxed)
+            .saturating_add(period_ns);
+        let now = monotonic_ns();
+        if now < due {
+            stop = shared
+                .ended
+                .wait_timeout_while(stop, Duration::from_nanos(due - now), |stop| !*stop)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+            if *stop {
+                return;
+            }
+            // the robot may have listed meanwhile: look at the due time again
+            continue;
         }
         let began = monotonic_ns();
+        shared.latest_ns.fetch_max(began, Ordering::Relaxed);
         match alive_robots(ns) {
             Ok(alive) => {
                 *shared.newest.lock().unwrap_or_else(PoisonError::into_inner) =
@@ -140,6 +164,18 @@ mod tests {
         // a listing begun before the robot's own is not taken
         std::thread::sleep(Duration::from_millis(50));
         assert_eq!(listing.take_newer_than(u64::MAX), None);
+        // the robot's own listing puts the next periodic one a period after it
+        let slow = BackgroundListing::spawn(ns.clone(), Duration::from_millis(300))?;
+        for _ in 0..4 {
+            std::thread::sleep(Duration::from_millis(100));
+            slow.listed_at(monotonic_ns());
+        }
+        assert_eq!(
+            slow.take_newer_than(0),
+            None,
+            "listed within a period of the robot's own"
+        );
+        drop(slow);
         drop(listing);
         drop(node);
         ns.remove_files()?;

@@ -456,7 +456,9 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         take_heartbeats(&ports.heartbeat_in, &mut brain);
         // a death told is listed at once; the periodic listing comes from its thread
         let listed = if wake == Wake::PeerGone || own_listing_ns.is_none() {
-            own_listing_ns = Some(monotonic_ns());
+            let began = monotonic_ns();
+            own_listing_ns = Some(began);
+            listing.listed_at(began);
             Some(alive_robots(&ns)?)
         } else {
             listing.take_newer_than(own_listing_ns.unwrap_or(0))
