@@ -15,6 +15,8 @@ use ipc_types::messages::{GroupBroadcast, Heartbeat, Note};
 use ipc_types::process::{monotonic_ns, pause};
 use ipc_types::services::{self, Receiver, ServiceLimits};
 use ipc_types::{Namespace, Transport};
+
+use crate::rounds::rounds_missing;
 use nix::sys::signal::Signal;
 use rand::rngs::ChaCha8Rng;
 use rand::seq::SliceRandom;
@@ -305,15 +307,6 @@ impl FaultBenchReport {
             ),
         ]
     }
-}
-
-/// Rounds in `(after, upto]` that no broadcast completed.
-pub fn rounds_missing(completed: &BTreeSet<u64>, after: u64, upto: u64) -> u64 {
-    if upto <= after {
-        return 0;
-    }
-    let done = completed.range(after + 1..=upto).count() as u64;
-    (upto - after) - done
 }
 
 /// The learned records a restart lost: acknowledged in a heartbeat but not journaled, plus
@@ -915,15 +908,6 @@ pub fn print_report(r: &FaultBenchReport, out: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn rounds_missing_counts_the_gaps_only() {
-        let done: BTreeSet<u64> = [1, 2, 3, 6, 7, 9].into_iter().collect();
-        assert_eq!(rounds_missing(&done, 3, 9), 3, "4, 5 and 8 of 4..=9");
-        assert_eq!(rounds_missing(&done, 1, 3), 0);
-        assert_eq!(rounds_missing(&done, 9, 9), 0);
-        assert_eq!(rounds_missing(&done, 9, 5), 0);
-    }
 
     #[test]
     fn learned_records_lost_by_hand() {

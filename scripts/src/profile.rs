@@ -25,7 +25,7 @@ use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
 use crate::floor::FloorTransport;
 use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
-use crate::rounds::{Percentiles, RoundLegs, RoundTracker, rounds_missing};
+use crate::rounds::{Percentiles, RoundGaps, RoundLegs, RoundTracker, round_gaps};
 use crate::supervise::{Programs, RunningSwarm, SwarmSpec};
 
 /// What to profile.
@@ -184,9 +184,9 @@ pub struct ProfileReport {
     pub futex_over_uds: Option<(f64, f64)>,
     /// The killed follower, with `--kill-at`.
     pub kill: Option<KillReport>,
-    /// The swarm's rounds never decided between the first and the last measured one of an
-    /// epoch (see [`rounds_missing`]), beside the rounds measured.
-    pub swarm_rounds_missing: u64,
+    /// The swarm's rounds decided while it was measured, and those never decided between the
+    /// first and the last decided one of an epoch (see [`round_gaps`]).
+    pub swarm_round_gaps: RoundGaps,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
 }
@@ -283,7 +283,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     };
 
     say("the swarm's rounds");
-    let (swarm_rounds, kill, swarm_rounds_missing) = swarm_rounds(options, &config)?;
+    let (swarm_rounds, kill, swarm_round_gaps) = swarm_rounds(options, &config)?;
     tick(&bar);
     let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
     for transport in FLOORS {
@@ -333,7 +333,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         futex_over_uds: ratio(find("iceoryx2-futex"), find("uds")),
         systems,
         kill,
-        swarm_rounds_missing,
+        swarm_round_gaps,
         sweep,
     };
     write_outputs(&options.out, &report, &all)?;
@@ -409,7 +409,7 @@ fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
 fn swarm_rounds(
     options: &ProfileOptions,
     config: &SwarmConfig,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, u64)> {
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, RoundGaps)> {
     let dir = options.out.join("swarm");
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
@@ -452,7 +452,7 @@ fn observe_rounds(
     running: &mut RunningSwarm,
     node: &iceoryx2::node::Node<ipc_types::Transport>,
     stats: &services::Receiver<RoundReport>,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, u64)> {
+) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, RoundGaps)> {
     let full = options.robots;
     let mut decided: Vec<(u64, u64)> = Vec::new();
     let mut tracker = RoundTracker::new();
@@ -557,7 +557,7 @@ fn observe_rounds(
         .filter(|(h, _, _)| *h == full || kill.is_none())
         .map(|(_, _, l)| l)
         .collect();
-    Ok((rounds, kill_report, rounds_missing(&decided)))
+    Ok((rounds, kill_report, round_gaps(&decided)))
 }
 
 /// Rounds a trace shows.
@@ -956,12 +956,13 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
     if let Some((p50, p99)) = r.swarm_over_floor {
         crate::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
     }
-    if let Some(swarm) = find_system(r, "swarm") {
-        let span = swarm.rounds as u64 + r.swarm_rounds_missing;
+    let gaps = r.swarm_round_gaps;
+    let span = gaps.decided + gaps.missing;
+    if span > 0 {
         crate::say!(
             "swarm rounds never decided between the measured ones: {} of {span} ({:.2}%)",
-            r.swarm_rounds_missing,
-            100.0 * r.swarm_rounds_missing as f64 / span.max(1) as f64
+            gaps.missing,
+            100.0 * gaps.missing as f64 / span as f64
         );
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {

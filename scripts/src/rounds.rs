@@ -1,7 +1,7 @@
 //! Decision rounds as their members report them: when a round started (the first member's
 //! send), when the pivot broadcast, and when the last member had the result.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use ipc_types::messages::RoundReport;
 use serde::Serialize;
@@ -151,26 +151,42 @@ impl RoundTracker {
     }
 }
 
-/// Rounds never decided among `rounds` (epoch, round number): in each epoch, the numbers
-/// between its first and its last that are not there. A round runs every tick it is due, so a
-/// gap is a round that no member completed: overtaken by the next tick's frames, or cut short
-/// by a member's loss.
-pub fn rounds_missing(rounds: &[(u64, u64)]) -> u64 {
-    let mut by_epoch: HashMap<u64, Vec<u64>> = HashMap::new();
+/// Rounds in `(after, upto]` that are not in `completed`.
+pub fn rounds_missing(completed: &BTreeSet<u64>, after: u64, upto: u64) -> u64 {
+    if upto <= after {
+        return 0;
+    }
+    let done = completed.range(after + 1..=upto).count() as u64;
+    (upto - after) - done
+}
+
+/// Rounds decided and rounds never decided, over several epochs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct RoundGaps {
+    /// Distinct rounds decided.
+    pub decided: u64,
+    /// Round numbers between an epoch's first and last decided round that were not.
+    pub missing: u64,
+}
+
+/// The gaps among `rounds` (epoch, round number), epoch by epoch. A round runs every tick it
+/// is due, so a gap is a round that no member completed: overtaken by the next tick's frames,
+/// or cut short by a member's loss.
+pub fn round_gaps(rounds: &[(u64, u64)]) -> RoundGaps {
+    let mut by_epoch: BTreeMap<u64, BTreeSet<u64>> = BTreeMap::new();
     for &(epoch, round) in rounds {
-        by_epoch.entry(epoch).or_default().push(round);
+        by_epoch.entry(epoch).or_default().insert(round);
     }
     by_epoch
-        .into_values()
-        .map(|mut r| {
-            r.sort_unstable();
-            r.dedup();
-            match (r.first(), r.last()) {
-                (Some(first), Some(last)) => last - first + 1 - r.len() as u64,
-                _ => 0,
-            }
+        .values()
+        .fold(RoundGaps::default(), |gaps, decided| RoundGaps {
+            decided: gaps.decided + decided.len() as u64,
+            missing: gaps.missing
+                + match (decided.first(), decided.last()) {
+                    (Some(&first), Some(&last)) => rounds_missing(decided, first, last),
+                    _ => 0,
+                },
         })
-        .sum()
 }
 
 /// Percentiles of a sample, in the sample's unit.
@@ -258,16 +274,25 @@ mod tests {
     }
 
     #[test]
-    fn missing_rounds_are_the_gaps_within_each_epoch() {
-        assert_eq!(rounds_missing(&[]), 0);
-        assert_eq!(rounds_missing(&[(1, 5), (1, 6), (1, 7)]), 0);
+    fn rounds_missing_counts_the_gaps_only() {
+        let done: BTreeSet<u64> = [1, 2, 3, 6, 7, 9].into_iter().collect();
+        assert_eq!(rounds_missing(&done, 3, 9), 3, "4, 5 and 8 of 4..=9");
+        assert_eq!(rounds_missing(&done, 1, 3), 0);
+        assert_eq!(rounds_missing(&done, 9, 9), 0);
+        assert_eq!(rounds_missing(&done, 9, 5), 0);
+    }
+
+    #[test]
+    fn round_gaps_are_counted_within_each_epoch() {
+        assert_eq!(round_gaps(&[]), RoundGaps::default());
+        let whole = round_gaps(&[(1, 5), (1, 6), (1, 7)]);
+        assert_eq!((whole.decided, whole.missing), (3, 0));
         // 3 and 4 of epoch 1 missing; epoch 2 starts afresh at 40 and lacks 41
-        assert_eq!(
-            rounds_missing(&[(1, 2), (1, 5), (2, 40), (2, 42), (1, 6)]),
-            3
-        );
+        let gaps = round_gaps(&[(1, 2), (1, 5), (2, 40), (2, 42), (1, 6)]);
+        assert_eq!((gaps.decided, gaps.missing), (5, 3));
         // a round reported twice is one round
-        assert_eq!(rounds_missing(&[(1, 2), (1, 2), (1, 3)]), 0);
+        let twice = round_gaps(&[(1, 2), (1, 2), (1, 3)]);
+        assert_eq!((twice.decided, twice.missing), (2, 0));
     }
 
     #[test]

@@ -81,9 +81,10 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     assert!(out.join("latency.png").exists());
 
     // rounds never decided are gaps among the measured round numbers, and are told
-    let missing = report["swarm_rounds_missing"]
-        .as_u64()
-        .context("swarm_rounds_missing")?;
+    let gaps = &report["swarm_round_gaps"];
+    let missing = gaps["missing"].as_u64().context("missing")?;
+    let decided = gaps["decided"].as_u64().context("decided")?;
+    assert!(decided >= 300, "{decided} decided, 300 measured");
     let swarm: Vec<u64> = rounds
         .keys()
         .filter(|(system, _)| system == "swarm")
@@ -96,7 +97,8 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     );
     assert!(
         stdout.contains(&format!(
-            "never decided between the measured ones: {missing} of"
+            "never decided between the measured ones: {missing} of {}",
+            decided + missing
         )),
         "{stdout}"
     );
