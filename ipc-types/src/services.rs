@@ -322,3 +322,87 @@ pub fn wait_for_wake(
         _ => Wake::TimedOut,
     })
 }
+
+/// Waits up to `timeout` on `listener` alone, without a WaitSet: for a process whose one
+/// event source is its wake event (a robot).
+///
+/// One blocking receive on the event's socket instead of epoll, a descriptor check and a
+/// second receive: on 2 vCPUs, 3 robots pinned to one CPU at 1 kHz, p50 end to end 39.2 →
+/// 36.3 µs (10 runs each), unpinned 56.3 → 51.3 (5 runs). The socket's receive timeout
+/// also keeps microseconds, where epoll rounds up to the next millisecond.
+///
+/// iceoryx2's timed wait looks at the event's state before it sleeps, so a wake-up left
+/// "notified" with nothing to read (see [`wait_for_wake`]) is taken at once instead of lost.
+/// A signal cuts the wait short; only SIGINT or SIGTERM is a stop.
+pub fn wait_on_listener(listener: &WakeListener, timeout: Duration) -> Result<Wake, IpcError> {
+    use iceoryx2::port::EventActivation;
+    use iceoryx2::port::listener::ListenerWaitError;
+    use iceoryx2_bb_posix::signal::SignalHandler;
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    let (mut fired, mut gone) = (false, false);
+    let mut on_event = |a: EventActivation| {
+        fired = true;
+        gone |= a.id == PEER_GONE;
+    };
+    // a zero timeout would be taken as none at all: the socket would block for good
+    let result = if timeout < Duration::from_micros(1) {
+        listener.try_wait(&mut on_event)
+    } else {
+        listener.timed_wait(&mut on_event, timeout)
+    };
+    match result {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+        Err(e) => {
+            return Err(IpcError::port(
+                "wait on",
+                &listener.id().value().to_string(),
+                e,
+            ));
+        }
+    }
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    Ok(if gone {
+        Wake::PeerGone
+    } else if fired {
+        Wake::Woken
+    } else {
+        Wake::TimedOut
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Namespace;
+
+    /// Removes the namespace's files when the test ends, also when it fails.
+    struct Removed(Namespace);
+
+    impl Drop for Removed {
+        fn drop(&mut self) {
+            let _ = self.0.remove_files();
+        }
+    }
+
+    #[test]
+    fn a_listener_wait_times_out_then_wakes_on_a_notification_and_drains_it() {
+        let ns = Removed(Namespace::new(&format!("wait-{}", std::process::id())).unwrap());
+        let node = ns.0.create_node("robot-1").unwrap();
+        let wake = wake(&node, &ServiceLimits::for_swarm(3), "robot-1").unwrap();
+        let (listener, notifier) = (listener(&wake).unwrap(), notifier(&wake).unwrap());
+        let wait = |ms| wait_on_listener(&listener, Duration::from_millis(ms)).unwrap();
+        assert_eq!(wait(2), Wake::TimedOut);
+        assert_eq!(wait(0), Wake::TimedOut, "a zero wait looks and returns");
+        notifier.notify().unwrap();
+        assert_eq!(wait(5_000), Wake::Woken);
+        assert_eq!(wait(2), Wake::TimedOut, "the notification was taken once");
+        notifier.notify().unwrap();
+        notifier.notify().unwrap();
+        assert_eq!(wait(0), Wake::Woken, "a zero wait takes what is there");
+        assert_eq!(wait(2), Wake::TimedOut);
+    }
+}
