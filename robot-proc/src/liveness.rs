@@ -77,14 +77,9 @@ impl BackgroundListing {
     /// The robots alive in the newest listing not yet taken, if that listing began after
     /// `since_ns`: one begun before a listing of the robot's own could bring a death back.
     pub fn take_newer_than(&self, since_ns: u64) -> Option<MemberSet> {
-        let mut newest = self
-            .shared
-            .newest
-            .try_lock()
-            .ok()
-            .and_then(|mut n| n.take())?;
-        newest = (newest.0 > since_ns).then_some(newest)?;
-        Some(newest.1)
+        // busy: the thread is writing one; it is taken at the next look
+        let (began, alive) = self.shared.newest.try_lock().ok()?.take()?;
+        (began > since_ns).then_some(alive)
     }
 }
 
