@@ -137,9 +137,19 @@ fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
 mod tests {
     use super::*;
 
+    /// Removes the namespace's files when the test ends, also when it fails.
+    struct Removed(Namespace);
+
+    impl Drop for Removed {
+        fn drop(&mut self) {
+            let _ = self.0.remove_files();
+        }
+    }
+
     #[test]
     fn a_listing_finds_the_live_robot_nodes_and_ends_when_dropped() -> anyhow::Result<()> {
-        let ns = Namespace::new(&format!("liveness-{}", std::process::id()))?;
+        let removed = Removed(Namespace::new(&format!("liveness-{}", std::process::id()))?);
+        let ns = removed.0.clone();
         let node = ns.create_node("robot-2")?;
         let _world = ns.create_node("world")?;
         let two = MemberSet::from_iter([RobotId::new(2)?]);
@@ -173,7 +183,6 @@ mod tests {
         drop(slow);
         drop(listing);
         drop(node);
-        ns.remove_files()?;
         Ok(())
     }
 }
