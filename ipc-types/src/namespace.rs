@@ -33,6 +33,14 @@ pub fn robot_of_process(name: &str) -> Option<u16> {
     name.strip_prefix("robot-")?.parse().ok()
 }
 
+/// The ids of the robots whose nodes are alive in `nodes`, a listing of [`Namespace::nodes`].
+pub fn live_robots(nodes: &[NodeEntry]) -> impl Iterator<Item = u16> + '_ {
+    nodes
+        .iter()
+        .filter(|n| n.alive)
+        .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+}
+
 /// One node of the namespace, as listed.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NodeEntry {

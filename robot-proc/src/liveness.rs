@@ -13,18 +13,14 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use formation::{MemberSet, RobotId};
+use ipc_types::live_robots;
 use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
-use ipc_types::robot_of_process;
 use ipc_types::{IpcError, Namespace};
 use tracing::debug;
 
 /// The robots of `ns` whose nodes are alive.
 pub fn alive_robots(ns: &Namespace) -> Result<MemberSet, IpcError> {
-    Ok(ns
-        .nodes()?
-        .into_iter()
-        .filter(|n| n.alive)
-        .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+    Ok(live_robots(&ns.nodes()?)
         .filter_map(|r| RobotId::new(r).ok())
         .collect())
 }

@@ -21,7 +21,7 @@ use ipc_types::services::{
     self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
 };
 use ipc_types::{
-    IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, robot_of_process, robot_process,
+    IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, live_robots, robot_process,
 };
 use rustix::event::{PollFd, PollFlags, Timespec, poll};
 use rustix::process::{Pid, PidfdFlags, pidfd_open};
@@ -518,10 +518,7 @@ impl Liveness {
                         chase_until = None;
                     }
                     told = dead;
-                    let mask = nodes
-                        .iter()
-                        .filter(|n| n.alive)
-                        .filter_map(|n| n.name.as_deref().and_then(robot_of_process))
+                    let mask = live_robots(&nodes)
                         .filter(|&r| (1..=64).contains(&r))
                         .fold(0u64, |m, r| m | (1 << (r - 1)));
                     a.store(mask, Ordering::Release);
