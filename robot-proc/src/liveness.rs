@@ -34,6 +34,8 @@ struct Shared {
     newest: Mutex<Option<Listing>>,
     /// When the latest listing, the robot's own or the thread's, began (CLOCK_MONOTONIC ns).
     latest_ns: AtomicU64,
+    /// When the robot's own latest listing began; 0 before its first.
+    own_ns: AtomicU64,
     /// Set when the listing should end.
     stop: Mutex<bool>,
     /// Wakes the thread to end.
@@ -68,14 +70,20 @@ impl BackgroundListing {
     /// sooner left stale shared memory when it was killed again while opening its ports.)
     pub fn listed_at(&self, began_ns: u64) {
         self.shared.latest_ns.fetch_max(began_ns, Ordering::Relaxed);
+        self.shared.own_ns.fetch_max(began_ns, Ordering::Relaxed);
     }
 
-    /// The robots alive in the newest listing not yet taken, if that listing began after
-    /// `since_ns`: one begun before a listing of the robot's own could bring a death back.
-    pub fn take_newer_than(&self, since_ns: u64) -> Option<MemberSet> {
+    /// Whether the robot has listed the nodes itself yet.
+    pub fn robot_listed(&self) -> bool {
+        self.shared.own_ns.load(Ordering::Relaxed) != 0
+    }
+
+    /// The robots alive in the newest listing not yet taken, if that listing began after the
+    /// robot's own latest: one begun before it could bring a death back.
+    pub fn take_new(&self) -> Option<MemberSet> {
         // busy: the thread is writing one; it is taken at the next look
         let (began, alive) = self.shared.newest.try_lock().ok()?.take()?;
-        (began > since_ns).then_some(alive)
+        (began > self.shared.own_ns.load(Ordering::Relaxed)).then_some(alive)
     }
 }
 
@@ -151,11 +159,11 @@ mod tests {
         let two = MemberSet::from_iter([RobotId::new(2)?]);
         assert_eq!(alive_robots(&ns)?, two);
 
-        let before = monotonic_ns();
         let listing = BackgroundListing::spawn(ns.clone(), Duration::from_millis(5))?;
+        assert!(!listing.robot_listed());
         let mut got = None;
         for _ in 0..400 {
-            got = got.or_else(|| listing.take_newer_than(before));
+            got = got.or_else(|| listing.take_new());
             if got.is_some() {
                 break;
             }
@@ -164,7 +172,9 @@ mod tests {
         assert_eq!(got, Some(two));
         // a listing begun before the robot's own is not taken
         std::thread::sleep(Duration::from_millis(50));
-        assert_eq!(listing.take_newer_than(u64::MAX), None);
+        listing.listed_at(u64::MAX);
+        assert!(listing.robot_listed());
+        assert_eq!(listing.take_new(), None);
         // the robot's own listing puts the next periodic one a period after it
         let slow = BackgroundListing::spawn(ns.clone(), Duration::from_millis(300))?;
         for _ in 0..4 {
@@ -172,7 +182,7 @@ mod tests {
             slow.listed_at(monotonic_ns());
         }
         assert_eq!(
-            slow.take_newer_than(0),
+            slow.take_new(),
             None,
             "listed within a period of the robot's own"
         );

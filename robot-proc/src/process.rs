@@ -365,7 +365,6 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     let mut frames = 0u64;
     let mut dropped = 0u64;
     let mut waiting_since: Option<Instant> = None;
-    let mut own_listing_ns: Option<u64> = None;
     let listing =
         BackgroundListing::spawn(ns.clone(), LIVENESS_PERIOD).map_err(RobotError::Liveness)?;
     let mut spin = Spinner::default();
@@ -455,13 +454,11 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         last_housekeeping = now;
         take_heartbeats(&ports.heartbeat_in, &mut brain);
         // a death told is listed at once; the periodic listing comes from its thread
-        let listed = if wake == Wake::PeerGone || own_listing_ns.is_none() {
-            let began = monotonic_ns();
-            own_listing_ns = Some(began);
-            listing.listed_at(began);
+        let listed = if wake == Wake::PeerGone || !listing.robot_listed() {
+            listing.listed_at(monotonic_ns());
             Some(alive_robots(&ns)?)
         } else {
-            listing.take_newer_than(own_listing_ns.unwrap_or(0))
+            listing.take_new()
         };
         if let Some(alive) = listed {
             brain.on_liveness(alive);
