@@ -54,6 +54,13 @@ pub struct RelayMsg {
     pub fold: RelayFold,
 }
 
+impl RelayMsg {
+    /// Whether this relay starts its round: the first member's, carrying its contribution alone.
+    pub fn starts_a_round(&self) -> bool {
+        self.fold.len() == 1
+    }
+}
+
 /// What a broadcast announces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum BroadcastKind {

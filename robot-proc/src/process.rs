@@ -429,10 +429,9 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             let now = monotonic_ns();
             frame_times.record(frame.tick, now);
             outputs.extend(brain.on_frame(frame.tick, sensation, now));
-            // the first member's relay carries its contribution alone
             let starts_a_round = outputs
                 .iter()
-                .any(|o| matches!(o, Output::Relay(m) if m.fold.len() == 1));
+                .any(|o| matches!(o, Output::Relay(m) if m.starts_a_round()));
             if starts_a_round {
                 ports.let_the_others_take_it();
             }
