@@ -322,3 +322,125 @@ pub fn wait_for_wake(
         _ => Wake::TimedOut,
     })
 }
+
+/// Waits up to `timeout` on `listener` alone: for a process whose one event source is its
+/// wake event (a robot).
+///
+/// One `ppoll` on the event's socket, then the drain of [`wait_for_wake`], with the same bound
+/// on a lost wake-up. Against the WaitSet it leaves out epoll's second wake-up layer and the
+/// WaitSet's bookkeeping on every wake. The listener's own timed wait would save as much, but
+/// it sleeps in a socket receive under `SO_RCVTIMEO`, which the kernel counts in scheduler
+/// ticks: here a 100 µs timeout slept 8 ms, and so would every round's relay deadline. ppoll's
+/// timeout is a high-resolution timer.
+///
+/// A signal cuts the wait short; only SIGINT or SIGTERM (as iceoryx2's handler records them)
+/// is a stop.
+pub fn wait_on_listener(listener: &WakeListener, timeout: Duration) -> Result<Wake, IpcError> {
+    use iceoryx2_bb_posix::signal::SignalHandler;
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    let readable = poll_readable(listener, timeout)
+        .map_err(|e| IpcError::port("wait on", &listener.id().value().to_string(), e))?;
+    let (mut fired, mut gone) = (readable, false);
+    let _ = listener.try_wait(|a| {
+        fired = true;
+        gone |= a.id == PEER_GONE;
+    });
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    Ok(if gone {
+        Wake::PeerGone
+    } else if fired {
+        Wake::Woken
+    } else {
+        Wake::TimedOut
+    })
+}
+
+/// Whether `listener`'s socket became readable within `timeout`; `false` also when a signal
+/// interrupted the wait.
+#[allow(unsafe_code)]
+fn poll_readable(listener: &WakeListener, timeout: Duration) -> std::io::Result<bool> {
+    // SAFETY: the descriptor is used for this one call only, while `listener` keeps it open
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut watched = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let timeout = libc::timespec {
+        tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: one valid pollfd and a valid timespec; the signal mask is left as it is
+    let rc = unsafe { libc::ppoll(&mut watched, 1, &timeout, std::ptr::null()) };
+    if rc < 0 {
+        let e = std::io::Error::last_os_error();
+        return if e.kind() == std::io::ErrorKind::Interrupted {
+            Ok(false)
+        } else {
+            Err(e)
+        };
+    }
+    Ok(rc > 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Instant;
+
+    use super::*;
+    use crate::Namespace;
+
+    /// Removes the namespace's files when the test ends, also when it fails.
+    struct Removed(Namespace);
+
+    impl Drop for Removed {
+        fn drop(&mut self) {
+            let _ = self.0.remove_files();
+        }
+    }
+
+    #[test]
+    fn a_listener_wait_times_out_then_wakes_on_a_notification_and_drains_it() {
+        let ns = Removed(Namespace::new(&format!("wait-{}", std::process::id())).unwrap());
+        let node = ns.0.create_node("robot-1").unwrap();
+        let wake = wake(&node, &ServiceLimits::for_swarm(3), "robot-1").unwrap();
+        let (listener, notifier) = (listener(&wake).unwrap(), notifier(&wake).unwrap());
+        let wait = |ms| wait_on_listener(&listener, Duration::from_millis(ms)).unwrap();
+        assert_eq!(wait(2), Wake::TimedOut);
+        assert_eq!(wait(0), Wake::TimedOut, "a zero wait looks and returns");
+        notifier.notify().unwrap();
+        assert_eq!(wait(5_000), Wake::Woken);
+        assert_eq!(wait(2), Wake::TimedOut, "the notification was taken once");
+        notifier.notify().unwrap();
+        notifier.notify().unwrap();
+        assert_eq!(wait(0), Wake::Woken, "a zero wait takes what is there");
+        assert_eq!(wait(2), Wake::TimedOut);
+        notifier.notify_with_custom_event_id(PEER_GONE).unwrap();
+        assert_eq!(wait(5_000), Wake::PeerGone);
+    }
+
+    #[test]
+    fn a_listener_wait_keeps_a_sub_millisecond_timeout() {
+        let ns = Removed(Namespace::new(&format!("wait-ms-{}", std::process::id())).unwrap());
+        let node = ns.0.create_node("robot-1").unwrap();
+        let wake = wake(&node, &ServiceLimits::for_swarm(3), "robot-1").unwrap();
+        let listener = listener(&wake).unwrap();
+        // a socket receive timeout of 300 µs sleeps whole scheduler ticks (4 ms or more at
+        // 250 Hz); the fastest of five waits is what the timer allows, not the machine's noise
+        let fastest = (0..5)
+            .map(|_| {
+                let start = Instant::now();
+                let woke = wait_on_listener(&listener, Duration::from_micros(300)).unwrap();
+                assert_eq!(woke, Wake::TimedOut);
+                start.elapsed()
+            })
+            .min()
+            .unwrap();
+        assert!(fastest >= Duration::from_micros(300), "{fastest:?}");
+        assert!(fastest < Duration::from_millis(3), "{fastest:?}");
+    }
+}

@@ -1,9 +1,10 @@
 //! A robot's process: its [`Brain`] behind iceoryx2 ports.
 //!
 //! One shape, like iceoryx2's examples: claim the robot's name, build a node and its ports,
-//! then sleep in a WaitSet on the robot's one wake event. After every wake it drains every
-//! subscriber (broadcasts, relays, sensor frames) into the brain and carries out what the
-//! brain asks: relay to the next hop, broadcast, answer the world. Group messages that do not
+//! then sleep on the robot's one wake event (on its listener alone: a robot has nothing else
+//! to wait for, so it needs no WaitSet). After every wake it drains every subscriber
+//! (broadcasts, relays, sensor frames) into the brain and carries out what the brain asks:
+//! relay to the next hop, broadcast, answer the world. Group messages that do not
 //! check out are dropped and counted; the count travels in the robot's heartbeat.
 
 use std::collections::HashMap;
@@ -12,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use formation::{Epoch, RobotId};
 use iceoryx2::node::Node;
-use iceoryx2::prelude::*;
 use ipc_types::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, PROTOCOL_VERSION, RelayFrame, RoundReport,
     SensorFrame, Status,
@@ -20,7 +20,7 @@ use ipc_types::messages::{
 use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
 use ipc_types::services::{
     self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
-    wait_for_wake,
+    wait_on_listener,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
 use rand::SeedableRng;
@@ -336,12 +336,6 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         batch: config.swarm.scheduling == RobotScheduling::Batch,
     };
     let listener: WakeListener = services::listener(&services::wake(&node, &limits, &name)?)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<Transport>()
-        .map_err(|e| IpcError::port("create waitset of", &name, e))?;
-    let _attached = waitset
-        .attach_notification(&listener)
-        .map_err(|e| IpcError::port("attach listener of", &name, e))?;
 
     let mut brain = brain_for(config, id, state, start);
     // a notifier to every other robot's wake: if this robot dies, everyone is told
@@ -380,7 +374,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                     Some(t) => relay_timeout.saturating_sub(t.elapsed()).min(WAIT_SLICE),
                     None => WAIT_SLICE,
                 };
-                wait_for_wake(&waitset, &listener, slice)?
+                wait_on_listener(&listener, slice)?
             }
             WaitMode::Spin => spin.look(&node, &listener),
         };
