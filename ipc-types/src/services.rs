@@ -11,7 +11,6 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, MAX_ROBOTS, Note, RelayFrame, RoundReport,
@@ -288,7 +287,14 @@ pub enum Wake {
     Stop,
 }
 
-/// Waits up to `timeout` on `listener`'s wake event, attached to `waitset`.
+/// Waits up to `timeout` on a process's wake event: one `ppoll` on its listener's socket, then
+/// a drain of the listener.
+///
+/// A process here has one event source, so it needs no WaitSet: against one, this leaves out
+/// epoll's second wake-up layer and the WaitSet's bookkeeping on every wake. The listener's
+/// own timed wait would save as much, but it sleeps in a socket receive under `SO_RCVTIMEO`,
+/// which the kernel counts in scheduler ticks: here a 100 µs timeout slept 8 ms, and so would
+/// every round's relay deadline. ppoll's timeout is a high-resolution timer.
 ///
 /// The listener is drained after every wait, also after a timeout. iceoryx2 0.10's event can
 /// swallow a wake-up: when a notifier sends between the listener's reset of its state and its
@@ -296,45 +302,8 @@ pub enum Wake {
 /// `notify` sends nothing until the listener is drained again. Draining here bounds the cost
 /// of such a lost wake-up to one timeout instead of every wake-up that follows.
 ///
-/// `Interrupt` is not a stop: epoll also returns EINTR after SIGSTOP/SIGCONT, and a real SIGINT
-/// or SIGTERM comes back as a termination request from the next wait.
-pub fn wait_for_wake(
-    waitset: &WaitSet<Transport>,
-    listener: &WakeListener,
-    timeout: Duration,
-) -> Result<Wake, IpcError> {
-    let mut fired = false;
-    let result = waitset
-        .wait_and_process_once_with_timeout(
-            |_| {
-                fired = true;
-                CallbackProgression::Continue
-            },
-            timeout,
-        )
-        .map_err(|e| IpcError::port("wait on", &listener.id().value().to_string(), e))?;
-    let mut gone = false;
-    let _ = listener.try_wait(|a| gone |= a.id == PEER_GONE);
-    Ok(match result {
-        WaitSetRunResult::TerminationRequest => Wake::Stop,
-        _ if gone => Wake::PeerGone,
-        _ if fired => Wake::Woken,
-        _ => Wake::TimedOut,
-    })
-}
-
-/// Waits up to `timeout` on `listener` alone: for a process whose one event source is its
-/// wake event (a robot).
-///
-/// One `ppoll` on the event's socket, then the drain of [`wait_for_wake`], with the same bound
-/// on a lost wake-up. Against the WaitSet it leaves out epoll's second wake-up layer and the
-/// WaitSet's bookkeeping on every wake. The listener's own timed wait would save as much, but
-/// it sleeps in a socket receive under `SO_RCVTIMEO`, which the kernel counts in scheduler
-/// ticks: here a 100 µs timeout slept 8 ms, and so would every round's relay deadline. ppoll's
-/// timeout is a high-resolution timer.
-///
 /// A signal cuts the wait short; only SIGINT or SIGTERM (as iceoryx2's handler records them)
-/// is a stop.
+/// is a stop, so that SIGSTOP/SIGCONT is not.
 pub fn wait_on_listener(listener: &WakeListener, timeout: Duration) -> Result<Wake, IpcError> {
     use iceoryx2_bb_posix::signal::SignalHandler;
     if SignalHandler::termination_requested() {

@@ -12,13 +12,12 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
-use iceoryx2::prelude::*;
 use ipc_types::messages::{
     ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus,
 };
 use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
-    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_for_wake,
+    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_on_listener,
 };
 use ipc_types::{
     IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, live_robots, robot_process,
@@ -143,12 +142,6 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let heartbeats = services::receiver(&services::heartbeat(&node, &limits)?)?;
     let status = services::sender(&services::world_status(&node, &limits)?)?;
     let notes = services::receiver(&services::notes(&node, &limits)?)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<Transport>()
-        .map_err(|e| IpcError::port("create waitset of", WORLD_PROCESS, e))?;
-    let _attached = waitset
-        .attach_notification(&listener)
-        .map_err(|e| IpcError::port("attach listener of", WORLD_PROCESS, e))?;
 
     let liveness = Liveness::spawn(ns.clone(), node.clone(), limits, robots);
     let mut runner = WorldRunner::new(config);
@@ -193,7 +186,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             );
             break;
         }
-        if wait_for_wake(&waitset, &listener, Duration::from_millis(20))? == Wake::Stop {
+        if wait_on_listener(&listener, Duration::from_millis(20))? == Wake::Stop {
             stopped_by_signal = true;
             break;
         }
@@ -222,7 +215,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         hold_the_dead(&liveness, &mut links, &mut runner, tick);
         if lockstep && links.iter().all(|l| !runner.present(l.id)) {
             // nobody to step with: time stands still until a robot comes (back)
-            if wait_for_wake(&waitset, &listener, Duration::from_millis(20))? == Wake::Stop {
+            if wait_on_listener(&listener, Duration::from_millis(20))? == Wake::Stop {
                 stopped_by_signal = true;
             }
             if last_status.elapsed() >= STATUS_PERIOD {
@@ -233,7 +226,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         }
         // iceoryx2 reports SIGINT and SIGTERM from its waits only: a tick whose answers were
         // all in before the world looked must still ask
-        if !waited && wait_for_wake(&waitset, &listener, Duration::ZERO)? == Wake::Stop {
+        if !waited && wait_on_listener(&listener, Duration::ZERO)? == Wake::Stop {
             stopped_by_signal = true;
             break;
         }
@@ -304,7 +297,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             let stop = if lockstep {
                 // the answers wake it; the tick's start need not look at the signals again
                 waited = true;
-                wait_for_wake(&waitset, &listener, slice)? == Wake::Stop
+                wait_on_listener(&listener, slice)? == Wake::Stop
             } else {
                 // a timer, not the wake event: epoll rounds its timeout up to the next
                 // millisecond, which paced 1 kHz ticks unevenly (every eighth came at once
