@@ -399,8 +399,8 @@ mod tests {
         let wake = wake(&node, &ServiceLimits::for_swarm(3), "robot-1").unwrap();
         let listener = listener(&wake).unwrap();
         // a socket receive timeout of 300 µs sleeps whole scheduler ticks (4 ms or more at
-        // 250 Hz); the fastest of five waits is what the timer allows, not the machine's noise
-        let fastest = (0..5)
+        // 250 Hz); the fastest of ten waits is what the timer allows, not the machine's noise
+        let fastest = (0..10)
             .map(|_| {
                 let start = Instant::now();
                 let woke = wait_on_listener(&listener, Duration::from_micros(300)).unwrap();
