@@ -341,7 +341,7 @@ fn poll_readable(listener: &WakeListener, timeout: Duration) -> std::io::Result<
     };
     let timeout = libc::timespec {
         tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
-        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos()),
     };
     // SAFETY: one valid pollfd and a valid timespec; the signal mask is left as it is
     let rc = unsafe { libc::ppoll(&mut watched, 1, &timeout, std::ptr::null()) };
