@@ -76,6 +76,8 @@ fn round(brains: &mut [Brain], tick: u64) -> (Duration, Duration) {
         .expect("the pivot broadcasts");
     let pivot = start.elapsed();
     black_box(outputs);
+    // the pivot's own step, once its broadcast is out: off the members' path
+    black_box(brains[2].settle_own_round());
     let start = Instant::now();
     let msg = broadcast_msg(black_box(&broadcast), ROBOTS).expect("a valid broadcast");
     let applied = brains[0].on_broadcast(msg, now).expect("robot 1 applies");

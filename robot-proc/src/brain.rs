@@ -137,6 +137,10 @@ pub enum Output {
     Applied(Box<BroadcastMsg>, u64),
     /// Answer the world.
     Answer(Answer),
+    /// Carry out what came before, then call [`Brain::settle_own_round`]: the pivot applies
+    /// the round it closed to itself (its answer to the world, its report) only once its
+    /// broadcast is out, so that the members' decision does not wait on the pivot's own step.
+    SettleOwnRound,
 }
 
 /// Why a group message was dropped.
@@ -299,6 +303,8 @@ pub struct Brain {
     highest_epoch: u32,
     /// Since when it has waited to join (CLOCK_MONOTONIC ns).
     joining_since: Option<u64>,
+    /// The round it closed as pivot and broadcast, not yet applied to itself, with when.
+    own_round: Option<(BroadcastMsg, u64)>,
 }
 
 /// Relays that arrive before their tick's frame are kept, up to this many.
@@ -368,6 +374,7 @@ impl Brain {
             last_pose: Pose2::default(),
             highest_epoch: 1,
             joining_since: None,
+            own_round: None,
         }
     }
 
@@ -618,7 +625,8 @@ impl Brain {
 
     /// A sensor frame for `tick` arrived at `now_ns`.
     pub fn on_frame(&mut self, tick: u64, sensation: Sensation, now_ns: u64) -> Vec<Output> {
-        let mut out = Vec::new();
+        // a caller that let a round of its own go unsettled loses nothing but time
+        let mut out = self.settle_own_round();
         // a tick still waiting (real time can outrun a round) is answered with what is known
         if let Some(p) = self.pending.take() {
             out.push(self.answer(p.tick, &p.sensation, p.learned));
@@ -819,9 +827,18 @@ impl Brain {
             lead_omega: p.sensation.omega,
             sent_ns: now_ns,
         };
-        let mut out = vec![Output::Broadcast(msg.clone())];
-        out.extend(self.apply(msg, now_ns));
-        out
+        // in a spinning robot, applying it took 1.3 of the 3.5 µs from relay in to broadcast out
+        self.own_round = Some((msg.clone(), now_ns));
+        vec![Output::Broadcast(msg), Output::SettleOwnRound]
+    }
+
+    /// Applies the round this robot closed as pivot to itself, once its broadcast is out (see
+    /// [`Output::SettleOwnRound`]): its round report, and its answer for the round's tick.
+    pub fn settle_own_round(&mut self) -> Vec<Output> {
+        match self.own_round.take() {
+            Some((msg, at_ns)) => self.apply(msg, at_ns),
+            None => Vec::new(),
+        }
     }
 
     /// Takes a round's result (the group's gains and call decision) and the roster from now on.
@@ -977,5 +994,71 @@ impl Brain {
                 .then_some(self.group.verdict)
                 .flatten(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::process::brain_for;
+
+    fn relay_of(outputs: Vec<Output>) -> RelayMsg {
+        outputs
+            .into_iter()
+            .find_map(|o| match o {
+                Output::Relay(m) => Some(m),
+                _ => None,
+            })
+            .expect("a relay")
+    }
+
+    /// Three fresh brains with round 0 relayed up to the pivot; returns them and the relay to it.
+    fn up_to_the_pivot() -> (Vec<Brain>, RelayMsg) {
+        let config = SwarmConfig::default();
+        assert_eq!(config.swarm.robots, 3);
+        let mut b: Vec<Brain> = RobotId::all(3)
+            .map(|id| brain_for(&config, id, RobotState::newborn(), Start::Fresh))
+            .collect();
+        let s = Sensation::default();
+        let _ = b[1].on_frame(0, s.clone(), 10);
+        let _ = b[2].on_frame(0, s.clone(), 10);
+        let to_2 = relay_of(b[0].on_frame(0, s, 10));
+        let to_3 = relay_of(b[1].on_relay(to_2, 20).unwrap());
+        (b, to_3)
+    }
+
+    fn answers(outputs: &[Output]) -> usize {
+        outputs
+            .iter()
+            .filter(|o| matches!(o, Output::Answer(_)))
+            .count()
+    }
+
+    #[test]
+    fn the_pivot_broadcasts_before_it_applies_the_round_to_itself() {
+        let (mut b, to_3) = up_to_the_pivot();
+        let closed = b[2].on_relay(to_3, 30).unwrap();
+        assert!(matches!(
+            closed[..],
+            [Output::Broadcast(_), Output::SettleOwnRound]
+        ));
+        assert!(b[2].waiting(), "its own tick is not answered yet");
+        assert_eq!(b[2].group().applied_round, None);
+        let own = b[2].settle_own_round();
+        assert!(matches!(own[0], Output::Applied(_, 30)));
+        assert_eq!(answers(&own), 1);
+        assert!(!b[2].waiting());
+        assert_eq!(b[2].group().applied_round, Some(0));
+        assert!(b[2].settle_own_round().is_empty(), "settled once");
+    }
+
+    #[test]
+    fn an_own_round_left_unsettled_is_settled_at_the_next_frame() {
+        let (mut b, to_3) = up_to_the_pivot();
+        let _ = b[2].on_relay(to_3, 30).unwrap();
+        let next = b[2].on_frame(1, Sensation::default(), 40);
+        assert!(matches!(next[0], Output::Applied(_, 30)));
+        assert_eq!(answers(&next), 2, "round 0's answer, then tick 1's");
+        assert_eq!(b[2].group().applied_round, Some(0));
     }
 }

@@ -7,7 +7,7 @@
 //! relay to the next hop, broadcast, answer the world. Group messages that do not
 //! check out are dropped and counted; the count travels in the robot's heartbeat.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -397,13 +397,25 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             drop(sample);
             take(result, &mut outputs, &mut dropped, "broadcast");
         }
-        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+        carry_out(
+            &mut ports,
+            &mut journal,
+            &mut brain,
+            &frame_times,
+            &mut outputs,
+        )?;
         while let Ok(Some(sample)) = ports.relay_in.receive() {
             let result = relay_msg(&sample, robots).and_then(|m| brain.on_relay(m, monotonic_ns()));
             drop(sample);
             take(result, &mut outputs, &mut dropped, "relay");
         }
-        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+        carry_out(
+            &mut ports,
+            &mut journal,
+            &mut brain,
+            &frame_times,
+            &mut outputs,
+        )?;
         while let Ok(Some(sample)) = ports.sensors.receive() {
             let frame = *sample;
             drop(sample);
@@ -429,7 +441,13 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             if starts_a_round {
                 ports.let_the_others_take_it();
             }
-            carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+            carry_out(
+                &mut ports,
+                &mut journal,
+                &mut brain,
+                &frame_times,
+                &mut outputs,
+            )?;
         }
 
         // housekeeping: heartbeats, liveness, deadlines. They matter on a scale of tens of
@@ -458,14 +476,26 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             ports.forget_the_departed();
         }
         outputs.extend(brain.on_poll(monotonic_ns()));
-        carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+        carry_out(
+            &mut ports,
+            &mut journal,
+            &mut brain,
+            &frame_times,
+            &mut outputs,
+        )?;
         if brain.waiting() && waiting_since.is_some_and(|t| t.elapsed() >= relay_timeout) {
             debug!(
                 tick = last_tick,
                 "no relay or broadcast in time: going on without it"
             );
             outputs.extend(brain.on_timeout(monotonic_ns()));
-            carry_out(&mut ports, &mut journal, &brain, &frame_times, &mut outputs)?;
+            carry_out(
+                &mut ports,
+                &mut journal,
+                &mut brain,
+                &frame_times,
+                &mut outputs,
+            )?;
             waiting_since = brain.waiting().then(Instant::now);
         }
         if let Some(j) = journal.as_mut()
@@ -558,13 +588,21 @@ fn take(
 fn carry_out(
     ports: &mut Ports<'_>,
     journal: &mut Option<Journal>,
-    brain: &Brain,
+    brain: &mut Brain,
     frames: &FrameTimes,
     outputs: &mut Vec<Output>,
 ) -> Result<(), PersistError> {
     let me = brain.id().get();
-    for output in outputs.drain(..) {
+    let mut queue: VecDeque<Output> = outputs.drain(..).collect();
+    while let Some(output) = queue.pop_front() {
         let reached = match output {
+            Output::SettleOwnRound => {
+                // what the pivot owes itself comes next, before anything queued after it
+                for o in brain.settle_own_round().into_iter().rev() {
+                    queue.push_front(o);
+                }
+                Ok(())
+            }
             Output::Relay(m) => {
                 let mut frame = relay_frame(&m);
                 stamp_own_hop(&mut frame, me, monotonic_ns());

@@ -215,6 +215,13 @@ impl Simulation {
                     Output::Answer(a) => {
                         self.runner.answer(&actuation_frame(to, &a), true);
                     }
+                    Output::SettleOwnRound => {
+                        if let Some(Some(brain)) =
+                            self.brains.get_mut(usize::from(to).wrapping_sub(1))
+                        {
+                            pending_outputs.push_front((to, brain.settle_own_round()));
+                        }
+                    }
                 }
             }
         }
