@@ -272,6 +272,9 @@ struct Peer {
     joining: bool,
     /// Whether its node is alive, as last listed; `None` before the first listing.
     alive: Option<bool>,
+    /// It has been listed alive or heard from: only then does a listing without it mean that
+    /// it died, and not that it has yet to make its node.
+    seen: bool,
     /// Its process's start, from its heartbeats.
     incarnation: Option<u64>,
     /// It was restarted since this robot's epoch began: its place in the roster is lost.
@@ -305,6 +308,9 @@ pub struct Brain {
     joining_since: Option<u64>,
     /// The round it closed as pivot and broadcast, not yet applied to itself, with when.
     own_round: Option<(BroadcastMsg, u64)>,
+    /// Its first poll (CLOCK_MONOTONIC ns): a peer never seen counts as dead only a liveness
+    /// deadline after it.
+    first_poll_ns: Option<u64>,
 }
 
 /// Relays that arrive before their tick's frame are kept, up to this many.
@@ -375,6 +381,7 @@ impl Brain {
             highest_epoch: 1,
             joining_since: None,
             own_round: None,
+            first_poll_ns: None,
         }
     }
 
@@ -394,6 +401,7 @@ impl Brain {
         }
         if let Some(p) = self.peer(beat.robot) {
             p.heard_ns = Some(now_ns);
+            p.seen = true;
             p.joining = beat.joining;
             if p.incarnation.is_some_and(|i| i != beat.incarnation) {
                 p.restarted = true;
@@ -405,7 +413,9 @@ impl Brain {
     /// The robots whose nodes are alive, as iceoryx2 lists them.
     pub fn on_liveness(&mut self, alive: MemberSet) {
         for (i, p) in self.peers.iter_mut().enumerate() {
-            p.alive = Some(RobotId::new(i as u16 + 1).is_ok_and(|id| alive.contains(id)));
+            let listed = RobotId::new(i as u16 + 1).is_ok_and(|id| alive.contains(id));
+            p.alive = Some(listed);
+            p.seen |= listed;
         }
     }
 
@@ -414,7 +424,13 @@ impl Brain {
         let Some(p) = self.peers.get(robot.index()) else {
             return true;
         };
-        let dead = p.alive == Some(false);
+        // robots start one by one: a peer missing from the first listings may still be making
+        // its node (under load, one of sixteen robots took its living pivot for dead this way)
+        let patient = !p.seen
+            && self
+                .first_poll_ns
+                .is_none_or(|t| now_ns.saturating_sub(t) <= self.deadline_ns);
+        let dead = p.alive == Some(false) && !patient;
         let silent = p
             .heard_ns
             .is_some_and(|t| now_ns.saturating_sub(t) > self.deadline_ns);
@@ -483,6 +499,7 @@ impl Brain {
     /// Looks for members gone and robots waiting to join: a pivot changes its roster in a new
     /// epoch; a follower whose pivot is gone takes over if it is first in the succession.
     pub fn on_poll(&mut self, now_ns: u64) -> Vec<Output> {
+        self.first_poll_ns.get_or_insert(now_ns);
         if self.joining {
             return self.form_among_joiners(now_ns);
         }
@@ -1060,5 +1077,60 @@ mod tests {
         assert!(matches!(next[0], Output::Applied(_, 30)));
         assert_eq!(answers(&next), 2, "round 0's answer, then tick 1's");
         assert_eq!(b[2].group().applied_round, Some(0));
+    }
+
+    fn roster_without(outputs: &[Output]) -> Option<Vec<u16>> {
+        outputs.iter().find_map(|o| match o {
+            Output::Broadcast(m) if m.kind == BroadcastKind::Roster => {
+                Some(m.outcome.next.order().iter().map(|r| r.get()).collect())
+            }
+            _ => None,
+        })
+    }
+
+    #[test]
+    fn a_peer_missing_from_the_first_listings_is_dead_only_after_the_deadline() {
+        let config = SwarmConfig::default();
+        let deadline_ns = config.liveness.deadline_ms * 1_000_000;
+        let mut pivot = brain_for(
+            &config,
+            RobotId::new(3).unwrap(),
+            RobotState::newborn(),
+            Start::Fresh,
+        );
+        let not_1: MemberSet = [2, 3]
+            .into_iter()
+            .map(|i| RobotId::new(i).unwrap())
+            .collect();
+        pivot.on_liveness(not_1);
+        assert_eq!(
+            roster_without(&pivot.on_poll(1_000)),
+            None,
+            "robot 1 may be starting"
+        );
+        pivot.on_liveness(not_1);
+        let later = pivot.on_poll(1_000 + deadline_ns + 1);
+        assert_eq!(roster_without(&later), Some(vec![2, 3]));
+    }
+
+    #[test]
+    fn a_peer_once_listed_and_then_missing_is_dead_at_once() {
+        let config = SwarmConfig::default();
+        let mut pivot = brain_for(
+            &config,
+            RobotId::new(3).unwrap(),
+            RobotState::newborn(),
+            Start::Fresh,
+        );
+        let all: MemberSet = RobotId::all(3).collect();
+        pivot.on_liveness(all);
+        assert_eq!(roster_without(&pivot.on_poll(1_000)), None);
+        pivot.on_liveness(
+            [2, 3]
+                .into_iter()
+                .map(|i| RobotId::new(i).unwrap())
+                .collect(),
+        );
+        assert_eq!(roster_without(&pivot.on_poll(2_000)), Some(vec![2, 3]));
     }
 }
