@@ -179,6 +179,8 @@ struct Ports<'n> {
     world_waits: bool,
     /// Whether the robots queue behind their senders (`SCHED_BATCH`) rather than preempt them.
     batch: bool,
+    /// When the latest sensor frames came, for the round reports.
+    frame_times: FrameTimes,
 }
 
 impl Ports<'_> {
@@ -334,6 +336,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         wait: config.swarm.wait,
         world_waits: config.swarm.clock == ClockMode::Lockstep,
         batch: config.swarm.scheduling == RobotScheduling::Batch,
+        frame_times: FrameTimes::default(),
     };
     let listener: WakeListener = services::listener(&services::wake(&node, &limits, &name)?)?;
 
@@ -363,7 +366,6 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         BackgroundListing::spawn(ns.clone(), LIVENESS_PERIOD).map_err(RobotError::Liveness)?;
     let mut spin = Spinner::default();
     let mut last_housekeeping = Instant::now();
-    let mut frame_times = FrameTimes::default();
     info!(id = id.get(), swarm = %options.swarm, "robot up");
     beat.send(&ports.heartbeat, &brain, last_light, last_tick, dropped);
 
@@ -397,25 +399,13 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             drop(sample);
             take(result, &mut outputs, &mut dropped, "broadcast");
         }
-        carry_out(
-            &mut ports,
-            &mut journal,
-            &mut brain,
-            &frame_times,
-            &mut outputs,
-        )?;
+        carry_out(&mut ports, &mut journal, &mut brain, &mut outputs)?;
         while let Ok(Some(sample)) = ports.relay_in.receive() {
             let result = relay_msg(&sample, robots).and_then(|m| brain.on_relay(m, monotonic_ns()));
             drop(sample);
             take(result, &mut outputs, &mut dropped, "relay");
         }
-        carry_out(
-            &mut ports,
-            &mut journal,
-            &mut brain,
-            &frame_times,
-            &mut outputs,
-        )?;
+        carry_out(&mut ports, &mut journal, &mut brain, &mut outputs)?;
         while let Ok(Some(sample)) = ports.sensors.receive() {
             let frame = *sample;
             drop(sample);
@@ -433,7 +423,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             last_tick = frame.tick;
             frames += 1;
             let now = monotonic_ns();
-            frame_times.record(frame.tick, now);
+            ports.frame_times.record(frame.tick, now);
             outputs.extend(brain.on_frame(frame.tick, sensation, now));
             let starts_a_round = outputs
                 .iter()
@@ -441,13 +431,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             if starts_a_round {
                 ports.let_the_others_take_it();
             }
-            carry_out(
-                &mut ports,
-                &mut journal,
-                &mut brain,
-                &frame_times,
-                &mut outputs,
-            )?;
+            carry_out(&mut ports, &mut journal, &mut brain, &mut outputs)?;
         }
 
         // housekeeping: heartbeats, liveness, deadlines. They matter on a scale of tens of
@@ -476,26 +460,14 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
             ports.forget_the_departed();
         }
         outputs.extend(brain.on_poll(monotonic_ns()));
-        carry_out(
-            &mut ports,
-            &mut journal,
-            &mut brain,
-            &frame_times,
-            &mut outputs,
-        )?;
+        carry_out(&mut ports, &mut journal, &mut brain, &mut outputs)?;
         if brain.waiting() && waiting_since.is_some_and(|t| t.elapsed() >= relay_timeout) {
             debug!(
                 tick = last_tick,
                 "no relay or broadcast in time: going on without it"
             );
             outputs.extend(brain.on_timeout(monotonic_ns()));
-            carry_out(
-                &mut ports,
-                &mut journal,
-                &mut brain,
-                &frame_times,
-                &mut outputs,
-            )?;
+            carry_out(&mut ports, &mut journal, &mut brain, &mut outputs)?;
             waiting_since = brain.waiting().then(Instant::now);
         }
         if let Some(j) = journal.as_mut()
@@ -589,7 +561,6 @@ fn carry_out(
     ports: &mut Ports<'_>,
     journal: &mut Option<Journal>,
     brain: &mut Brain,
-    frames: &FrameTimes,
     outputs: &mut Vec<Output>,
 ) -> Result<(), PersistError> {
     let me = brain.id().get();
@@ -632,7 +603,7 @@ fn carry_out(
                     MemberRole::Follower
                 };
                 let mut report = round_report(me, role, &m, received_ns);
-                report.frame_ns = frames.of(m.tick);
+                report.frame_ns = ports.frame_times.of(m.tick);
                 let _ = ports.stats.send_copy(report);
                 Ok(())
             }
