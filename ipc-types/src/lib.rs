@@ -18,8 +18,8 @@ pub mod services;
 pub use futex::FutexTransport;
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
 pub use namespace::{
-    MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, Transport, WORLD_PROCESS, live_robots,
-    robot_of_process, robot_process,
+    MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop, Transport, WORLD_PROCESS,
+    live_robots, robot_of_process, robot_process,
 };
 
 use std::path::PathBuf;

@@ -474,6 +474,17 @@ fn finish_half_made_tags(node_dir: &Path) {
     }
 }
 
+/// A namespace whose files are removed when it is dropped, also when the test or tool that
+/// made it fails on the way.
+#[derive(Debug)]
+pub struct RemovedOnDrop(pub Namespace);
+
+impl Drop for RemovedOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.remove_files();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use std::os::unix::fs::PermissionsExt as _;

@@ -361,16 +361,7 @@ mod tests {
     use std::time::Instant;
 
     use super::*;
-    use crate::Namespace;
-
-    /// Removes the namespace's files when the test ends, also when it fails.
-    struct Removed(Namespace);
-
-    impl Drop for Removed {
-        fn drop(&mut self) {
-            let _ = self.0.remove_files();
-        }
-    }
+    use crate::{Namespace, RemovedOnDrop as Removed};
 
     #[test]
     fn a_listener_wait_times_out_then_wakes_on_a_notification_and_drains_it() {

@@ -140,15 +140,7 @@ fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Removes the namespace's files when the test ends, also when it fails.
-    struct Removed(Namespace);
-
-    impl Drop for Removed {
-        fn drop(&mut self) {
-            let _ = self.0.remove_files();
-        }
-    }
+    use ipc_types::RemovedOnDrop as Removed;
 
     #[test]
     fn a_listing_finds_the_live_robot_nodes_and_ends_when_dropped() -> anyhow::Result<()> {
