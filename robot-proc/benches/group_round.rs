@@ -88,32 +88,33 @@ fn round(brains: &mut [Brain], tick: u64) -> (Duration, Duration) {
     (pivot, follower)
 }
 
+/// Picks one member's part out of a round's `(pivot, follower)` times.
+type PartOf = fn((Duration, Duration)) -> Duration;
+
 fn group_round(c: &mut Criterion) {
     let (mut brains, round_ticks) = swarm();
     let mut tick = 0;
-    c.bench_function(
-        "pivot: relay in, group gains and election, broadcast out",
-        |b| {
+    let parts: [(&str, PartOf); 2] = [
+        (
+            "pivot: relay in, group gains and election, broadcast out",
+            |(pivot, _)| pivot,
+        ),
+        ("follower: broadcast in, answer out", |(_, follower)| {
+            follower
+        }),
+    ];
+    for (name, part) in parts {
+        c.bench_function(name, |b| {
             b.iter_custom(|iters| {
                 (0..iters)
                     .map(|_| {
                         tick += round_ticks;
-                        round(&mut brains, tick).0
+                        part(round(&mut brains, tick))
                     })
                     .sum()
             })
-        },
-    );
-    c.bench_function("follower: broadcast in, answer out", |b| {
-        b.iter_custom(|iters| {
-            (0..iters)
-                .map(|_| {
-                    tick += round_ticks;
-                    round(&mut brains, tick).1
-                })
-                .sum()
-        })
-    });
+        });
+    }
 }
 
 criterion_group!(benches, group_round);
