@@ -19,8 +19,7 @@ use ipc_types::messages::{
 };
 use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
 use ipc_types::services::{
-    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
-    wait_on_listener,
+    self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_on_listener,
 };
 use ipc_types::{IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
 use rand::SeedableRng;
@@ -142,19 +141,18 @@ impl Spinner {
     /// Passes between looks at the signals and the wake event.
     const EVERY: u32 = 256;
 
-    fn look(&mut self, node: &Node<Transport>, listener: &WakeListener) -> Wake {
+    fn look(&mut self, listener: &WakeListener) -> Result<Wake, IpcError> {
         std::thread::yield_now();
         self.passes = self.passes.wrapping_add(1);
         if !self.passes.is_multiple_of(Self::EVERY) {
-            return Wake::Woken;
+            return Ok(Wake::Woken);
         }
-        if node.wait(Duration::ZERO).is_err() {
-            return Wake::Stop;
-        }
-        // drained so that senders' notifications do not pile up
-        let mut gone = false;
-        let _ = listener.try_wait(|a| gone |= a.id == PEER_GONE);
-        if gone { Wake::PeerGone } else { Wake::Woken }
+        // a wait that does not sleep: the signals, and a drain so that senders'
+        // notifications do not pile up
+        Ok(match wait_on_listener(listener, Duration::ZERO)? {
+            Wake::TimedOut => Wake::Woken,
+            wake => wake,
+        })
     }
 }
 
@@ -378,7 +376,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
                 };
                 wait_on_listener(&listener, slice)?
             }
-            WaitMode::Spin => spin.look(&node, &listener),
+            WaitMode::Spin => spin.look(&listener)?,
         };
         if wake == Wake::Stop {
             break;

@@ -224,8 +224,8 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
             }
             continue;
         }
-        // iceoryx2 reports SIGINT and SIGTERM from its waits only: a tick whose answers were
-        // all in before the world looked must still ask
+        // SIGINT and SIGTERM are read in the waits: a tick whose answers were all in before
+        // the world looked must still ask
         if !waited && wait_on_listener(&listener, Duration::ZERO)? == Wake::Stop {
             stopped_by_signal = true;
             break;
