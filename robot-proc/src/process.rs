@@ -562,7 +562,8 @@ fn carry_out(
     outputs: &mut Vec<Output>,
 ) -> Result<(), PersistError> {
     let me = brain.id().get();
-    let mut queue: VecDeque<Output> = outputs.drain(..).collect();
+    // the deque takes the vector's buffer and gives it back: no allocation per call
+    let mut queue = VecDeque::from(std::mem::take(outputs));
     while let Some(output) = queue.pop_front() {
         let reached = match output {
             Output::SettleOwnRound => {
@@ -623,6 +624,7 @@ fn carry_out(
             warn!(%e, "could not reach a peer; going on without it");
         }
     }
+    *outputs = Vec::from(queue);
     Ok(())
 }
 
