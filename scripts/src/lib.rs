@@ -22,4 +22,5 @@ pub mod plot;
 pub mod profile;
 pub mod rounds;
 pub mod sim;
+pub mod steal;
 pub mod supervise;

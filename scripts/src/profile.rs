@@ -25,7 +25,10 @@ use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
 use crate::floor::FloorTransport;
 use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
-use crate::rounds::{Percentiles, RoundGaps, RoundLegs, RoundTracker, round_gaps};
+use crate::rounds::{
+    Percentiles, RoundGaps, RoundLegs, RoundTracker, missing_round_times, round_gaps,
+};
+use crate::steal::{HostSteal, StealLog, read_steal_ms};
 use crate::supervise::{Programs, RunningSwarm, SwarmSpec};
 
 /// What to profile.
@@ -187,6 +190,9 @@ pub struct ProfileReport {
     /// The swarm's rounds decided while it was measured, and those never decided between the
     /// first and the last decided one of an epoch (see [`round_gaps`]).
     pub swarm_round_gaps: RoundGaps,
+    /// Steal time while the swarm's rounds were measured, and the lost rounds it explains;
+    /// `None` where the kernel does not count steal time.
+    pub host_steal: Option<HostSteal>,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
 }
@@ -283,9 +289,9 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     };
 
     say("the swarm's rounds");
-    let (swarm_rounds, kill, swarm_round_gaps) = swarm_rounds(options, &config)?;
+    let swarm = swarm_rounds(options, &config)?;
     tick(&bar);
-    let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm_rounds)];
+    let mut all: Vec<(String, Vec<RoundLegs>)> = vec![("swarm".to_string(), swarm.rounds)];
     for transport in FLOORS {
         say(&format!("the bare {} relay", name_of(transport)));
         let rounds = floor_rounds(options, transport, bytes, options.rounds)?;
@@ -332,8 +338,9 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         iceoryx2_over_uds: ratio(find("iceoryx2"), find("uds")),
         futex_over_uds: ratio(find("iceoryx2-futex"), find("uds")),
         systems,
-        kill,
-        swarm_round_gaps,
+        kill: swarm.kill,
+        swarm_round_gaps: swarm.gaps,
+        host_steal: swarm.host_steal,
         sweep,
     };
     write_outputs(&options.out, &report, &all)?;
@@ -404,12 +411,21 @@ fn profile_config(options: &ProfileOptions) -> anyhow::Result<SwarmConfig> {
     Ok(config)
 }
 
+/// What the swarm's part of a profile measured.
+struct SwarmPhase {
+    /// The full roster's rounds (all of them without `--kill-at`).
+    rounds: Vec<RoundLegs>,
+    /// The killed follower and the rounds around it, with `--kill-at`.
+    kill: Option<KillReport>,
+    /// Rounds decided and never decided.
+    gaps: RoundGaps,
+    /// The host's steal time over the measured rounds.
+    host_steal: Option<HostSteal>,
+}
+
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported; also returns
 /// the rounds missing among them.
-fn swarm_rounds(
-    options: &ProfileOptions,
-    config: &SwarmConfig,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, RoundGaps)> {
+fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Result<SwarmPhase> {
     let dir = options.out.join("swarm");
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
@@ -452,9 +468,10 @@ fn observe_rounds(
     running: &mut RunningSwarm,
     node: &iceoryx2::node::Node<ipc_types::Transport>,
     stats: &services::Receiver<RoundReport>,
-) -> anyhow::Result<(Vec<RoundLegs>, Option<KillReport>, RoundGaps)> {
+) -> anyhow::Result<SwarmPhase> {
     let full = options.robots;
-    let mut decided: Vec<(u64, u64)> = Vec::new();
+    let mut decided: Vec<(u64, u64, u64)> = Vec::new();
+    let mut steal = StealLog::default();
     let mut tracker = RoundTracker::new();
     let mut seen = 0;
     let mut warm = 0u64;
@@ -478,7 +495,7 @@ fn observe_rounds(
         }
         for t in &tracker.complete()[seen..] {
             if warm >= options.warmup && (measured.len() as u64) < options.rounds {
-                decided.push((t.epoch, t.round));
+                decided.push((t.epoch, t.round, t.first_ns));
             }
             let Some(legs) = t.legs() else { continue };
             let hops = t.hops;
@@ -510,6 +527,9 @@ fn observe_rounds(
             }
         }
         seen = tracker.complete().len();
+        if warm >= options.warmup {
+            steal.sample(ipc_types::process::monotonic_ns(), read_steal_ms());
+        }
         if running.world_exited().is_some() {
             bail!("the world ended before the rounds were measured");
         }
@@ -557,7 +577,17 @@ fn observe_rounds(
         .filter(|(h, _, _)| *h == full || kill.is_none())
         .map(|(_, _, l)| l)
         .collect();
-    Ok((rounds, kill_report, round_gaps(&decided)))
+    let numbers: Vec<(u64, u64)> = decided.iter().map(|&(e, r, _)| (e, r)).collect();
+    let host_steal = read_steal_ms().map(|_| HostSteal {
+        stolen_ms: steal.stolen_ms(),
+        missing_near_steal: steal.near_steal(&missing_round_times(&decided)),
+    });
+    Ok(SwarmPhase {
+        rounds,
+        kill: kill_report,
+        gaps: round_gaps(&numbers),
+        host_steal,
+    })
 }
 
 /// Rounds a trace shows.
@@ -964,6 +994,15 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             gaps.missing,
             100.0 * gaps.missing as f64 / span as f64
         );
+        if let Some(h) = r.host_steal {
+            crate::say!(
+                "host steal time while they ran (the hypervisor held this machine's vCPUs back): {:.0} ms; {} of the {} undecided rounds were due within {} ms before it showed",
+                h.stolen_ms,
+                h.missing_near_steal,
+                gaps.missing,
+                crate::steal::STALL_WINDOW_BEFORE_NS / 1_000_000
+            );
+        }
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");

@@ -189,6 +189,34 @@ pub fn round_gaps(rounds: &[(u64, u64)]) -> RoundGaps {
         })
 }
 
+/// When the rounds never decided were due, estimated from the decided rounds `(epoch, round,
+/// first send ns)` on either side of each gap: rounds run on the ticks, evenly spaced.
+pub fn missing_round_times(decided: &[(u64, u64, u64)]) -> Vec<u64> {
+    let mut by_epoch: BTreeMap<u64, BTreeMap<u64, u64>> = BTreeMap::new();
+    for &(epoch, round, at) in decided {
+        by_epoch
+            .entry(epoch)
+            .or_default()
+            .entry(round)
+            .or_insert(at);
+    }
+    let mut out = Vec::new();
+    for rounds in by_epoch.values() {
+        let mut before: Option<(u64, u64)> = None;
+        for (&round, &at) in rounds {
+            if let Some((r0, t0)) = before {
+                let span = (round - r0) as f64;
+                let time = at.saturating_sub(t0) as f64;
+                out.extend(
+                    (r0 + 1..round).map(|r| t0 + (time * (r - r0) as f64 / span).round() as u64),
+                );
+            }
+            before = Some((round, at));
+        }
+    }
+    out
+}
+
 /// Percentiles of a sample, in the sample's unit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Percentiles {
@@ -280,6 +308,16 @@ mod tests {
         assert_eq!(rounds_missing(&done, 1, 3), 0);
         assert_eq!(rounds_missing(&done, 9, 9), 0);
         assert_eq!(rounds_missing(&done, 9, 5), 0);
+    }
+
+    #[test]
+    fn missing_rounds_are_placed_between_their_neighbours() {
+        assert!(missing_round_times(&[]).is_empty());
+        // epoch 1: 3 and 4 missing between 2 (at 2000) and 5 (at 5000); epoch 2 lacks 41
+        let times = missing_round_times(&[(1, 2, 2_000), (1, 5, 5_000), (2, 40, 90), (2, 42, 110)]);
+        assert_eq!(times, vec![3_000, 4_000, 100]);
+        // a round decided twice counts once, at its first time
+        assert!(missing_round_times(&[(1, 2, 2_000), (1, 2, 2_500), (1, 3, 3_000)]).is_empty());
     }
 
     #[test]

@@ -102,6 +102,19 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
         )),
         "{stdout}"
     );
+    // and so is the host's steal time over them, where the kernel counts it
+    if let Some(steal) = report["host_steal"].as_object() {
+        let near = steal["missing_near_steal"].as_u64().context("near steal")?;
+        let stolen = steal["stolen_ms"].as_f64().context("stolen")?;
+        assert!(near <= missing, "{near} of {missing} undecided rounds");
+        assert!(stolen >= 0.0, "{stolen} ms stolen");
+        assert!(
+            stdout.contains(&format!(
+                "{near} of the {missing} undecided rounds were due within"
+            )),
+            "{stdout}"
+        );
+    }
 
     // the trace: a track per robot, spans that never run backwards
     let trace: serde_json::Value =
