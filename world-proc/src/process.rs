@@ -27,6 +27,7 @@ use rustix::process::{Pid, PidfdFlags, pidfd_open};
 use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
+use crate::pacing::TickPacer;
 use crate::recording::{Record, Recorder, RecordingError};
 use crate::runner::WorldRunner;
 use crate::stats::RunSummary;
@@ -197,6 +198,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let silence = Duration::from_millis(config.liveness.deadline_ms);
     let tick_period = Duration::from_secs_f64(config.control_dt());
     let start = Instant::now();
+    let mut pacer = TickPacer::new(tick_period);
     let mut last_silence_check = Instant::now();
     let mut last_status = Instant::now();
     let mut waited = false;
@@ -232,6 +234,12 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         }
         waited = false;
 
+        // lockstep ticks follow the answers; only real-time ones keep a schedule
+        let due = if lockstep {
+            Instant::now()
+        } else {
+            start + pacer.next_due(start.elapsed())
+        };
         let mut pending = Vec::new();
         let mut frames = runner.frames();
         runner.handout_order(&mut frames);
@@ -248,7 +256,6 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         }
 
         let asked = Instant::now();
-        let due = start + tick_period.mul_f64((tick + 1) as f64);
         loop {
             take_answers(&links, &mut pending, &mut runner, lockstep);
             let now = Instant::now();
@@ -336,6 +343,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         ticks = world.tick(),
         sim_time = world.time(),
         wall_s = wall.as_secs_f64(),
+        late_ticks = pacer.slips(),
         "world stopped"
     );
     Ok(WorldRun {
