@@ -190,8 +190,8 @@ pub struct ProfileReport {
     /// The swarm's rounds decided while it was measured, and those never decided between the
     /// first and the last decided one of an epoch (see [`round_gaps`]).
     pub swarm_round_gaps: RoundGaps,
-    /// Steal time while the swarm's rounds were measured, and the lost rounds it explains;
-    /// `None` where the kernel does not count steal time.
+    /// Steal time while the swarm's rounds were measured, and how many of the rounds never
+    /// decided came just before it grew; `None` where the kernel does not count steal time.
     pub host_steal: Option<HostSteal>,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
@@ -423,8 +423,7 @@ struct SwarmPhase {
     host_steal: Option<HostSteal>,
 }
 
-/// Runs the swarm until `rounds` full rounds (after the warm-up) were reported; also returns
-/// the rounds missing among them.
+/// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
 fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Result<SwarmPhase> {
     let dir = options.out.join("swarm");
     let logs = dir.join("logs");
@@ -578,15 +577,11 @@ fn observe_rounds(
         .map(|(_, _, l)| l)
         .collect();
     let numbers: Vec<(u64, u64)> = decided.iter().map(|&(e, r, _)| (e, r)).collect();
-    let host_steal = read_steal_ms().map(|_| HostSteal {
-        stolen_ms: steal.stolen_ms(),
-        missing_near_steal: steal.near_steal(&missing_round_times(&decided)),
-    });
     Ok(SwarmPhase {
         rounds,
         kill: kill_report,
         gaps: round_gaps(&numbers),
-        host_steal,
+        host_steal: steal.report(&missing_round_times(&decided)),
     })
 }
 

@@ -52,6 +52,15 @@ impl StealLog {
         self.steps.iter().fold(0.0, |total, (_, ms)| total + ms)
     }
 
+    /// The run's steal time, and how many of the rounds never decided (due at `missing_ns`)
+    /// came shortly before a steal was seen; `None` if no reading could be made.
+    pub fn report(&self, missing_ns: &[u64]) -> Option<HostSteal> {
+        self.last_ms.map(|_| HostSteal {
+            stolen_ms: self.stolen_ms(),
+            missing_near_steal: self.near_steal(missing_ns),
+        })
+    }
+
     /// How many of the moments `at_ns` fell shortly before a steal was seen: within
     /// [`STALL_WINDOW_BEFORE_NS`] before it or [`STALL_WINDOW_AFTER_NS`] after it (the count
     /// grows only once the vCPU runs again, and in whole ticks).
@@ -137,5 +146,12 @@ mod tests {
         ];
         assert_eq!(log.near_steal(&rounds), 3);
         assert_eq!(StealLog::default().near_steal(&rounds), 0);
+        let report = log.report(&rounds).unwrap();
+        assert_eq!((report.stolen_ms, report.missing_near_steal), (10.0, 3));
+        assert_eq!(
+            StealLog::default().report(&rounds),
+            None,
+            "no reading, no report"
+        );
     }
 }
