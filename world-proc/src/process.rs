@@ -306,9 +306,9 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
                 waited = true;
                 wait_on_listener(&listener, slice)? == Wake::Stop
             } else {
-                // a timer, not the wake event: epoll rounds its timeout up to the next
-                // millisecond, which paced 1 kHz ticks unevenly (every eighth came at once
-                // after the seventh, and its round collided with the next frames)
+                // a timer: in real time no robot wakes the world, it takes the answers at its
+                // tick (a WaitSet's epoll, the wait of old, rounded its timeout up to the next
+                // millisecond and paced 1 kHz ticks unevenly)
                 !ipc_types::process::pause(&node, slice)
             };
             if stop {
