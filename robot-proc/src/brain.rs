@@ -272,9 +272,9 @@ struct Peer {
     joining: bool,
     /// Whether its node is alive, as last listed; `None` before the first listing.
     alive: Option<bool>,
-    /// It has been listed alive or heard from: only then does a listing without it mean that
-    /// it died, and not that it has yet to make its node.
-    seen: bool,
+    /// It has been listed alive: only then does a listing without it mean that it died, and
+    /// not that it has yet to make its node.
+    listed: bool,
     /// Its process's start, from its heartbeats.
     incarnation: Option<u64>,
     /// It was restarted since this robot's epoch began: its place in the roster is lost.
@@ -401,7 +401,14 @@ impl Brain {
         }
         if let Some(p) = self.peer(beat.robot) {
             p.heard_ns = Some(now_ns);
-            p.seen = true;
+            // heartbeats are taken before each listing, so one taken after a listing without
+            // a robot never listed was sent after that listing: the listing came before its
+            // node (robots start one by one), and the next one is the word on it. A robot
+            // listed before and restarted waits for the next listing, as it must (see
+            // `Brain::joiners`)
+            if p.alive == Some(false) && !p.listed {
+                p.alive = None;
+            }
             p.joining = beat.joining;
             if p.incarnation.is_some_and(|i| i != beat.incarnation) {
                 p.restarted = true;
@@ -415,7 +422,7 @@ impl Brain {
         for (i, p) in self.peers.iter_mut().enumerate() {
             let listed = RobotId::new(i as u16 + 1).is_ok_and(|id| alive.contains(id));
             p.alive = Some(listed);
-            p.seen |= listed;
+            p.listed |= listed;
         }
     }
 
@@ -426,7 +433,7 @@ impl Brain {
         };
         // robots start one by one: a peer missing from the first listings may still be making
         // its node (under load, one of sixteen robots took its living pivot for dead this way)
-        let patient = !p.seen
+        let patient = !p.listed
             && self
                 .first_poll_ns
                 .is_none_or(|t| now_ns.saturating_sub(t) <= self.deadline_ns);
@@ -1111,6 +1118,73 @@ mod tests {
         pivot.on_liveness(not_1);
         let later = pivot.on_poll(1_000 + deadline_ns + 1);
         assert_eq!(roster_without(&later), Some(vec![2, 3]));
+    }
+
+    #[test]
+    fn a_peer_heard_after_a_listing_without_it_is_not_taken_for_dead() {
+        let config = SwarmConfig::default();
+        let mut pivot = brain_for(
+            &config,
+            RobotId::new(3).unwrap(),
+            RobotState::newborn(),
+            Start::Fresh,
+        );
+        let not_1: MemberSet = [2, 3]
+            .into_iter()
+            .map(|i| RobotId::new(i).unwrap())
+            .collect();
+        // the listing came before robot 1 made its node; its heartbeat came after
+        pivot.on_liveness(not_1);
+        assert_eq!(roster_without(&pivot.on_poll(1_000)), None);
+        pivot.on_heartbeat(
+            PeerBeat {
+                robot: RobotId::new(1).unwrap(),
+                joining: false,
+                incarnation: 7,
+                epoch: None,
+            },
+            2_000,
+        );
+        assert_eq!(
+            roster_without(&pivot.on_poll(3_000)),
+            None,
+            "robot 1 is alive after that listing"
+        );
+        // a listing without it again: never listed, it is dead only after the deadline
+        pivot.on_liveness(not_1);
+        assert_eq!(roster_without(&pivot.on_poll(4_000)), None);
+        let deadline_ns = config.liveness.deadline_ms * 1_000_000;
+        let later = pivot.on_poll(1_000 + deadline_ns + 1);
+        assert_eq!(roster_without(&later), Some(vec![2, 3]));
+    }
+
+    #[test]
+    fn a_restarted_peer_is_taken_back_at_the_next_listing_not_at_its_heartbeat() {
+        let config = SwarmConfig::default();
+        let mut pivot = brain_for(
+            &config,
+            RobotId::new(3).unwrap(),
+            RobotState::newborn(),
+            Start::Fresh,
+        );
+        let all: MemberSet = RobotId::all(3).collect();
+        let beat = |incarnation| PeerBeat {
+            robot: RobotId::new(1).unwrap(),
+            joining: incarnation > 1,
+            incarnation,
+            epoch: None,
+        };
+        pivot.on_heartbeat(beat(1), 500);
+        pivot.on_liveness(all);
+        assert_eq!(roster_without(&pivot.on_poll(1_000)), None);
+        pivot.on_liveness(all.iter().filter(|r| r.get() != 1).collect());
+        assert_eq!(roster_without(&pivot.on_poll(2_000)), Some(vec![2, 3]));
+        // its next incarnation says it is back before any listing shows its new node, which
+        // may not be whole yet
+        pivot.on_heartbeat(beat(2), 3_000);
+        assert_eq!(roster_without(&pivot.on_poll(4_000)), None, "not yet");
+        pivot.on_liveness(all);
+        assert_eq!(roster_without(&pivot.on_poll(5_000)), Some(vec![1, 2, 3]));
     }
 
     #[test]
