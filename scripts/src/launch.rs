@@ -85,6 +85,9 @@ pub struct LaunchSummary {
     pub wall_s: f64,
     /// Simulated seconds per wall second.
     pub real_time_factor: f64,
+    /// Real-time ticks the world started more than half a period late, moving its schedule
+    /// on (0 in lockstep).
+    pub late_ticks: u64,
     /// Whether Ctrl-C (or SIGTERM) ended it early.
     pub interrupted: bool,
     /// Per robot.
@@ -328,6 +331,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         sim_time_s: run.sim_time,
         wall_s,
         real_time_factor: world_report["real_time_factor"].as_f64().unwrap_or(0.0),
+        late_ticks: world_report["late_ticks"].as_u64().unwrap_or(0),
         interrupted,
         per_robot: run.robots,
         processes,
@@ -375,6 +379,12 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         s.real_time_factor,
         if s.interrupted { " (interrupted)" } else { "" }
     );
+    if s.late_ticks > 0 {
+        say!(
+            "the world started {} of its ticks more than half a period late (the machine held it back) and moved its schedule on after each",
+            s.late_ticks
+        );
+    }
     print_robot_table(&s.per_robot);
     let r = &s.rounds;
     match (&r.end_to_end_us, &r.relay_us) {

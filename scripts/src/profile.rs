@@ -193,6 +193,9 @@ pub struct ProfileReport {
     /// Steal time while the swarm's rounds were measured, and how many of the rounds never
     /// decided came just before it grew; `None` where the kernel does not count steal time.
     pub host_steal: Option<HostSteal>,
+    /// Ticks the swarm's world started more than half a period late over its whole run (it
+    /// moves its schedule on instead of catching up); `None` if its report was not written.
+    pub world_late_ticks: Option<u64>,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
 }
@@ -341,6 +344,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         kill: swarm.kill,
         swarm_round_gaps: swarm.gaps,
         host_steal: swarm.host_steal,
+        world_late_ticks: swarm.world_late_ticks,
         sweep,
     };
     write_outputs(&options.out, &report, &all)?;
@@ -421,6 +425,8 @@ struct SwarmPhase {
     gaps: RoundGaps,
     /// The host's steal time over the measured rounds.
     host_steal: Option<HostSteal>,
+    /// The world's late ticks, from its report.
+    world_late_ticks: Option<u64>,
 }
 
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
@@ -430,6 +436,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     std::fs::create_dir_all(&logs)?;
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, config.to_toml())?;
+    let world_report = dir.join("world.json");
     let id = crate::launch::fresh_swarm_id();
     let ns = ipc_types::Namespace::new(&id)?;
     let node = ns.create_node("observer-profile")?;
@@ -440,7 +447,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
         config: config_path,
         robots: options.robots,
         record: None,
-        report: None,
+        report: Some(world_report.clone()),
         logs: Some(logs),
         startup_timeout: 30.0,
         env: Vec::new(),
@@ -459,7 +466,15 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(stats);
     drop(node);
     running.namespace().remove_files()?;
-    outcome
+    // the world writes its report as it ends, so it is read once the world is gone
+    let late_ticks = std::fs::read_to_string(&world_report)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["late_ticks"].as_u64());
+    outcome.map(|phase| SwarmPhase {
+        world_late_ticks: late_ticks,
+        ..phase
+    })
 }
 
 fn observe_rounds(
@@ -582,6 +597,7 @@ fn observe_rounds(
         kill: kill_report,
         gaps: round_gaps(&numbers),
         host_steal: steal.report(&missing_round_times(&decided)),
+        world_late_ticks: None,
     })
 }
 
@@ -998,6 +1014,11 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
                 crate::steal::STALL_WINDOW_BEFORE_NS / 1_000_000
             );
         }
+    }
+    if let Some(late) = r.world_late_ticks {
+        crate::say!(
+            "the world started {late} of its ticks more than half a period late (the machine held it back); each moved its schedule on"
+        );
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");

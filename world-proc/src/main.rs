@@ -82,6 +82,12 @@ fn print_summary(run: &WorldRun) {
             ""
         }
     );
+    if run.late_ticks > 0 {
+        println!(
+            "{} ticks started more than half a period late; the schedule moved on after each",
+            run.late_ticks
+        );
+    }
     println!("robot  fed  calls  P_exp_light  P_exp_call  final pose");
     for r in &s.robots {
         println!(

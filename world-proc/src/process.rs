@@ -71,6 +71,9 @@ pub struct WorldRun {
     pub wall: Duration,
     /// Whether SIGINT or SIGTERM ended it (rather than the configured duration).
     pub stopped_by_signal: bool,
+    /// Real-time ticks that started more than half a period late and moved the schedule on
+    /// (always 0 in lockstep): how often this machine held the world back.
+    pub late_ticks: u64,
 }
 
 impl WorldRun {
@@ -87,6 +90,7 @@ impl WorldRun {
             "wall_s": self.wall.as_secs_f64(),
             "real_time_factor": self.real_time_factor(),
             "stopped_by_signal": self.stopped_by_signal,
+            "late_ticks": self.late_ticks,
             "robots": self.summary.robots,
         });
         serde_json::to_string_pretty(&report).unwrap_or_default()
@@ -350,6 +354,7 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         summary: runner.stats().summary(),
         wall,
         stopped_by_signal,
+        late_ticks: pacer.slips(),
     })
 }
 
