@@ -77,6 +77,8 @@ pub struct LaunchSummary {
     pub robots: u16,
     /// `lockstep` or `realtime`.
     pub clock: String,
+    /// Control ticks per simulated second.
+    pub control_hz: f64,
     /// Ticks run.
     pub ticks: u64,
     /// Simulated seconds.
@@ -327,6 +329,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         seed: config.swarm.seed,
         robots: config.swarm.robots,
         clock: format!("{:?}", config.swarm.clock).to_lowercase(),
+        control_hz: config.swarm.control_hz,
         ticks: run.ticks,
         sim_time_s: run.sim_time,
         wall_s,
@@ -363,6 +366,21 @@ pub fn paths_of(records: &[Record]) -> Vec<(u16, Vec<(f64, f64)>)> {
     }
     paths.sort_by_key(|(id, _)| *id);
     paths
+}
+
+/// Who led from when: each epoch's pivot and the simulated second of the first tick it was
+/// seen, at `control_hz` ticks a second; `None` without epochs.
+fn leads_line(epochs: &[(u64, u32, u16)], control_hz: f64) -> Option<String> {
+    let leads: Vec<String> = epochs
+        .iter()
+        .map(|(tick, n, pivot)| {
+            format!(
+                "epoch {n}: robot-{pivot} from {:.2} s",
+                *tick as f64 / control_hz.max(f64::MIN_POSITIVE)
+            )
+        })
+        .collect();
+    (!leads.is_empty()).then(|| format!("leads: {}", leads.join("; ")))
 }
 
 /// Prints the summary as a table.
@@ -405,18 +423,8 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             say!("  {f}");
         }
     }
-    let leads: Vec<String> = s
-        .epochs
-        .iter()
-        .map(|(tick, n, pivot)| {
-            format!(
-                "epoch {n}: robot-{pivot} from {:.2} s",
-                *tick as f64 / 100.0
-            )
-        })
-        .collect();
-    if !leads.is_empty() {
-        say!("leads: {}", leads.join("; "));
+    if let Some(leads) = leads_line(&s.epochs, s.control_hz) {
+        say!("{leads}");
     }
     say!("process     peak RSS   exit");
     for p in &s.processes {
@@ -624,6 +632,20 @@ pub fn bench_launch(options: &LaunchOptions, runs: u32, out: &Path) -> anyhow::R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn leads_are_timed_by_the_control_rate_of_the_run() {
+        let epochs = [(0, 1, 3), (5_000, 2, 1)];
+        assert_eq!(
+            leads_line(&epochs, 1000.0).as_deref(),
+            Some("leads: epoch 1: robot-3 from 0.00 s; epoch 2: robot-1 from 5.00 s")
+        );
+        assert_eq!(
+            leads_line(&epochs, 100.0).as_deref(),
+            Some("leads: epoch 1: robot-3 from 0.00 s; epoch 2: robot-1 from 50.00 s")
+        );
+        assert_eq!(leads_line(&[], 100.0), None);
+    }
 
     #[test]
     fn median_of_odd_and_even_counts() {
