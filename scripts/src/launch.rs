@@ -302,10 +302,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let removed = running.namespace().remove_files()?;
     drop(running);
 
-    let world_report: serde_json::Value = std::fs::read_to_string(&report)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
+    let world_report = read_world_report(&report);
     let records = read_recording(&recording)?;
     let Some(run) = RunStats::of_records(&records) else {
         bail!("{} has no header", recording.display());
@@ -368,6 +365,21 @@ pub fn paths_of(records: &[Record]) -> Vec<(u16, Vec<(f64, f64)>)> {
     paths
 }
 
+/// The report the world writes as it ends (`world-proc --report`); `Null` where it wrote none.
+pub fn read_world_report(path: &Path) -> serde_json::Value {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default()
+}
+
+/// The line that tells how many ticks the world started more than half a period late.
+pub fn late_ticks_line(late: u64) -> String {
+    format!(
+        "the world started {late} of its ticks more than half a period late (the machine held it back) and moved its schedule on after each"
+    )
+}
+
 /// Who led from when: each epoch's pivot and the simulated second of the first tick it was
 /// seen, at `control_hz` ticks a second; `None` without epochs.
 fn leads_line(epochs: &[(u64, u32, u16)], control_hz: f64) -> Option<String> {
@@ -398,10 +410,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         if s.interrupted { " (interrupted)" } else { "" }
     );
     if s.late_ticks > 0 {
-        say!(
-            "the world started {} of its ticks more than half a period late (the machine held it back) and moved its schedule on after each",
-            s.late_ticks
-        );
+        say!("{}", late_ticks_line(s.late_ticks));
     }
     print_robot_table(&s.per_robot);
     let r = &s.rounds;

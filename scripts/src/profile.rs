@@ -467,10 +467,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(node);
     running.namespace().remove_files()?;
     // the world writes its report as it ends, so it is read once the world is gone
-    let late_ticks = std::fs::read_to_string(&world_report)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v["late_ticks"].as_u64());
+    let late_ticks = crate::launch::read_world_report(&world_report)["late_ticks"].as_u64();
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,
         ..phase
@@ -1016,9 +1013,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         }
     }
     if let Some(late) = r.world_late_ticks {
-        crate::say!(
-            "the world started {late} of its ticks more than half a period late (the machine held it back); each moved its schedule on"
-        );
+        crate::say!("{}", crate::launch::late_ticks_line(late));
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
