@@ -1086,6 +1086,20 @@ mod tests {
         assert_eq!(b[2].group().applied_round, Some(0));
     }
 
+    /// Robot 3 of a fresh swarm of three: the first pivot.
+    fn fresh_robot_3(config: &SwarmConfig) -> Brain {
+        brain_for(
+            config,
+            RobotId::new(3).unwrap(),
+            RobotState::newborn(),
+            Start::Fresh,
+        )
+    }
+
+    fn members(ids: &[u16]) -> MemberSet {
+        ids.iter().map(|&i| RobotId::new(i).unwrap()).collect()
+    }
+
     fn roster_without(outputs: &[Output]) -> Option<Vec<u16>> {
         outputs.iter().find_map(|o| match o {
             Output::Broadcast(m) if m.kind == BroadcastKind::Roster => {
@@ -1099,16 +1113,8 @@ mod tests {
     fn a_peer_missing_from_the_first_listings_is_dead_only_after_the_deadline() {
         let config = SwarmConfig::default();
         let deadline_ns = config.liveness.deadline_ms * 1_000_000;
-        let mut pivot = brain_for(
-            &config,
-            RobotId::new(3).unwrap(),
-            RobotState::newborn(),
-            Start::Fresh,
-        );
-        let not_1: MemberSet = [2, 3]
-            .into_iter()
-            .map(|i| RobotId::new(i).unwrap())
-            .collect();
+        let mut pivot = fresh_robot_3(&config);
+        let not_1 = members(&[2, 3]);
         pivot.on_liveness(not_1);
         assert_eq!(
             roster_without(&pivot.on_poll(1_000)),
@@ -1123,16 +1129,8 @@ mod tests {
     #[test]
     fn a_peer_heard_after_a_listing_without_it_is_not_taken_for_dead() {
         let config = SwarmConfig::default();
-        let mut pivot = brain_for(
-            &config,
-            RobotId::new(3).unwrap(),
-            RobotState::newborn(),
-            Start::Fresh,
-        );
-        let not_1: MemberSet = [2, 3]
-            .into_iter()
-            .map(|i| RobotId::new(i).unwrap())
-            .collect();
+        let mut pivot = fresh_robot_3(&config);
+        let not_1 = members(&[2, 3]);
         // the listing came before robot 1 made its node; its heartbeat came after
         pivot.on_liveness(not_1);
         assert_eq!(roster_without(&pivot.on_poll(1_000)), None);
@@ -1161,12 +1159,7 @@ mod tests {
     #[test]
     fn a_restarted_peer_is_taken_back_at_the_next_listing_not_at_its_heartbeat() {
         let config = SwarmConfig::default();
-        let mut pivot = brain_for(
-            &config,
-            RobotId::new(3).unwrap(),
-            RobotState::newborn(),
-            Start::Fresh,
-        );
+        let mut pivot = fresh_robot_3(&config);
         let all: MemberSet = RobotId::all(3).collect();
         let beat = |incarnation| PeerBeat {
             robot: RobotId::new(1).unwrap(),
@@ -1190,21 +1183,11 @@ mod tests {
     #[test]
     fn a_peer_once_listed_and_then_missing_is_dead_at_once() {
         let config = SwarmConfig::default();
-        let mut pivot = brain_for(
-            &config,
-            RobotId::new(3).unwrap(),
-            RobotState::newborn(),
-            Start::Fresh,
-        );
+        let mut pivot = fresh_robot_3(&config);
         let all: MemberSet = RobotId::all(3).collect();
         pivot.on_liveness(all);
         assert_eq!(roster_without(&pivot.on_poll(1_000)), None);
-        pivot.on_liveness(
-            [2, 3]
-                .into_iter()
-                .map(|i| RobotId::new(i).unwrap())
-                .collect(),
-        );
+        pivot.on_liveness(members(&[2, 3]));
         assert_eq!(roster_without(&pivot.on_poll(2_000)), Some(vec![2, 3]));
     }
 }
