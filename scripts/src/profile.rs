@@ -436,7 +436,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     std::fs::create_dir_all(&logs)?;
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, config.to_toml())?;
-    let world_report = dir.join("world.json");
+    let world_report = dir.join("world-report.json");
     let id = crate::launch::fresh_swarm_id();
     let ns = ipc_types::Namespace::new(&id)?;
     let node = ns.create_node("observer-profile")?;
@@ -466,7 +466,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(stats);
     drop(node);
     running.namespace().remove_files()?;
-    // the world writes its report as it ends, so it is read once the world is gone
+    // the world writes its report as it ends (as a launch's does), so it is read once it is gone
     let late_ticks = crate::launch::read_world_report(&world_report)["late_ticks"].as_u64();
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,

@@ -120,8 +120,9 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let late = report["world_late_ticks"]
         .as_u64()
         .context("the world's late ticks")?;
-    let world: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("swarm/world.json"))?)?;
+    let world: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
+        out.join("swarm/world-report.json"),
+    )?)?;
     assert_eq!(world["late_ticks"].as_u64(), Some(late));
     let ticks = world["ticks"].as_u64().context("the world's ticks")?;
     assert!(late <= ticks, "{late} late of {ticks} ticks");
