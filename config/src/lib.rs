@@ -180,6 +180,10 @@ pub struct LivenessParams {
     pub heartbeat_ms: u64,
     /// Wall milliseconds of silence after which a robot is taken for hung.
     pub deadline_ms: u64,
+    /// Wall milliseconds a follower lets its pivot heartbeat another epoch than its own (or a
+    /// gone pivot go without a successor) before it asks to be taken in again; and how long a
+    /// new epoch's pivot waits for a member that has not yet heard of it.
+    pub resync_ms: u64,
 }
 
 /// How conceptual memory is kept.

@@ -11,7 +11,10 @@ mod round;
 mod slots;
 
 pub use election::{Challenge, LeadElection, strongest};
-pub use relay::{Contribution, FoldError, GroupDecision, GroupGains, PartialSums, RelayFold};
+pub use relay::{
+    Bounds, Contribution, FoldError, GroupDecision, GroupGains, MAX_SLOT_ERROR, PartialSums,
+    RelayFold,
+};
 pub use roster::{Epoch, MemberSet, RobotId, Roster, RosterError};
 pub use round::{CallVerdict, RoundInputs, RoundOutcome, close_round};
 pub use slots::{

@@ -44,6 +44,20 @@ pub enum FoldError {
         /// The value.
         value: f64,
     },
+    /// A value outside the bounds the robots' innate gains set.
+    #[error("{robot} sent {field} = {value}, outside [{lo}, {hi}]")]
+    OutOfBounds {
+        /// Who sent it.
+        robot: RobotId,
+        /// Which value.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// The least it may be.
+        lo: f64,
+        /// The most it may be.
+        hi: f64,
+    },
     /// A value outside the range it can have.
     #[error("{robot} contributed {field} = {value}, outside {range}")]
     OutOfRange {
@@ -100,6 +114,71 @@ impl Contribution {
             }
         }
         Ok(())
+    }
+}
+
+/// What a robot's contribution and the group's gains may hold: the saturation of the innate
+/// gains bounds every learned gain, and so every mean of them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// `kp0 ..= kps`.
+    pub kp: (f64, f64),
+    /// `kd0 ..= kds`.
+    pub kd: (f64, f64),
+}
+
+/// Largest distance from its slot a follower can report, metres: far beyond any arena.
+pub const MAX_SLOT_ERROR: f64 = 1e4;
+
+impl Bounds {
+    /// The bounds of robots with innate gains `gains`.
+    pub fn of(gains: &swarm_config::GainParams) -> Self {
+        Self {
+            kp: (gains.kp0, gains.kps),
+            kd: (gains.kd0, gains.kds),
+        }
+    }
+
+    fn within(
+        robot: RobotId,
+        field: &'static str,
+        value: f64,
+        (lo, hi): (f64, f64),
+    ) -> Result<(), FoldError> {
+        if (lo..=hi).contains(&value) {
+            Ok(())
+        } else {
+            Err(FoldError::OutOfBounds {
+                robot,
+                field,
+                value,
+                lo,
+                hi,
+            })
+        }
+    }
+
+    /// Checks a contribution against the bounds, beyond [`Contribution::check`].
+    pub fn check(&self, c: &Contribution) -> Result<(), FoldError> {
+        c.check()?;
+        Self::within(c.robot, "kp", c.kp, self.kp)?;
+        Self::within(c.robot, "kd", c.kd, self.kd)?;
+        Self::within(c.robot, "p_exp_call_dl", c.p_exp_call_dl, (0.0, f64::MAX))?;
+        Self::within(c.robot, "slot_error", c.slot_error, (0.0, MAX_SLOT_ERROR))
+    }
+
+    /// Checks group gains said to come from robot `pivot`.
+    pub fn check_gains(&self, pivot: RobotId, g: GroupGains) -> Result<(), FoldError> {
+        Self::within(pivot, "kp_g", g.kp, self.kp)?;
+        Self::within(pivot, "kd_g", g.kd, self.kd)
+    }
+
+    /// The gains `g` held within the bounds (a memory learned under other bounds).
+    pub fn clamp(&self, kp: f64, kd: f64) -> (f64, f64) {
+        (
+            kp.max(self.kp.0).min(self.kp.1),
+            kd.max(self.kd.0).min(self.kd.1),
+        )
     }
 }
 
@@ -324,6 +403,33 @@ mod tests {
         ));
         assert!(f.is_empty());
         assert_eq!(f.group_gains(), None);
+    }
+
+    #[test]
+    fn bounds_hold_gains_within_their_saturation() {
+        let b = Bounds {
+            kp: (2.5, 9.0),
+            kd: (0.5, 5.0),
+        };
+        assert!(b.check(&contribution(1, 9.0, 0.5, 0.5, 0.0)).is_ok());
+        assert!(matches!(
+            b.check(&contribution(1, 9.5, 0.5, 0.5, 0.0)),
+            Err(FoldError::OutOfBounds { field: "kp", .. })
+        ));
+        assert!(matches!(
+            b.check(&contribution(1, 3.0, 0.4, 0.5, 0.0)),
+            Err(FoldError::OutOfBounds { field: "kd", .. })
+        ));
+        let absurd = GroupGains {
+            kp: 1e300,
+            kd: -1e6,
+        };
+        assert!(b.check_gains(id(3), absurd).is_err());
+        assert!(
+            b.check_gains(id(3), GroupGains { kp: 2.5, kd: 5.0 })
+                .is_ok()
+        );
+        assert_eq!(b.clamp(12.0, f64::NAN), (9.0, 0.5));
     }
 
     #[test]

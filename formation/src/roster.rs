@@ -114,10 +114,26 @@ pub struct Epoch {
 }
 
 impl Epoch {
+    /// Largest epoch number a swarm uses: beyond any run (a thousand epochs a second for twelve
+    /// days), and far enough below `u32::MAX` that a number heard from a faulty peer cannot
+    /// stop epochs from increasing.
+    pub const MAX_NUMBER: u32 = 1 << 30;
+
     /// The epoch that follows this one, led by `pivot`.
     pub fn next(self, pivot: RobotId) -> Epoch {
+        self.next_above(self.number, pivot)
+    }
+
+    /// The epoch a pivot forms after this one: numbered above this one and above `highest`,
+    /// the highest epoch number it has heard of, so that every robot that has heard of any
+    /// epoch takes it as newer.
+    pub fn next_above(self, highest: u32, pivot: RobotId) -> Epoch {
         Epoch {
-            number: self.number.saturating_add(1),
+            number: self
+                .number
+                .max(highest)
+                .saturating_add(1)
+                .min(Self::MAX_NUMBER),
             pivot,
         }
     }
@@ -127,10 +143,13 @@ impl Epoch {
         (u64::from(self.number) << 16) | u64::from(self.pivot.get())
     }
 
-    /// Unpacks [`Epoch::to_wire`]; `None` when the pivot id is not a robot's.
+    /// Unpacks [`Epoch::to_wire`]; `None` when the pivot id is not a robot's or the number
+    /// exceeds [`Epoch::MAX_NUMBER`].
     pub fn from_wire(wire: u64) -> Option<Epoch> {
         let pivot = RobotId::new((wire & 0xffff) as u16).ok()?;
-        let number = u32::try_from(wire >> 16).ok()?;
+        let number = u32::try_from(wire >> 16)
+            .ok()
+            .filter(|&n| n <= Self::MAX_NUMBER)?;
         Some(Epoch { number, pivot })
     }
 }
@@ -317,6 +336,30 @@ mod tests {
         assert!(c > b && c.to_wire() > b.to_wire());
         assert_eq!(Epoch::from_wire(c.to_wire()), Some(c));
         assert_eq!(Epoch::from_wire(0), None);
+        let huge = Epoch {
+            number: u32::MAX,
+            pivot: id(1),
+        };
+        assert_eq!(
+            Epoch::from_wire(huge.to_wire()),
+            None,
+            "beyond any swarm's life"
+        );
+    }
+
+    #[test]
+    fn a_new_epoch_is_numbered_above_every_epoch_heard_of() {
+        let e = Epoch {
+            number: 5,
+            pivot: id(3),
+        };
+        assert_eq!(e.next_above(2, id(1)).number, 6);
+        assert_eq!(e.next_above(9, id(1)).number, 10);
+        let top = Epoch {
+            number: Epoch::MAX_NUMBER,
+            pivot: id(1),
+        };
+        assert_eq!(top.next(id(2)).number, Epoch::MAX_NUMBER);
     }
 
     #[test]

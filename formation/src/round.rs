@@ -32,6 +32,8 @@ pub struct RoundInputs<'a> {
     pub open_call: Option<u32>,
     /// The last call the group has already decided on (0: none).
     pub decided_call: u32,
+    /// The highest epoch number the pivot has heard of: a new epoch is numbered above it.
+    pub highest_epoch: u32,
 }
 
 /// The result of a round, as the pivot broadcasts it.
@@ -89,7 +91,8 @@ pub fn close_round(
             m.insert(lead);
             m
         };
-        Roster::new(inputs.roster.epoch().next(lead), members).ok()?
+        let epoch = inputs.roster.epoch().next_above(inputs.highest_epoch, lead);
+        Roster::new(epoch, members).ok()?
     };
 
     let mut succession: Vec<(RobotId, f64)> = lights
@@ -185,6 +188,7 @@ mod tests {
                 now,
                 open_call,
                 decided_call,
+                highest_epoch: 0,
             },
         )
         .unwrap()
@@ -253,12 +257,37 @@ mod tests {
                 now: 0.0,
                 open_call: None,
                 decided_call: 0,
+                highest_epoch: 0,
             },
         )
         .unwrap();
         assert_eq!(out.next.pivot(), id(2));
         assert_eq!(out.next.order(), &[id(1), id(2)]);
         assert_eq!(out.next.epoch().number, 2);
+    }
+
+    #[test]
+    fn a_new_epoch_comes_after_every_epoch_the_pivot_heard_of() {
+        let r = roster(3, 3);
+        let f = fold(&[(1, 0.2), (2, 0.4)], false);
+        let members: MemberSet = [id(1), id(2)].into_iter().collect();
+        let c = SwarmConfig::default();
+        let out = close_round(
+            &c.formation,
+            &c.decision,
+            &mut LeadElection::new(id(3)),
+            &RoundInputs {
+                roster: &r,
+                fold: &f,
+                members,
+                now: 0.0,
+                open_call: None,
+                decided_call: 0,
+                highest_epoch: 41,
+            },
+        )
+        .unwrap();
+        assert_eq!(out.next.epoch().number, 42);
     }
 
     #[test]
@@ -276,6 +305,7 @@ mod tests {
                 now: 0.0,
                 open_call: None,
                 decided_call: 0,
+                highest_epoch: 0,
             },
         );
         assert_eq!(out, None);

@@ -6,16 +6,19 @@
 //! - [`services`]: the one place that sets every service's limits and opens it;
 //! - [`Namespace`]: the iceoryx2 configuration of one swarm, its process locks, node list and
 //!   files;
+//! - [`Holders`]: who published a sample, by the process locks of the swarm's identities;
 //! - [`FutexTransport`]: the service variant with the semaphore event, for the transport floor;
 //! - [`process`]: logging, the monotonic clock and file-descriptor limits of a swarm process.
 
 mod futex;
+mod identity;
 pub mod messages;
 mod namespace;
 pub mod process;
 pub mod services;
 
 pub use futex::FutexTransport;
+pub use identity::{Holders, Origin, publisher_pid};
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
 pub use namespace::{
     MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop, Transport, WORLD_PROCESS,

@@ -3,11 +3,18 @@
 //! Every message is `#[repr(C)]` with an explicit type name (so that processes built from
 //! different module paths still agree) and starts with [`PROTOCOL_VERSION`]. Fixed-size arrays
 //! with a count stand in for lists; an id or call number of 0 means "none".
+//!
+//! Every byte of a message is a field: the fields are laid out by alignment and what would be
+//! padding is an explicit `_reserved` array, so that a sample holds only bytes its sender
+//! meant to write (a struct's padding is whatever was in the sender's memory, and every reader
+//! of the shared memory sees it). Each layout is checked at compile time to have no padding.
+//! Flags are `u8` (0 or 1), never `bool` or an enum: a byte written by a process this code
+//! did not build cannot make an invalid value of a Rust type.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire protocol; a message of another version is dropped and counted.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Largest swarm the messages can describe.
 pub const MAX_ROBOTS: usize = 64;
@@ -15,64 +22,102 @@ pub const MAX_ROBOTS: usize = 64;
 /// Largest number of neighbours one sensor frame reports (the nearest ones).
 pub const MAX_NEIGHBOURS: usize = 16;
 
-/// One robot within proximity range.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.NeighbourEntry")]
-pub struct NeighbourEntry {
-    /// Its id.
-    pub robot_id: u16,
-    /// Its position minus the receiver's, x (world frame).
-    pub dx: f64,
-    /// Its position minus the receiver's, y (world frame).
-    pub dy: f64,
-    /// Its heading.
-    pub theta: f64,
+/// Defines a wire message and checks at compile time that its fields fill it: that it has no
+/// padding, whose bytes nobody writes.
+macro_rules! wire_message {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[$fmeta:meta])* pub $field:ident : $fty:ty, )*
+        }
+    ) => {
+        $(#[$meta])*
+        #[repr(C)]
+        pub struct $name {
+            $( $(#[$fmeta])* pub $field: $fty, )*
+        }
+
+        const _: () = assert!(
+            core::mem::size_of::<$name>() == 0 $( + core::mem::size_of::<$fty>() )*,
+            concat!(stringify!($name), " has padding: make it an explicit `_reserved` field")
+        );
+    };
 }
 
-/// `world/sensors/<id>`: what robot `id` senses on one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.SensorFrame")]
-pub struct SensorFrame {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// The robot it is for.
-    pub robot_id: u16,
-    /// Entries of `neighbours` in use.
-    pub neighbour_count: u16,
-    /// Contact during the last tick.
-    pub bump: bool,
-    /// Whether the light fed it during the last tick.
-    pub fed_by_light: bool,
-    /// The open home call, 0 if none.
-    pub call: u32,
-    /// The call whose outcome this frame reports, 0 if none.
-    pub outcome_call: u32,
-    /// Whether that outcome was a meal.
-    pub outcome_fed: bool,
-    /// Tick number.
-    pub tick: u64,
-    /// Simulated time, seconds.
-    pub sim_time: f64,
-    /// Odometry: position, x.
-    pub x: f64,
-    /// Odometry: position, y.
-    pub y: f64,
-    /// Odometry: heading.
-    pub theta: f64,
-    /// Turn rate.
-    pub omega: f64,
-    /// Left eye.
-    pub light_left: f64,
-    /// Right eye.
-    pub light_right: f64,
-    /// Energy.
-    pub energy: f64,
-    /// CLOCK_MONOTONIC when the world sent it, nanoseconds.
-    pub sent_ns: u64,
-    /// Robots in range, nearest first.
-    pub neighbours: [NeighbourEntry; MAX_NEIGHBOURS],
+/// A wire flag: 1 for true, 0 for false.
+pub fn flag(value: bool) -> u8 {
+    u8::from(value)
+}
+
+/// A wire flag read back: anything but 0 is true.
+pub fn is_set(flag: u8) -> bool {
+    flag != 0
+}
+
+wire_message! {
+    /// One robot within proximity range.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.NeighbourEntry.2")]
+    pub struct NeighbourEntry {
+        /// Its position minus the receiver's, x (world frame).
+        pub dx: f64,
+        /// Its position minus the receiver's, y (world frame).
+        pub dy: f64,
+        /// Its heading.
+        pub theta: f64,
+        /// Its id.
+        pub robot_id: u16,
+        /// Zero.
+        pub _reserved: [u8; 6],
+    }
+}
+
+wire_message! {
+    /// `world/sensors/<id>`: what robot `id` senses on one tick.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.SensorFrame.2")]
+    pub struct SensorFrame {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// The robot it is for.
+        pub robot_id: u16,
+        /// Entries of `neighbours` in use.
+        pub neighbour_count: u16,
+        /// Contact during the last tick (flag).
+        pub bump: u8,
+        /// Whether the light fed it during the last tick (flag).
+        pub fed_by_light: u8,
+        /// The open home call, 0 if none.
+        pub call: u32,
+        /// The call whose outcome this frame reports, 0 if none.
+        pub outcome_call: u32,
+        /// Whether that outcome was a meal (flag).
+        pub outcome_fed: u8,
+        /// Zero.
+        pub _reserved: [u8; 7],
+        /// Tick number.
+        pub tick: u64,
+        /// Simulated time, seconds.
+        pub sim_time: f64,
+        /// Odometry: position, x.
+        pub x: f64,
+        /// Odometry: position, y.
+        pub y: f64,
+        /// Odometry: heading.
+        pub theta: f64,
+        /// Turn rate.
+        pub omega: f64,
+        /// Left eye.
+        pub light_left: f64,
+        /// Right eye.
+        pub light_right: f64,
+        /// Energy.
+        pub energy: f64,
+        /// CLOCK_MONOTONIC when the world sent it, nanoseconds.
+        pub sent_ns: u64,
+        /// Robots in range, nearest first.
+        pub neighbours: [NeighbourEntry; MAX_NEIGHBOURS],
+    }
 }
 
 /// A robot's role in its epoch.
@@ -100,70 +145,73 @@ impl Role {
     }
 }
 
-/// `robot/<id>/actuation`: a robot's command for one tick, and what it decided (for the
-/// world's recording).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.ActuationFrame")]
-pub struct ActuationFrame {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// Who sends it.
-    pub robot_id: u16,
-    /// What it was doing (robot-proc's `Activity` as a number).
-    pub activity: u8,
-    /// Its [`Role`] as a number.
-    pub role: u8,
-    /// Whether it was hungry.
-    pub hungry: bool,
-    /// Whether `p_sl` holds a decision taken this tick.
-    pub has_p_sl: bool,
-    /// Whether `p_rsp` holds a decision taken this tick.
-    pub has_p_rsp: bool,
-    /// The call it answers by coming home, 0 if none.
-    pub answering_call: u32,
-    /// Its place (grid cell), column.
-    pub place_ix: i32,
-    /// Its place, row.
-    pub place_iy: i32,
-    /// Its visits to that place so far.
-    pub place_visits: u32,
-    /// Changes of conceptual memory made this tick.
-    pub learned: u32,
-    /// The call of the group's latest verdict, 0 if none.
-    pub group_call: u32,
-    /// Whether that verdict sent the formation home.
-    pub group_respond: bool,
-    /// The tick answered.
-    pub tick: u64,
-    /// Its epoch (packed), 0 when solo.
-    pub epoch: u64,
-    /// The last decision round it applied.
-    pub round: u64,
-    /// Torque `F`.
-    pub torque: f64,
-    /// Forward speed.
-    pub speed: f64,
-    /// `kp` the controller used.
-    pub kp: f64,
-    /// `kd` the controller used.
-    pub kd: f64,
-    /// Its own gains at its place: `kp`.
-    pub own_kp: f64,
-    /// Its own gains at its place: `kd`.
-    pub own_kd: f64,
-    /// `P_exp_light`.
-    pub p_exp_light: f64,
-    /// `P_exp_call`.
-    pub p_exp_call: f64,
-    /// `P_sl` of a light-search decision this tick.
-    pub p_sl: f64,
-    /// `P_rsp` of a home-call decision this tick.
-    pub p_rsp: f64,
-    /// The group's `P_rsp` (eq. 13) of its latest verdict.
-    pub group_p_rsp: f64,
-    /// CLOCK_MONOTONIC when sent, nanoseconds.
-    pub sent_ns: u64,
+wire_message! {
+    /// `robot/<id>/actuation`: a robot's command for one tick, and what it decided (for the
+    /// world's recording).
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.ActuationFrame.2")]
+    pub struct ActuationFrame {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// Who sends it.
+        pub robot_id: u16,
+        /// What it was doing (robot-proc's `Activity` as a number).
+        pub activity: u8,
+        /// Its [`Role`] as a number.
+        pub role: u8,
+        /// Whether it was hungry (flag).
+        pub hungry: u8,
+        /// Whether `p_sl` holds a decision taken this tick (flag).
+        pub has_p_sl: u8,
+        /// Whether `p_rsp` holds a decision taken this tick (flag).
+        pub has_p_rsp: u8,
+        /// Whether the group's latest verdict sent the formation home (flag).
+        pub group_respond: u8,
+        /// Zero.
+        pub _reserved: [u8; 6],
+        /// The call it answers by coming home, 0 if none.
+        pub answering_call: u32,
+        /// Its place (grid cell), column.
+        pub place_ix: i32,
+        /// Its place, row.
+        pub place_iy: i32,
+        /// Its visits to that place so far.
+        pub place_visits: u32,
+        /// Changes of conceptual memory made this tick.
+        pub learned: u32,
+        /// The call of the group's latest verdict, 0 if none.
+        pub group_call: u32,
+        /// The tick answered.
+        pub tick: u64,
+        /// Its epoch (packed), 0 when solo.
+        pub epoch: u64,
+        /// The last decision round it applied.
+        pub round: u64,
+        /// Torque `F`.
+        pub torque: f64,
+        /// Forward speed.
+        pub speed: f64,
+        /// `kp` the controller used.
+        pub kp: f64,
+        /// `kd` the controller used.
+        pub kd: f64,
+        /// Its own gains at its place: `kp`.
+        pub own_kp: f64,
+        /// Its own gains at its place: `kd`.
+        pub own_kd: f64,
+        /// `P_exp_light`.
+        pub p_exp_light: f64,
+        /// `P_exp_call`.
+        pub p_exp_call: f64,
+        /// `P_sl` of a light-search decision this tick.
+        pub p_sl: f64,
+        /// `P_rsp` of a home-call decision this tick.
+        pub p_rsp: f64,
+        /// The group's `P_rsp` (eq. 13) of its latest verdict.
+        pub group_p_rsp: f64,
+        /// CLOCK_MONOTONIC when sent, nanoseconds.
+        pub sent_ns: u64,
+    }
 }
 
 /// A robot's liveness status.
@@ -191,85 +239,94 @@ impl Status {
     }
 }
 
-/// `group/heartbeat`: a robot is alive, what light it sees and which epoch it is in.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.Heartbeat")]
-pub struct Heartbeat {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// Who is alive.
-    pub robot_id: u16,
-    /// Its [`Status`] as a number.
-    pub status: u8,
-    /// Its process id.
-    pub pid: u32,
-    /// Increases with every heartbeat of this process.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the process started, nanoseconds (tells restarts apart).
-    pub incarnation: u64,
-    /// Its epoch (packed), 0 when in none.
-    pub epoch: u64,
-    /// The last tick it answered.
-    pub tick: u64,
-    /// Its light reading.
-    pub light: f64,
-    /// Group messages it dropped so far (unknown ids, non-finite values, old epochs).
-    pub dropped: u32,
-    /// The last change of conceptual memory it journaled (0: none, or no journal).
-    pub learned_seq: u64,
-    /// A digest of its conceptual memory (FNV-1a of its encoding).
-    pub memory_digest: u64,
-    /// CLOCK_MONOTONIC when sent, nanoseconds.
-    pub sent_ns: u64,
+wire_message! {
+    /// `group/heartbeat`: a robot is alive, what light it sees and which epoch it is in.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.Heartbeat.2")]
+    pub struct Heartbeat {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// Who is alive.
+        pub robot_id: u16,
+        /// Its [`Status`] as a number.
+        pub status: u8,
+        /// Zero.
+        pub _reserved: [u8; 3],
+        /// Its process id.
+        pub pid: u32,
+        /// Group messages it dropped so far (unverified senders, values out of bounds, old
+        /// epochs).
+        pub dropped: u32,
+        /// Increases with every heartbeat of this process.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the process started, nanoseconds (tells restarts apart).
+        pub incarnation: u64,
+        /// Its epoch (packed); while it waits to join, the highest epoch it has heard of; 0
+        /// when none.
+        pub epoch: u64,
+        /// The last tick it answered.
+        pub tick: u64,
+        /// Its light reading.
+        pub light: f64,
+        /// The last change of conceptual memory it journaled (0: none, or no journal).
+        pub learned_seq: u64,
+        /// A digest of its conceptual memory (FNV-1a of its encoding).
+        pub memory_digest: u64,
+        /// CLOCK_MONOTONIC when sent, nanoseconds.
+        pub sent_ns: u64,
+    }
 }
 
-/// One robot's contribution to a decision round, as it travels the relay.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.ContributionEntry")]
-pub struct ContributionEntry {
-    /// Who contributed.
-    pub robot_id: u16,
-    /// Whether it is hungry.
-    pub hungry: bool,
-    /// `kp_i` at its place.
-    pub kp: f64,
-    /// `kd_i` at its place.
-    pub kd: f64,
-    /// Its fresh mood `m_i`.
-    pub mood: f64,
-    /// `p_exp_call_i * dL`.
-    pub p_exp_call_dl: f64,
-    /// Its light reading.
-    pub light: f64,
-    /// A follower's distance from its slot, 0 for the pivot.
-    pub slot_error: f64,
-    /// CLOCK_MONOTONIC when it added its contribution (this hop's stamp), nanoseconds.
-    pub stamp_ns: u64,
+wire_message! {
+    /// One robot's contribution to a decision round, as it travels the relay.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.ContributionEntry.2")]
+    pub struct ContributionEntry {
+        /// `kp_i` at its place.
+        pub kp: f64,
+        /// `kd_i` at its place.
+        pub kd: f64,
+        /// Its fresh mood `m_i`.
+        pub mood: f64,
+        /// `p_exp_call_i * dL`.
+        pub p_exp_call_dl: f64,
+        /// Its light reading.
+        pub light: f64,
+        /// A follower's distance from its slot, 0 for the pivot.
+        pub slot_error: f64,
+        /// CLOCK_MONOTONIC when it added its contribution (this hop's stamp), nanoseconds.
+        pub stamp_ns: u64,
+        /// Who contributed.
+        pub robot_id: u16,
+        /// Whether it is hungry (flag).
+        pub hungry: u8,
+        /// Zero.
+        pub _reserved: [u8; 5],
+    }
 }
 
-/// `group/relay/<id>`: the contributions of a round so far, from robot `id`'s predecessor.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.RelayFrame")]
-pub struct RelayFrame {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// The sender.
-    pub from: u16,
-    /// The receiver.
-    pub to: u16,
-    /// Entries of `contributions` in use.
-    pub count: u16,
-    /// The epoch (packed).
-    pub epoch: u64,
-    /// The round number.
-    pub round: u64,
-    /// The control tick the round belongs to.
-    pub tick: u64,
-    /// The contributions, in the order the hops added them.
-    pub contributions: [ContributionEntry; MAX_ROBOTS],
+wire_message! {
+    /// `group/relay/<id>`: the contributions of a round so far, from robot `id`'s predecessor.
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("cirba.RelayFrame.2")]
+    pub struct RelayFrame {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// The sender.
+        pub from: u16,
+        /// The receiver.
+        pub to: u16,
+        /// Entries of `contributions` in use.
+        pub count: u16,
+        /// The epoch (packed).
+        pub epoch: u64,
+        /// The round number.
+        pub round: u64,
+        /// The control tick the round belongs to.
+        pub tick: u64,
+        /// The contributions, in the order the hops added them.
+        pub contributions: [ContributionEntry; MAX_ROBOTS],
+    }
 }
 
 impl Default for RelayFrame {
@@ -312,65 +369,68 @@ impl CallDecision {
     }
 }
 
-/// `group/broadcast`: the pivot's result of a round, to every member.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.GroupBroadcast")]
-pub struct GroupBroadcast {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// The pivot (sender).
-    pub pivot: u16,
-    /// The lead from now on: the pivot of `next_epoch`.
-    pub lead: u16,
-    /// Entries of `roster` in use.
-    pub roster_len: u16,
-    /// Entries of `contributions` in use.
-    pub count: u16,
-    /// Entries of `succession` in use.
-    pub succession_len: u16,
-    /// What it announces: 0 a round's result, 1 a change of roster between rounds.
-    pub kind: u8,
-    /// [`CallDecision`] of this round as a number.
-    pub decision: u8,
-    /// The call decided this round, 0 if none.
-    pub call: u32,
-    /// The last call the group has decided on, 0 if none.
-    pub decided_call: u32,
-    /// The epoch the round ran in (packed).
-    pub epoch: u64,
-    /// The epoch from now on (packed): a new one when the lead or the roster changed.
-    pub next_epoch: u64,
-    /// The round number.
-    pub round: u64,
-    /// The control tick the round belongs to.
-    pub tick: u64,
-    /// Group gain `kp_g` (eq. 14).
-    pub kp_g: f64,
-    /// Group gain `kd_g` (eq. 14).
-    pub kd_g: f64,
-    /// Group `P_rsp` (eq. 13) when a call was decided.
-    pub p_rsp: f64,
-    /// The lead's pose by its own odometry, x.
-    pub lead_x: f64,
-    /// The lead's pose, y.
-    pub lead_y: f64,
-    /// The lead's heading.
-    pub lead_theta: f64,
-    /// The lead's commanded speed.
-    pub lead_speed: f64,
-    /// The lead's turn rate.
-    pub lead_omega: f64,
-    /// The worst slot error a follower reported.
-    pub worst_slot_error: f64,
-    /// CLOCK_MONOTONIC when the pivot sent it, nanoseconds.
-    pub sent_ns: u64,
-    /// The roster from now on, in relay order, pivot last.
-    pub roster: [u16; MAX_ROBOTS],
-    /// Who takes over if the pivot fails, most light first.
-    pub succession: [u16; MAX_ROBOTS],
-    /// Every hop's contribution, with its stamp.
-    pub contributions: [ContributionEntry; MAX_ROBOTS],
+wire_message! {
+    /// `group/broadcast`: the pivot's result of a round, to every member.
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("cirba.GroupBroadcast.2")]
+    pub struct GroupBroadcast {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// The pivot (sender).
+        pub pivot: u16,
+        /// The lead from now on: the pivot of `next_epoch`.
+        pub lead: u16,
+        /// Entries of `roster` in use.
+        pub roster_len: u16,
+        /// Entries of `contributions` in use.
+        pub count: u16,
+        /// Entries of `succession` in use.
+        pub succession_len: u16,
+        /// What it announces: 0 a round's result, 1 a change of roster between rounds.
+        pub kind: u8,
+        /// [`CallDecision`] of this round as a number.
+        pub decision: u8,
+        /// Zero.
+        pub _reserved: [u8; 2],
+        /// The call decided this round, 0 if none.
+        pub call: u32,
+        /// The last call the group has decided on, 0 if none.
+        pub decided_call: u32,
+        /// The epoch the round ran in (packed).
+        pub epoch: u64,
+        /// The epoch from now on (packed): a new one when the lead or the roster changed.
+        pub next_epoch: u64,
+        /// The round number.
+        pub round: u64,
+        /// The control tick the round belongs to.
+        pub tick: u64,
+        /// Group gain `kp_g` (eq. 14).
+        pub kp_g: f64,
+        /// Group gain `kd_g` (eq. 14).
+        pub kd_g: f64,
+        /// Group `P_rsp` (eq. 13) when a call was decided.
+        pub p_rsp: f64,
+        /// The lead's pose by its own odometry, x.
+        pub lead_x: f64,
+        /// The lead's pose, y.
+        pub lead_y: f64,
+        /// The lead's heading.
+        pub lead_theta: f64,
+        /// The lead's commanded speed.
+        pub lead_speed: f64,
+        /// The lead's turn rate.
+        pub lead_omega: f64,
+        /// The worst slot error a follower reported.
+        pub worst_slot_error: f64,
+        /// CLOCK_MONOTONIC when the pivot sent it, nanoseconds.
+        pub sent_ns: u64,
+        /// The roster from now on, in relay order, pivot last.
+        pub roster: [u16; MAX_ROBOTS],
+        /// Who takes over if the pivot fails, most light first.
+        pub succession: [u16; MAX_ROBOTS],
+        /// Every hop's contribution, with its stamp.
+        pub contributions: [ContributionEntry; MAX_ROBOTS],
+    }
 }
 
 impl Default for GroupBroadcast {
@@ -384,6 +444,7 @@ impl Default for GroupBroadcast {
             succession_len: 0,
             kind: 0,
             decision: 0,
+            _reserved: [0; 2],
             call: 0,
             decided_call: 0,
             epoch: 0,
@@ -407,61 +468,6 @@ impl Default for GroupBroadcast {
     }
 }
 
-/// `world/status`: the world's progress, for observers such as the launcher.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.WorldStatus")]
-pub struct WorldStatus {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// Robots taking part in the current tick.
-    pub robots_present: u16,
-    /// False once the world has stopped.
-    pub running: bool,
-    /// The current tick.
-    pub tick: u64,
-    /// Simulated time, seconds.
-    pub sim_time: f64,
-    /// Simulated seconds the run lasts, 0 for "until stopped".
-    pub duration: f64,
-    /// CLOCK_MONOTONIC when sent, nanoseconds.
-    pub sent_ns: u64,
-}
-
-/// `group/stats`: one member's account of one decision round, for observers (the profiler).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.RoundReport")]
-pub struct RoundReport {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// The member reporting.
-    pub robot_id: u16,
-    /// Its [`Role`] in the round, as a number.
-    pub role: u8,
-    /// Members that contributed to the round.
-    pub hops: u16,
-    /// The epoch of the round (packed).
-    pub epoch: u64,
-    /// The round number.
-    pub round: u64,
-    /// Its control tick.
-    pub tick: u64,
-    /// CLOCK_MONOTONIC of the first contribution's send (the round's start), nanoseconds.
-    pub first_ns: u64,
-    /// CLOCK_MONOTONIC of the pivot's broadcast.
-    pub broadcast_ns: u64,
-    /// CLOCK_MONOTONIC of this member's receipt of the broadcast.
-    pub received_ns: u64,
-    /// Its place in the relay, from 0 (the pivot's is `hops - 1`).
-    pub position: u16,
-    /// CLOCK_MONOTONIC of its own hop: when it sent its relay frame (the pivot: when it folded
-    /// its contribution, just before the broadcast).
-    pub sent_ns: u64,
-    /// CLOCK_MONOTONIC of its receipt of the sensor frame of the round's tick (0: unknown).
-    pub frame_ns: u64,
-}
-
 impl GroupBroadcast {
     /// The entries of `roster` in use: the members from now on, in relay order, pivot last.
     pub fn roster_in_use(&self) -> &[u16] {
@@ -469,23 +475,90 @@ impl GroupBroadcast {
     }
 }
 
+wire_message! {
+    /// `world/status`: the world's progress, for observers such as the launcher.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.WorldStatus.2")]
+    pub struct WorldStatus {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// Robots taking part in the current tick.
+        pub robots_present: u16,
+        /// 0 once the world has stopped (flag).
+        pub running: u8,
+        /// Zero.
+        pub _reserved: [u8; 3],
+        /// The current tick.
+        pub tick: u64,
+        /// Simulated time, seconds.
+        pub sim_time: f64,
+        /// Simulated seconds the run lasts, 0 for "until stopped".
+        pub duration: f64,
+        /// CLOCK_MONOTONIC when sent, nanoseconds.
+        pub sent_ns: u64,
+    }
+}
+
+wire_message! {
+    /// `group/stats`: one member's account of one decision round, for observers (the profiler).
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("cirba.RoundReport.2")]
+    pub struct RoundReport {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// The member reporting.
+        pub robot_id: u16,
+        /// Members that contributed to the round.
+        pub hops: u16,
+        /// Its place in the relay, from 0 (the pivot's is `hops - 1`; `u16::MAX` when it did
+        /// not contribute).
+        pub position: u16,
+        /// Members of the roster the round ran over: each reports it once.
+        pub members: u16,
+        /// Its [`Role`] in the round, as a number.
+        pub role: u8,
+        /// Zero.
+        pub _reserved: [u8; 5],
+        /// The epoch of the round (packed).
+        pub epoch: u64,
+        /// The round number.
+        pub round: u64,
+        /// Its control tick.
+        pub tick: u64,
+        /// CLOCK_MONOTONIC of the first contribution's send (the round's start), nanoseconds.
+        pub first_ns: u64,
+        /// CLOCK_MONOTONIC of the pivot's broadcast.
+        pub broadcast_ns: u64,
+        /// CLOCK_MONOTONIC of this member's receipt of the broadcast.
+        pub received_ns: u64,
+        /// CLOCK_MONOTONIC of its own hop: when it sent its relay frame (the pivot: when it
+        /// folded its contribution, just before the broadcast).
+        pub sent_ns: u64,
+        /// CLOCK_MONOTONIC of its receipt of the sensor frame of the round's tick (0: unknown).
+        pub frame_ns: u64,
+    }
+}
+
 /// Longest text a note carries.
 pub const NOTE_LEN: usize = 120;
 
-/// `world/notes`: something done to the swarm from outside (a fault injected, a robot
-/// restarted), for the world to write into its recording at the tick it learns of it.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cirba.Note")]
-pub struct Note {
-    /// [`PROTOCOL_VERSION`].
-    pub protocol: u16,
-    /// Bytes of `text` in use.
-    pub len: u16,
-    /// CLOCK_MONOTONIC when it happened, nanoseconds.
-    pub at_ns: u64,
-    /// What happened, UTF-8.
-    pub text: [u8; NOTE_LEN],
+wire_message! {
+    /// `world/notes`: something done to the swarm from outside (a fault injected, a robot
+    /// restarted), for the world to write into its recording at the tick it learns of it.
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("cirba.Note.2")]
+    pub struct Note {
+        /// [`PROTOCOL_VERSION`].
+        pub protocol: u16,
+        /// Bytes of `text` in use.
+        pub len: u16,
+        /// Zero.
+        pub _reserved: [u8; 4],
+        /// CLOCK_MONOTONIC when it happened, nanoseconds.
+        pub at_ns: u64,
+        /// What happened, UTF-8.
+        pub text: [u8; NOTE_LEN],
+    }
 }
 
 impl Note {
@@ -500,6 +573,7 @@ impl Note {
         Self {
             protocol: PROTOCOL_VERSION,
             len: end as u16,
+            _reserved: [0; 4],
             at_ns,
             text: buf,
         }
@@ -525,5 +599,24 @@ mod tests {
         let long = "é".repeat(100);
         let n = Note::new(&long, 1);
         assert!(n.text().len() <= NOTE_LEN && n.text().chars().all(|c| c == 'é'));
+    }
+
+    #[test]
+    fn flags_are_one_byte_each_way() {
+        assert_eq!((flag(true), flag(false)), (1, 0));
+        assert!(is_set(1) && is_set(0xff) && !is_set(0));
+    }
+
+    #[test]
+    fn every_message_starts_with_its_protocol_version() {
+        // outside clients tell versions apart by the first two bytes of any sample
+        assert_eq!(core::mem::offset_of!(SensorFrame, protocol), 0);
+        assert_eq!(core::mem::offset_of!(ActuationFrame, protocol), 0);
+        assert_eq!(core::mem::offset_of!(Heartbeat, protocol), 0);
+        assert_eq!(core::mem::offset_of!(RelayFrame, protocol), 0);
+        assert_eq!(core::mem::offset_of!(GroupBroadcast, protocol), 0);
+        assert_eq!(core::mem::offset_of!(WorldStatus, protocol), 0);
+        assert_eq!(core::mem::offset_of!(RoundReport, protocol), 0);
+        assert_eq!(core::mem::offset_of!(Note, protocol), 0);
     }
 }

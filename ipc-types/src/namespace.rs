@@ -210,10 +210,15 @@ impl Namespace {
         Ok(root)
     }
 
+    /// The lock file of process name `name`.
+    pub fn lock_path(&self, name: &str) -> PathBuf {
+        self.root().join(format!("{name}.lock"))
+    }
+
     /// Claims process name `name` in this swarm, or says who holds it.
     pub fn lock_process(&self, name: &str) -> Result<ProcessLock, IpcError> {
-        let root = self.create_root()?;
-        let path = root.join(format!("{name}.lock"));
+        self.create_root()?;
+        let path = self.lock_path(name);
         let io = |source| IpcError::Io {
             action: "use the process lock",
             path: path.clone(),

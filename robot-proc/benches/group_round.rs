@@ -7,9 +7,8 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use formation::{Pose2, RobotId};
-use robot_proc::brain::{Brain, Output, Start};
+use robot_proc::brain::{Brain, Output, Start, brain_for};
 use robot_proc::mind::{RobotState, Sensation};
-use robot_proc::process::brain_for;
 use robot_proc::wire::{broadcast_frame, broadcast_msg, relay_frame, relay_msg};
 use swarm_config::SwarmConfig;
 
@@ -58,7 +57,11 @@ fn round(brains: &mut [Brain], tick: u64) -> (Duration, Duration) {
     for (i, b) in brains.iter_mut().enumerate().skip(1) {
         let _ = b.on_frame(tick, sensation(i as u16 + 1, tick), now);
     }
-    let to_2 = relay_out(brains[0].on_frame(tick, sensation(1, tick), now));
+    let to_2 = relay_out(
+        brains[0]
+            .on_frame(tick, sensation(1, tick), now)
+            .expect("a new tick"),
+    );
     let to_3 = relay_out(
         brains[1]
             .on_relay(relay_msg(&to_2, ROBOTS).expect("a valid relay"), now)

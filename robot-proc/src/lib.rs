@@ -9,13 +9,14 @@ pub mod brain;
 pub mod control;
 pub mod decision;
 pub mod liveness;
+pub mod member;
 pub mod memory;
 pub mod mind;
 pub mod persist;
 pub mod process;
 pub mod wire;
 
-pub use brain::{Answer, Brain, BroadcastMsg, MemberRole, Output, Rejected, RelayMsg};
+pub use brain::{Answer, Applied, Brain, BroadcastMsg, MemberRole, Output, Rejected, RelayMsg};
 pub use memory::{
     ConceptualMemory, ExecutiveMemory, Learned, PerceptualMemory, Phyletic, Place, PlaceGains,
 };

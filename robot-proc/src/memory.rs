@@ -224,16 +224,21 @@ impl ConceptualMemory {
         self.perceptual.visits.get(&place).copied().unwrap_or(0)
     }
 
-    /// The gains at `place`: learned ones, or the innate `kp0`, `kd0` of a place never visited.
+    /// The gains at `place`: learned ones held within the innate saturation, or the innate
+    /// `kp0`, `kd0` of a place never visited.
     pub fn gains_at(&self, phyletic: &Phyletic, place: Place) -> PlaceGains {
-        self.executive
-            .gains
-            .get(&place)
-            .copied()
-            .unwrap_or(PlaceGains {
-                kp: phyletic.gains().kp0,
-                kd: phyletic.gains().kd0,
-            })
+        let g = phyletic.gains();
+        match self.executive.gains.get(&place) {
+            // the innate saturation bounds what was learned, also under other bounds before
+            Some(learned) => PlaceGains {
+                kp: learned.kp.max(g.kp0).min(g.kps),
+                kd: learned.kd.max(g.kd0).min(g.kds),
+            },
+            None => PlaceGains {
+                kp: g.kp0,
+                kd: g.kd0,
+            },
+        }
     }
 
     /// The most-visited place and its count (ties: the lowest place).

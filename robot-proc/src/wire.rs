@@ -8,7 +8,7 @@ use formation::{
 };
 use ipc_types::messages::{
     ActuationFrame, CallDecision, ContributionEntry, GroupBroadcast, MAX_NEIGHBOURS, MAX_ROBOTS,
-    PROTOCOL_VERSION, RelayFrame, Role, RoundReport, SensorFrame,
+    PROTOCOL_VERSION, RelayFrame, Role, RoundReport, SensorFrame, flag, is_set,
 };
 
 use crate::brain::{Answer, BroadcastKind, BroadcastMsg, MemberRole, Rejected, RelayMsg};
@@ -31,11 +31,11 @@ pub fn sensation_of(frame: &SensorFrame) -> Sensation {
         light_left: frame.light_left,
         light_right: frame.light_right,
         energy: frame.energy,
-        bump: frame.bump,
+        bump: is_set(frame.bump),
         call: (frame.call != 0).then_some(frame.call),
         outcome: (frame.outcome_call != 0).then_some(HomeOutcome {
             call: frame.outcome_call,
-            fed: frame.outcome_fed,
+            fed: is_set(frame.outcome_fed),
         }),
         neighbours: frame.neighbours[..count]
             .iter()
@@ -68,16 +68,17 @@ pub fn actuation_frame(id: u16, a: &Answer) -> ActuationFrame {
         robot_id: id,
         activity: r.activity as u8,
         role: role_code(a.role) as u8,
-        hungry: r.hungry,
-        has_p_sl: r.p_sl.is_some(),
-        has_p_rsp: r.p_rsp.is_some(),
+        hungry: flag(r.hungry),
+        has_p_sl: flag(r.p_sl.is_some()),
+        has_p_rsp: flag(r.p_rsp.is_some()),
+        group_respond: flag(a.verdict.is_some_and(|v| v.respond)),
+        _reserved: [0; 6],
         answering_call: a.actuation.answering_call.unwrap_or(0),
         place_ix: r.place.ix,
         place_iy: r.place.iy,
         place_visits: a.place_visits,
         learned: a.learned.len() as u32,
         group_call: a.verdict.map_or(0, |v| v.call),
-        group_respond: a.verdict.is_some_and(|v| v.respond),
         tick: a.tick,
         epoch: if a.role == MemberRole::Solo {
             0
@@ -103,7 +104,8 @@ pub fn actuation_frame(id: u16, a: &Answer) -> ActuationFrame {
 fn entry(c: &Contribution) -> ContributionEntry {
     ContributionEntry {
         robot_id: c.robot.get(),
-        hungry: c.hungry,
+        hungry: flag(c.hungry),
+        _reserved: [0; 5],
         kp: c.kp,
         kd: c.kd,
         mood: c.mood,
@@ -131,7 +133,7 @@ fn robot(id: u16, robots: u16) -> WireResult<RobotId> {
 }
 
 fn epoch(wire: u64, robots: u16) -> WireResult<Epoch> {
-    let e = Epoch::from_wire(wire).ok_or(Rejected::UnknownRobot((wire & 0xffff) as u16))?;
+    let e = Epoch::from_wire(wire).ok_or(Rejected::BadEpoch(wire))?;
     robot(e.pivot.get(), robots)?;
     Ok(e)
 }
@@ -146,7 +148,7 @@ fn fold_of(entries: &[ContributionEntry], count: u16, robots: u16) -> WireResult
             mood: e.mood,
             p_exp_call_dl: e.p_exp_call_dl,
             light: e.light,
-            hungry: e.hungry,
+            hungry: is_set(e.hungry),
             slot_error: e.slot_error,
             stamp_ns: e.stamp_ns,
         })?;
@@ -172,7 +174,7 @@ pub fn relay_frame(m: &RelayMsg) -> RelayFrame {
 /// A relay as the brain takes it, checked, in a swarm of `robots`.
 pub fn relay_msg(f: &RelayFrame, robots: u16) -> WireResult<RelayMsg> {
     if f.protocol != PROTOCOL_VERSION {
-        return Err(Rejected::Stale(f.round));
+        return Err(Rejected::Protocol(f.protocol));
     }
     Ok(RelayMsg {
         epoch: epoch(f.epoch, robots)?,
@@ -207,6 +209,7 @@ pub fn broadcast_frame(m: &BroadcastMsg) -> GroupBroadcast {
         roster_len: m.outcome.next.len().min(MAX_ROBOTS) as u16,
         count,
         succession_len: m.outcome.succession.len().min(MAX_ROBOTS) as u16,
+        _reserved: [0; 2],
         kind: match m.kind {
             BroadcastKind::Round => 0,
             BroadcastKind::Roster => 1,
@@ -249,7 +252,7 @@ fn finite(pivot: RobotId, field: &'static str, value: f64) -> WireResult<f64> {
 /// A broadcast as the brain takes it, checked, in a swarm of `robots`.
 pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg> {
     if f.protocol != PROTOCOL_VERSION {
-        return Err(Rejected::Stale(f.round));
+        return Err(Rejected::Protocol(f.protocol));
     }
     let pivot = robot(f.pivot, robots)?;
     let next_epoch = epoch(f.next_epoch, robots)?;
@@ -276,7 +279,12 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
             respond: f.decision == CallDecision::Respond as u8,
         }),
         Some(CallDecision::None) => None,
-        None => return Err(Rejected::Stale(f.round)),
+        None => {
+            return Err(Rejected::BadCode {
+                field: "decision",
+                value: f.decision,
+            });
+        }
     };
     let gains = GroupGains {
         kp: finite(pivot, "kp_g", f.kp_g)?,
@@ -285,7 +293,12 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
     let kind = match f.kind {
         0 => BroadcastKind::Round,
         1 => BroadcastKind::Roster,
-        _ => return Err(Rejected::Stale(f.round)),
+        value => {
+            return Err(Rejected::BadCode {
+                field: "kind",
+                value,
+            });
+        }
     };
     Ok(BroadcastMsg {
         kind,
@@ -325,8 +338,14 @@ pub fn stamp_own_hop(frame: &mut RelayFrame, sender: u16, sent_ns: u64) {
     }
 }
 
-/// Member `id`'s report of a round it applied at `received_ns`.
-pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u64) -> RoundReport {
+/// Member `id`'s report of a round it applied at `received_ns`, in a roster of `members`.
+pub fn round_report(
+    id: u16,
+    role: MemberRole,
+    m: &BroadcastMsg,
+    received_ns: u64,
+    members: u16,
+) -> RoundReport {
     let contributions = m.fold.contributions();
     let own = contributions.iter().position(|c| c.robot.get() == id);
     RoundReport {
@@ -334,6 +353,8 @@ pub fn round_report(id: u16, role: MemberRole, m: &BroadcastMsg, received_ns: u6
         robot_id: id,
         role: role_code(role) as u8,
         hops: m.fold.len() as u16,
+        members,
+        _reserved: [0; 5],
         epoch: m.epoch.to_wire(),
         round: m.round,
         tick: m.tick,
@@ -411,6 +432,7 @@ mod tests {
                 now: 1.0,
                 open_call: Some(2),
                 decided_call: 1,
+                highest_epoch: 0,
             },
         )
         .unwrap();
@@ -496,15 +518,15 @@ mod tests {
     #[test]
     fn a_report_spans_first_send_to_receipt() {
         let b = broadcast();
-        let r = round_report(1, MemberRole::Follower, &b, 9000);
+        let r = round_report(1, MemberRole::Follower, &b, 9000, 3);
         assert_eq!(
             (r.first_ns, r.broadcast_ns, r.received_ns, r.hops),
             (1001, 5000, 9000, 3)
         );
         assert_eq!((r.position, r.sent_ns), (0, 1001));
-        let second = round_report(2, MemberRole::Follower, &b, 9100);
+        let second = round_report(2, MemberRole::Follower, &b, 9100, 3);
         assert_eq!((second.position, second.sent_ns), (1, 1002));
-        let stranger = round_report(9, MemberRole::Follower, &b, 9100);
+        let stranger = round_report(9, MemberRole::Follower, &b, 9100, 3);
         assert_eq!(stranger.position, u16::MAX, "not in the fold");
     }
 }

@@ -294,7 +294,7 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
         let mut world_stopped = false;
         while let Ok(Some(s)) = status.receive() {
             sim_time = Some(s.sim_time);
-            world_stopped |= !s.running;
+            world_stopped |= !ipc_types::messages::is_set(s.running);
         }
         while let Ok(Some(b)) = broadcasts.receive() {
             pivot = Some(b.lead);

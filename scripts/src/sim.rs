@@ -9,9 +9,9 @@ use std::path::Path;
 
 use formation::RobotId;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, SensorFrame};
+use robot_proc::brain::brain_for;
 use robot_proc::brain::{Brain, Output, PeerBeat, Start};
 use robot_proc::mind::RobotState;
-use robot_proc::process::brain_for;
 use robot_proc::wire::{
     actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, sensation_of,
 };
@@ -148,6 +148,7 @@ impl Simulation {
                     robot: id,
                     joining: b.joining(),
                     incarnation: self.incarnations[id.index()],
+                    seq: now_ns,
                     epoch: (!b.joining()).then(|| b.group().roster.epoch()),
                 })
             })
@@ -163,7 +164,7 @@ impl Simulation {
             for beat in beats.iter().filter(|b| b.robot != id) {
                 brain.on_heartbeat(*beat, now_ns);
             }
-            brain.on_liveness(alive);
+            brain.on_liveness(alive, now_ns);
             polled.push((id.get(), brain.on_poll(now_ns)));
         }
         let mut pending_outputs: VecDeque<(u16, Vec<Output>)> = polled.into();
@@ -179,7 +180,7 @@ impl Simulation {
                     continue;
                 };
                 let outputs = match delivery {
-                    Delivery::Frame(f) => Ok(brain.on_frame(f.tick, sensation_of(&f), now_ns)),
+                    Delivery::Frame(f) => brain.on_frame(f.tick, sensation_of(&f), now_ns),
                     Delivery::Relay(r) => {
                         relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
                     }
@@ -213,7 +214,7 @@ impl Simulation {
                     }
                     Output::Applied(..) => {}
                     Output::Answer(a) => {
-                        self.runner.answer(&actuation_frame(to, &a), true);
+                        let _ = self.runner.answer(&actuation_frame(to, &a), true);
                     }
                     Output::SettleOwnRound => {
                         if let Some(Some(brain)) =

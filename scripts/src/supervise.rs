@@ -51,6 +51,9 @@ pub enum SuperviseError {
     },
 }
 
+/// The exit code of a robot that refused the memory kept in its state directory.
+pub const REFUSED_STATE_EXIT: i32 = 3;
+
 /// Where the swarm's programs are.
 #[derive(Debug, Clone)]
 pub struct Programs {
@@ -178,6 +181,11 @@ pub enum SupervisorEvent {
         /// Deaths within the window.
         deaths: usize,
     },
+    /// A robot refused the memory kept in its state directory; it is not restarted.
+    Refused {
+        /// The robot.
+        robot: u16,
+    },
 }
 
 impl SupervisorEvent {
@@ -187,7 +195,8 @@ impl SupervisorEvent {
             SupervisorEvent::Died { robot, .. }
             | SupervisorEvent::Restarted { robot, .. }
             | SupervisorEvent::RestartFailed { robot, .. }
-            | SupervisorEvent::GaveUp { robot, .. } => *robot,
+            | SupervisorEvent::GaveUp { robot, .. }
+            | SupervisorEvent::Refused { robot } => *robot,
         }
     }
 }
@@ -206,16 +215,82 @@ impl std::fmt::Display for SupervisorEvent {
                 f,
                 "robot-{robot} died {deaths} times within the window: given up, not restarted"
             ),
+            SupervisorEvent::Refused { robot } => write!(
+                f,
+                "robot-{robot} refused the memory in its state directory (its log says why): not restarted"
+            ),
         }
     }
 }
 
-/// What the supervisor keeps of one robot's deaths.
+/// What happens to a robot that died, by the supervisor's rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AfterDeath {
+    /// It is started again at this time (ns on the supervisor's clock).
+    RestartAt(u64),
+    /// It died more often than the policy allows: it is not started again.
+    GiveUp {
+        /// Deaths within the window.
+        deaths: usize,
+    },
+    /// It refused its kept memory: starting it again would not help.
+    Refused,
+}
+
+/// One robot's deaths and its next restart: the supervisor's rule without its processes, on a
+/// clock of nanoseconds, so that the simulator restarts robots by the same rule.
 #[derive(Debug, Clone, Default)]
-struct Deaths {
-    at: Vec<Instant>,
-    restart_at: Option<Instant>,
+pub struct DeathLedger {
+    at_ns: Vec<u64>,
+    restart_at_ns: Option<u64>,
     given_up: bool,
+}
+
+impl DeathLedger {
+    /// The robot died at `now_ns`; `refused` when it ended because it refused its memory.
+    pub fn died(&mut self, now_ns: u64, policy: &RespawnPolicy, refused: bool) -> AfterDeath {
+        let window = u64::try_from(policy.window.as_nanos()).unwrap_or(u64::MAX);
+        self.at_ns.retain(|&t| now_ns.saturating_sub(t) <= window);
+        self.at_ns.push(now_ns);
+        if refused {
+            self.given_up = true;
+            return AfterDeath::Refused;
+        }
+        if self.at_ns.len() > policy.max_deaths {
+            self.given_up = true;
+            return AfterDeath::GiveUp {
+                deaths: self.at_ns.len(),
+            };
+        }
+        let doublings = (self.at_ns.len() - 1).min(16) as u32;
+        let wait = policy
+            .first_backoff
+            .saturating_mul(1 << doublings)
+            .min(policy.max_backoff);
+        let at = now_ns.saturating_add(u64::try_from(wait.as_nanos()).unwrap_or(u64::MAX));
+        self.restart_at_ns = Some(at);
+        AfterDeath::RestartAt(at)
+    }
+
+    /// Whether its restart is due at `now_ns`.
+    pub fn due(&self, now_ns: u64) -> bool {
+        !self.given_up && self.restart_at_ns.is_some_and(|t| now_ns >= t)
+    }
+
+    /// When its restart is due, if one is.
+    pub fn restart_at(&self) -> Option<u64> {
+        self.restart_at_ns.filter(|_| !self.given_up)
+    }
+
+    /// It was started again, or is to be tried again at `retry_ns`.
+    pub fn restarted(&mut self, retry_ns: Option<u64>) {
+        self.restart_at_ns = retry_ns;
+    }
+
+    /// Whether it was given up on.
+    pub fn given_up(&self) -> bool {
+        self.given_up
+    }
 }
 
 /// A process of the swarm as it ended.
@@ -242,8 +317,13 @@ pub struct RunningSwarm {
     namespace: Namespace,
     world: Option<Child>,
     robots: Vec<Option<Child>>,
+    /// Whether each robot has been started before: a robot started again rejoins the swarm
+    /// under way instead of taking its place in epoch 1.
+    started: Vec<bool>,
     ended: Vec<Ending>,
-    deaths: Vec<Deaths>,
+    deaths: Vec<DeathLedger>,
+    /// The supervisor's clock starts here.
+    epoch: Instant,
 }
 
 impl RunningSwarm {
@@ -260,15 +340,18 @@ impl RunningSwarm {
     pub fn launch_world(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
         let namespace = Namespace::new(&spec.swarm)?;
         let robots = (0..spec.robots).map(|_| None).collect();
-        let deaths = vec![Deaths::default(); usize::from(spec.robots)];
+        let started = vec![false; usize::from(spec.robots)];
+        let deaths = vec![DeathLedger::default(); usize::from(spec.robots)];
         let mut swarm = Self {
             spec,
             programs,
             namespace,
             world: None,
             robots,
+            started,
             ended: Vec::new(),
             deaths,
+            epoch: Instant::now(),
         };
         swarm.start_world()?;
         Ok(swarm)
@@ -337,7 +420,8 @@ impl RunningSwarm {
         Ok(())
     }
 
-    /// Starts robot `id`, or starts it again after it ended.
+    /// Starts robot `id`, or starts it again after it ended: then it rejoins the swarm under
+    /// way (`robot-proc --rejoin`).
     pub fn start_robot(&mut self, id: u16) -> Result<(), SuperviseError> {
         let slot = self.slot(id)?;
         if let Some(old) = self.robots[slot].as_mut() {
@@ -351,11 +435,15 @@ impl RunningSwarm {
         if let Some(state) = &self.spec.state {
             cmd.arg("--state-dir").arg(state);
         }
+        if self.started[slot] {
+            cmd.arg("--rejoin");
+        }
         let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
             what: format!("robot-proc --id {id}"),
             source,
         })?;
         self.robots[slot] = Some(child);
+        self.started[slot] = true;
         Ok(())
     }
 
@@ -401,7 +489,7 @@ impl RunningSwarm {
     /// Reaps robots that died and restarts them by `policy`; returns what happened.
     pub fn supervise(&mut self, policy: &RespawnPolicy) -> Vec<SupervisorEvent> {
         let mut events = Vec::new();
-        let now = Instant::now();
+        let now_ns = u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
         for i in 0..self.robots.len() {
             let robot = i as u16 + 1;
             let ended = self.robots[i]
@@ -409,47 +497,55 @@ impl RunningSwarm {
                 .and_then(|c| c.try_wait().ok().flatten());
             if let Some(status) = ended {
                 self.robots[i] = None;
-                let d = &mut self.deaths[i];
-                d.at.retain(|t| now.duration_since(*t) <= policy.window);
-                d.at.push(now);
                 events.push(SupervisorEvent::Died {
                     robot,
                     how: status.to_string(),
                 });
-                if d.at.len() > policy.max_deaths {
-                    d.given_up = true;
-                    events.push(SupervisorEvent::GaveUp {
-                        robot,
-                        deaths: d.at.len(),
-                    });
-                } else {
-                    let doublings = (d.at.len() - 1).min(16) as u32;
-                    let wait = policy.first_backoff.saturating_mul(1 << doublings);
-                    d.restart_at = Some(now + wait.min(policy.max_backoff));
+                let refused = status.code() == Some(REFUSED_STATE_EXIT);
+                match self.deaths[i].died(now_ns, policy, refused) {
+                    AfterDeath::RestartAt(_) => {}
+                    AfterDeath::GiveUp { deaths } => {
+                        events.push(SupervisorEvent::GaveUp { robot, deaths })
+                    }
+                    AfterDeath::Refused => events.push(SupervisorEvent::Refused { robot }),
                 }
             }
-            let due = self.deaths[i]
-                .restart_at
-                .is_some_and(|t| now >= t && !self.deaths[i].given_up);
-            if due && self.robots[i].is_none() {
-                self.deaths[i].restart_at = None;
-                match self.start_robot(robot) {
-                    Ok(()) => {
-                        if let Some(pid) = self.robot_pid(robot) {
-                            events.push(SupervisorEvent::Restarted { robot, pid });
-                        }
-                    }
-                    Err(e) => {
-                        self.deaths[i].restart_at = Some(now + policy.max_backoff);
-                        events.push(SupervisorEvent::RestartFailed {
-                            robot,
-                            why: e.to_string(),
-                        });
-                    }
-                }
+            if self.deaths[i].due(now_ns) && self.robots[i].is_none() {
+                events.extend(self.restart(robot, now_ns, policy));
             }
         }
         events
+    }
+
+    fn restart(
+        &mut self,
+        robot: u16,
+        now_ns: u64,
+        policy: &RespawnPolicy,
+    ) -> Option<SupervisorEvent> {
+        let i = usize::from(robot - 1);
+        match self.start_robot(robot) {
+            Ok(()) => {
+                self.deaths[i].restarted(None);
+                let pid = self.robot_pid(robot)?;
+                Some(SupervisorEvent::Restarted { robot, pid })
+            }
+            Err(e) => {
+                let backoff = u64::try_from(policy.max_backoff.as_nanos()).unwrap_or(u64::MAX);
+                self.deaths[i].restarted(Some(now_ns.saturating_add(backoff)));
+                Some(SupervisorEvent::RestartFailed {
+                    robot,
+                    why: e.to_string(),
+                })
+            }
+        }
+    }
+
+    /// Robots the supervisor gave up on (they died too often, or refused their memory).
+    pub fn given_up(&self) -> Vec<u16> {
+        (1..=self.spec.robots)
+            .filter(|&r| self.deaths[usize::from(r - 1)].given_up())
+            .collect()
     }
 
     /// Reaps robots that died, without restarting them; returns what happened.
@@ -477,7 +573,7 @@ impl RunningSwarm {
             let running = self.robots[i]
                 .as_mut()
                 .is_some_and(|c| c.try_wait().ok().flatten().is_none());
-            !running && self.deaths[i].restart_at.is_none()
+            !running && self.deaths[i].restart_at().is_none()
         })
     }
 
@@ -596,5 +692,54 @@ impl Drop for RunningSwarm {
     fn drop(&mut self) {
         self.shutdown(Duration::from_secs(2));
         let _ = self.namespace.remove_files();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn restarts_back_off_doubling_and_a_robot_that_dies_too_often_is_given_up() {
+        let policy = RespawnPolicy::default();
+        let mut d = DeathLedger::default();
+        assert_eq!(d.died(0, &policy, false), AfterDeath::RestartAt(50 * MS));
+        assert!(!d.due(49 * MS) && d.due(50 * MS));
+        d.restarted(None);
+        assert_eq!(
+            d.died(100 * MS, &policy, false),
+            AfterDeath::RestartAt(200 * MS)
+        );
+        d.restarted(None);
+        assert_eq!(
+            d.died(300 * MS, &policy, false),
+            AfterDeath::RestartAt(500 * MS)
+        );
+        d.restarted(None);
+        assert_eq!(
+            d.died(600 * MS, &policy, false),
+            AfterDeath::GiveUp { deaths: 4 }
+        );
+        assert!(d.given_up() && !d.due(u64::MAX));
+        // deaths older than the window do not count
+        let mut d = DeathLedger::default();
+        for at in [0, 6_000, 12_000, 18_000] {
+            assert_eq!(
+                d.died(at * MS, &policy, false),
+                AfterDeath::RestartAt(at * MS + 50 * MS)
+            );
+        }
+    }
+
+    #[test]
+    fn a_robot_that_refuses_its_memory_is_not_started_again() {
+        let mut d = DeathLedger::default();
+        assert_eq!(
+            d.died(0, &RespawnPolicy::default(), true),
+            AfterDeath::Refused
+        );
+        assert!(d.given_up() && d.restart_at().is_none());
     }
 }

@@ -436,7 +436,7 @@ fn journaled_state(tag: &str) -> anyhow::Result<(TestSwarm, std::path::PathBuf)>
 fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -> anyhow::Result<()>
 {
     let (first, state) = journaled_state("damaged")?;
-    let journal = Journal::dir_of(&state, 1).join("journal.bin");
+    let journal = robot_proc::persist::robot_dir(&state, 1).join("journal.bin");
     let whole = restore(&state, 1)?;
     assert!(whole.replayed >= 2, "too little journaled: {whole:?}");
     let bytes = std::fs::read(&journal)?;
@@ -452,7 +452,7 @@ fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -
         std::fs::write(&journal, &damaged)?;
         let expected = restore(&state, 1)?;
         assert_eq!(expected.seq, whole.seq - 1, "{damage}: one record less");
-        assert!(expected.damage.is_some());
+        assert!(!expected.damage.is_empty());
         let mut swarm = TestSwarm::start_in_state(&format!("{damage}-again"), LOCKSTEP, &state)?;
         let mut observer = swarm.observer()?;
         let h = heartbeat_of(&mut observer, 1, Duration::from_secs(30), |_| true)?;
@@ -460,7 +460,7 @@ fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -
         drop(observer);
         swarm.finish(Duration::from_secs(2))?;
         assert!(
-            log.contains("the journal's end was damaged"),
+            log.contains("are damaged"),
             "{damage}: no warning in\n{log}"
         );
         assert!(h.learned_seq >= expected.seq, "{damage}: {h:?}");
@@ -469,10 +469,10 @@ fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -
         }
         // the robot compacted on its clean end: the restore is now whole and undamaged
         let after = restore(&state, 1)?;
-        assert!(after.damage.is_none(), "{damage}: {after:?}");
+        assert!(after.damage.is_empty(), "{damage}: {after:?}");
         assert!(after.seq >= expected.seq);
         std::fs::write(&journal, &bytes)?;
-        std::fs::remove_file(Journal::dir_of(&state, 1).join("snapshot.bin")).ok();
+        std::fs::remove_file(robot_proc::persist::robot_dir(&state, 1).join("snapshot.bin")).ok();
     }
     drop(first);
     Ok(())
@@ -512,9 +512,9 @@ fn bad_state_is_refused_clearly_and_left_as_it_was() -> anyhow::Result<()> {
     let (mut j, _) = Journal::open(&state, 2, 1000)?;
     j.append(&[robot_proc::memory::Learned::LightExperience { p_exp_light: 0.5 }])?;
     drop(j);
-    std::fs::create_dir_all(Journal::dir_of(&state, 1))?;
-    let foreign = Journal::dir_of(&state, 1).join("journal.bin");
-    let original = std::fs::read(Journal::dir_of(&state, 2).join("journal.bin"))?;
+    std::fs::create_dir_all(robot_proc::persist::robot_dir(&state, 1))?;
+    let foreign = robot_proc::persist::robot_dir(&state, 1).join("journal.bin");
+    let original = std::fs::read(robot_proc::persist::robot_dir(&state, 2).join("journal.bin"))?;
     std::fs::write(&foreign, &original)?;
     let err = one_line(&robot_with_state(&swarm, &state)?);
     assert!(err.contains("belongs to robot 2, not to robot 1"), "{err}");

@@ -295,7 +295,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     assert_eq!(after.robots_present, 3, "the swarm lost a robot");
     // the refused one never touched the live robot's journal
     let kept = robot_proc::persist::restore(&state, 2)?;
-    assert!(kept.seq >= learned && kept.damage.is_none(), "{kept:?}");
+    assert!(kept.seq >= learned && kept.damage.is_empty(), "{kept:?}");
     assert!(
         swarm.running().robot_exited(2).is_none(),
         "the first robot-2 is alive"

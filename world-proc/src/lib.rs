@@ -5,6 +5,7 @@
 //! generator the caller passes in. It decides nothing for a robot.
 
 pub mod arena;
+pub mod attendance;
 pub mod pacing;
 pub mod plant;
 pub mod process;

@@ -13,20 +13,23 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use ipc_types::messages::{
-    ActuationFrame, Heartbeat, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus,
+    ActuationFrame, Heartbeat, Note, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus, flag,
 };
 use ipc_types::process::{monotonic_ns, raise_file_limit};
 use ipc_types::services::{
-    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeNotifier, wait_on_listener,
+    self, PEER_GONE, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
+    wait_on_listener,
 };
 use ipc_types::{
-    IpcError, Namespace, NodeEntry, Transport, WORLD_PROCESS, live_robots, robot_process,
+    Holders, IpcError, Namespace, NodeEntry, Origin, Transport, WORLD_PROCESS, live_robots,
+    publisher_pid, robot_process,
 };
 use rustix::event::{PollFd, PollFlags, Timespec, poll};
 use rustix::process::{Pid, PidfdFlags, pidfd_open};
 use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
+use crate::attendance::{Attendance, Held};
 use crate::pacing::TickPacer;
 use crate::recording::{Record, Recorder, RecordingError};
 use crate::runner::WorldRunner;
@@ -114,10 +117,95 @@ struct RobotLink {
     frames: Sender<SensorFrame>,
     actuations: Receiver<ActuationFrame>,
     wake: WakeNotifier,
-    /// Heard since it last left: it takes part from the next tick.
-    heard: bool,
-    /// When its last heartbeat arrived.
-    heard_at: Option<Instant>,
+}
+
+/// Notes written into the recording at most per tick: a flood of notes from outside does not
+/// grow the recording without bound.
+const NOTES_PER_TICK: usize = 16;
+
+/// The world's ports.
+struct WorldPorts {
+    links: Vec<RobotLink>,
+    listener: WakeListener,
+    inbox: Inbox,
+    status: Sender<WorldStatus>,
+    notes: Receiver<Note>,
+}
+
+impl WorldPorts {
+    fn open(node: &Node<Transport>, ns: &Namespace, robots: u16) -> Result<Self, IpcError> {
+        let limits = ServiceLimits::for_swarm(robots);
+        let mut links = Vec::with_capacity(usize::from(robots));
+        for id in 1..=robots {
+            links.push(RobotLink {
+                id,
+                frames: services::sender(&services::sensors(node, &limits, id)?)?,
+                actuations: services::receiver(&services::actuation(node, &limits, id)?)?,
+                wake: services::notifier(&services::wake(node, &limits, &robot_process(id))?)?,
+            });
+        }
+        Ok(Self {
+            links,
+            listener: services::listener(&services::wake(node, &limits, WORLD_PROCESS)?)?,
+            inbox: Inbox {
+                heartbeats: services::receiver(&services::heartbeat(node, &limits)?)?,
+                holders: Holders::new(ns, robots),
+                unverified: 0,
+            },
+            status: services::sender(&services::world_status(node, &limits)?)?,
+            notes: services::receiver(&services::notes(node, &limits)?)?,
+        })
+    }
+
+    fn publish_status(&self, runner: &WorldRunner, duration: f64, running: bool) {
+        let world = runner.world();
+        let _ = self.status.send_copy(WorldStatus {
+            protocol: PROTOCOL_VERSION,
+            robots_present: world.bodies().iter().filter(|b| b.present).count() as u16,
+            running: flag(running),
+            _reserved: [0; 3],
+            tick: world.tick(),
+            sim_time: world.time(),
+            duration,
+            sent_ns: monotonic_ns(),
+        });
+    }
+
+    /// Sends the current tick's frames, in the order to hand them out; returns who was asked.
+    fn send_frames(&self, runner: &mut WorldRunner, wake: bool) -> Vec<u16> {
+        let mut pending = Vec::new();
+        let mut frames = runner.frames();
+        runner.handout_order(&mut frames);
+        for mut frame in frames {
+            let l = &self.links[usize::from(frame.robot_id) - 1];
+            frame.sent_ns = monotonic_ns();
+            if l.frames.send_copy(frame).is_ok() {
+                // spinning robots look for their frames themselves
+                if wake {
+                    let _ = l.wake.notify();
+                }
+                pending.push(l.id);
+            }
+        }
+        pending
+    }
+}
+
+/// The world's state over a run, and the clock it keeps.
+struct World<'a> {
+    config: &'a SwarmConfig,
+    node: &'a Node<Transport>,
+    ports: WorldPorts,
+    liveness: Liveness,
+    runner: WorldRunner,
+    attendance: Attendance,
+    recorder: Option<Recorder>,
+    pacer: TickPacer,
+    lockstep: bool,
+    stopped_by_signal: bool,
+    /// The tick's answers were waited for on the listener, which saw any signal.
+    waited: bool,
+    last_status: Instant,
 }
 
 /// Runs the world until the configured duration has passed or SIGINT/SIGTERM arrives.
@@ -128,29 +216,21 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
     let _lock = ns.lock_process(WORLD_PROCESS)?;
     ns.adopt_as_global()?;
     raise_file_limit();
+    // the world is the swarm's cleaner: what a killed run of this swarm left behind (its
+    // ports on every service) goes before this run opens them
+    for name in ns.remove_dead_nodes()? {
+        info!(node = %name, "removed what a dead process of an earlier run left");
+    }
     // shared with the liveness thread, which makes its own notifiers (ports stay in a thread)
     let node = Arc::new(ns.create_node(WORLD_PROCESS)?);
-    let limits = ServiceLimits::for_swarm(robots);
-
-    let mut links = Vec::with_capacity(usize::from(robots));
-    for id in 1..=robots {
-        links.push(RobotLink {
-            id,
-            frames: services::sender(&services::sensors(&node, &limits, id)?)?,
-            actuations: services::receiver(&services::actuation(&node, &limits, id)?)?,
-            wake: services::notifier(&services::wake(&node, &limits, &robot_process(id))?)?,
-            heard: false,
-            heard_at: None,
-        });
-    }
-    let listener = services::listener(&services::wake(&node, &limits, WORLD_PROCESS)?)?;
-    let heartbeats = services::receiver(&services::heartbeat(&node, &limits)?)?;
-    let status = services::sender(&services::world_status(&node, &limits)?)?;
-    let notes = services::receiver(&services::notes(&node, &limits)?)?;
-
-    let liveness = Liveness::spawn(ns.clone(), node.clone(), limits, robots);
-    let mut runner = WorldRunner::new(config);
-    let mut recorder = match &options.record {
+    let ports = WorldPorts::open(&node, &ns, robots)?;
+    let liveness = Liveness::spawn(
+        ns.clone(),
+        node.clone(),
+        ServiceLimits::for_swarm(robots),
+        robots,
+    );
+    let recorder = match &options.record {
         Some(path) => {
             let mut r = Recorder::create(path)?;
             r.write(&WorldRunner::header(config))?;
@@ -158,241 +238,316 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         }
         None => None,
     };
-    let publish_status = |runner: &WorldRunner, running: bool| {
-        let world = runner.world();
-        let _ = status.send_copy(WorldStatus {
-            protocol: PROTOCOL_VERSION,
-            robots_present: world.bodies().iter().filter(|b| b.present).count() as u16,
-            running,
-            tick: world.tick(),
-            sim_time: world.time(),
-            duration: config.swarm.duration,
-            sent_ns: monotonic_ns(),
-        });
+    let ms = |v: u64| v.saturating_mul(1_000_000);
+    let mut world = World {
+        config,
+        node: &node,
+        ports,
+        liveness,
+        runner: WorldRunner::new(config),
+        attendance: Attendance::new(robots, ms(config.liveness.deadline_ms)),
+        recorder,
+        pacer: TickPacer::new(Duration::from_secs_f64(config.control_dt())),
+        lockstep: config.swarm.clock == ClockMode::Lockstep,
+        stopped_by_signal: false,
+        waited: false,
+        last_status: Instant::now(),
     };
-
-    // Start: wait for every robot's first heartbeat, or for the startup timeout.
     info!(robots, swarm = %options.swarm, clock = ?config.swarm.clock, "world up, waiting for robots");
-    let started_waiting = Instant::now();
-    let mut stopped_by_signal = false;
-    loop {
-        drain_heartbeats(&heartbeats, &mut links, &liveness);
-        publish_status(&runner, true);
-        // heard, and seen alive by a listing: else a listing taken just before a robot's node
-        // was made would keep it out of tick 0
-        if links.iter().all(|l| l.heard && liveness.seen_alive(l.id)) {
-            break;
-        }
-        if started_waiting.elapsed() >= options.startup_timeout {
-            let missing: Vec<u16> = links.iter().filter(|l| !l.heard).map(|l| l.id).collect();
-            warn!(
-                ?missing,
-                "starting without robots that did not come up in time"
-            );
-            break;
-        }
-        if wait_on_listener(&listener, Duration::from_millis(20))? == Wake::Stop {
-            stopped_by_signal = true;
-            break;
+    world.await_robots(options.startup_timeout)?;
+    let start = Instant::now();
+    while !world.stopped_by_signal && !world.done() {
+        world.tick(start)?;
+    }
+    world.finish(start.elapsed())
+}
+
+impl World<'_> {
+    fn done(&self) -> bool {
+        let duration = self.config.swarm.duration;
+        duration > 0.0 && self.runner.world().time() >= duration - 1e-9
+    }
+
+    fn drain_heartbeats(&mut self) {
+        let now = monotonic_ns();
+        self.ports
+            .inbox
+            .drain_heartbeats(&mut self.attendance, &self.liveness, now);
+    }
+
+    /// Waits for every robot's first heartbeat, or for the startup timeout.
+    fn await_robots(&mut self, timeout: Duration) -> Result<(), WorldError> {
+        let started = Instant::now();
+        loop {
+            self.drain_heartbeats();
+            self.ports
+                .publish_status(&self.runner, self.config.swarm.duration, true);
+            // heard, and seen alive by a listing: else a listing taken just before a robot's
+            // node was made would keep it out of tick 0
+            let robots = self.config.swarm.robots;
+            if (1..=robots).all(|r| self.attendance.heard(r) && self.liveness.seen_alive(r)) {
+                return Ok(());
+            }
+            if started.elapsed() >= timeout {
+                let missing = self.attendance.missing();
+                warn!(
+                    ?missing,
+                    "starting without robots that did not come up in time"
+                );
+                return Ok(());
+            }
+            if wait_on_listener(&self.ports.listener, Duration::from_millis(20))? == Wake::Stop {
+                self.stopped_by_signal = true;
+                return Ok(());
+            }
         }
     }
 
-    let lockstep = config.swarm.clock == ClockMode::Lockstep;
-    let deadline = Duration::from_millis(config.swarm.answer_deadline_ms);
-    let silence = Duration::from_millis(config.liveness.deadline_ms);
-    let tick_period = Duration::from_secs_f64(config.control_dt());
-    let start = Instant::now();
-    let mut pacer = TickPacer::new(tick_period);
-    let mut last_silence_check = Instant::now();
-    let mut last_status = Instant::now();
-    let mut waited = false;
-    while !stopped_by_signal
-        && (config.swarm.duration <= 0.0 || runner.world().time() < config.swarm.duration - 1e-9)
-    {
-        let tick = runner.world().tick();
-        // joins: a robot that heartbeats takes part from this tick on
-        drain_heartbeats(&heartbeats, &mut links, &liveness);
-        for l in &links {
-            if l.heard && !runner.present(l.id) && liveness.alive(l.id) {
-                info!(robot = l.id, tick, "robot joins");
-                runner.set_present(l.id, true);
-            }
+    fn hold_the_dead(&mut self) {
+        let tick = self.runner.world().tick();
+        let liveness = &self.liveness;
+        for r in self
+            .attendance
+            .hold_dead(&mut self.runner, |r| liveness.alive(r))
+        {
+            warn!(robot = r, tick, "{}", Held::Dead);
         }
-        hold_the_dead(&liveness, &mut links, &mut runner, tick);
-        if lockstep && links.iter().all(|l| !runner.present(l.id)) {
-            // nobody to step with: time stands still until a robot comes (back)
-            if wait_on_listener(&listener, Duration::from_millis(20))? == Wake::Stop {
-                stopped_by_signal = true;
-            }
-            if last_status.elapsed() >= STATUS_PERIOD {
-                last_status = Instant::now();
-                publish_status(&runner, true);
-            }
-            continue;
+    }
+
+    /// One tick: joins and holds, frames out, answers in, physics, record.
+    fn tick(&mut self, start: Instant) -> Result<(), WorldError> {
+        let tick = self.runner.world().tick();
+        // joins: a robot that heartbeats takes part from this tick on
+        self.drain_heartbeats();
+        let liveness = &self.liveness;
+        for r in self
+            .attendance
+            .joins(&mut self.runner, |r| liveness.alive(r))
+        {
+            info!(robot = r, tick, "robot joins");
+        }
+        self.hold_the_dead();
+        let robots = self.config.swarm.robots;
+        if self.lockstep && (1..=robots).all(|r| !self.runner.present(r)) {
+            return self.idle();
         }
         // SIGINT and SIGTERM are read in the waits: a tick whose answers were all in before
         // the world looked must still ask
-        if !waited && wait_on_listener(&listener, Duration::ZERO)? == Wake::Stop {
-            stopped_by_signal = true;
-            break;
+        if !self.waited && wait_on_listener(&self.ports.listener, Duration::ZERO)? == Wake::Stop {
+            self.stopped_by_signal = true;
+            return Ok(());
         }
-        waited = false;
-
+        self.waited = false;
         // lockstep ticks follow the answers; only real-time ones keep a schedule
-        let due = if lockstep {
-            Instant::now()
-        } else {
-            start + pacer.next_due(start.elapsed())
-        };
-        let mut pending = Vec::new();
-        let mut frames = runner.frames();
-        runner.handout_order(&mut frames);
-        for mut frame in frames {
-            let l = &links[usize::from(frame.robot_id) - 1];
-            frame.sent_ns = monotonic_ns();
-            if l.frames.send_copy(frame).is_ok() {
-                // spinning robots look for their frames themselves
-                if config.swarm.wait == WaitMode::Event {
-                    let _ = l.wake.notify();
-                }
-                pending.push(l.id);
-            }
+        let due = (!self.lockstep).then(|| start + self.pacer.next_due(start.elapsed()));
+        let wake = self.config.swarm.wait == WaitMode::Event;
+        let mut pending = self.ports.send_frames(&mut self.runner, wake);
+        match due {
+            Some(due) => self.await_due(&mut pending, due)?,
+            None => self.await_answers(&mut pending)?,
         }
+        self.end_tick(tick)
+    }
 
-        let asked = Instant::now();
+    /// Lockstep with nobody to step with: time stands still until a robot comes (back).
+    fn idle(&mut self) -> Result<(), WorldError> {
+        if wait_on_listener(&self.ports.listener, Duration::from_millis(20))? == Wake::Stop {
+            self.stopped_by_signal = true;
+        }
+        if self.last_status.elapsed() >= STATUS_PERIOD {
+            self.last_status = Instant::now();
+            self.ports
+                .publish_status(&self.runner, self.config.swarm.duration, true);
+        }
+        Ok(())
+    }
+
+    /// Real time: takes the answers until the next tick is due, on a timer (in real time no
+    /// robot wakes the world; a WaitSet's epoll, the wait of old, rounded its timeout up to
+    /// the next millisecond and paced 1 kHz ticks unevenly).
+    fn await_due(&mut self, pending: &mut Vec<u16>, due: Instant) -> Result<(), WorldError> {
         loop {
-            take_answers(&links, &mut pending, &mut runner, lockstep);
+            let ports = &mut self.ports;
+            ports
+                .inbox
+                .take_answers(&ports.links, pending, &mut self.runner, false);
             let now = Instant::now();
-            if lockstep {
-                if pending.is_empty() {
-                    break;
-                }
-                if asked.elapsed() >= deadline {
-                    for &id in &pending {
-                        warn!(
-                            robot = id,
-                            tick, "no answer within the deadline: holding it still"
-                        );
-                        runner.set_present(id, false);
-                        links[usize::from(id) - 1].heard = false;
-                    }
-                    break;
-                }
-                hold_the_dead(&liveness, &mut links, &mut runner, tick);
-                if last_silence_check.elapsed() >= SILENCE_CHECK {
-                    last_silence_check = Instant::now();
-                    drain_heartbeats(&heartbeats, &mut links, &liveness);
-                    // stopped or hung: alive, but silent past the heartbeat deadline
-                    for l in links.iter_mut() {
-                        let silent = l.heard_at.is_some_and(|t| t.elapsed() > silence);
-                        if silent && pending.contains(&l.id) {
-                            warn!(
-                                robot = l.id,
-                                tick, "robot has gone silent: holding it still"
-                            );
-                            runner.set_present(l.id, false);
-                            l.heard = false;
-                        }
-                    }
-                    pending.retain(|&id| runner.present(id));
-                }
-            } else if now >= due {
-                break;
+            if now >= due {
+                return Ok(());
             }
-            let left = if lockstep {
-                deadline.saturating_sub(asked.elapsed())
-            } else {
-                due.saturating_duration_since(now)
-            };
-            let slice = left.min(WAIT_SLICE);
-            let stop = if lockstep {
-                // the answers wake it; the tick's start need not look at the signals again
-                waited = true;
-                wait_on_listener(&listener, slice)? == Wake::Stop
-            } else {
-                // a timer: in real time no robot wakes the world, it takes the answers at its
-                // tick (a WaitSet's epoll, the wait of old, rounded its timeout up to the next
-                // millisecond and paced 1 kHz ticks unevenly)
-                !ipc_types::process::pause(&node, slice)
-            };
-            if stop {
-                stopped_by_signal = true;
-                break;
+            let slice = due.saturating_duration_since(now).min(WAIT_SLICE);
+            if !ipc_types::process::pause(self.node, slice) {
+                self.stopped_by_signal = true;
+                return Ok(());
             }
         }
+    }
 
-        let record = runner.advance();
-        if let Some(r) = recorder.as_mut() {
+    /// Lockstep: waits for every present robot's answer, holding still the dead, those silent
+    /// past the liveness deadline and those that miss the answer deadline.
+    fn await_answers(&mut self, pending: &mut Vec<u16>) -> Result<(), WorldError> {
+        let tick = self.runner.world().tick();
+        let deadline = Duration::from_millis(self.config.swarm.answer_deadline_ms);
+        let asked = Instant::now();
+        let mut last_silence_check = Instant::now();
+        loop {
+            let ports = &mut self.ports;
+            ports
+                .inbox
+                .take_answers(&ports.links, pending, &mut self.runner, true);
+            if pending.is_empty() {
+                return Ok(());
+            }
+            if asked.elapsed() >= deadline {
+                for &r in pending.iter() {
+                    warn!(robot = r, tick, "{}", Held::Late);
+                    self.attendance.hold(&mut self.runner, r);
+                }
+                return Ok(());
+            }
+            self.hold_the_dead();
+            if last_silence_check.elapsed() >= SILENCE_CHECK {
+                last_silence_check = Instant::now();
+                self.drain_heartbeats();
+                let now = monotonic_ns();
+                for r in self.attendance.hold_silent(&mut self.runner, pending, now) {
+                    warn!(robot = r, tick, "{}", Held::Silent);
+                }
+            }
+            pending.retain(|&r| self.runner.present(r));
+            let slice = deadline.saturating_sub(asked.elapsed()).min(WAIT_SLICE);
+            // the answers wake it; the tick's start need not look at the signals again
+            self.waited = true;
+            if wait_on_listener(&self.ports.listener, slice)? == Wake::Stop {
+                self.stopped_by_signal = true;
+                return Ok(());
+            }
+        }
+    }
+
+    /// Physics, the tick's record and the notes taken during it, and the status.
+    fn end_tick(&mut self, tick: u64) -> Result<(), WorldError> {
+        let record = self.runner.advance();
+        if let Some(r) = self.recorder.as_mut() {
             r.write(&Record::Tick(record))?;
-            while let Ok(Some(note)) = notes.receive() {
+            for _ in 0..NOTES_PER_TICK {
+                let Ok(Some(note)) = self.ports.notes.receive() else {
+                    break;
+                };
                 let text = note.text();
                 info!(tick, note = %text, "noted");
                 r.write(&Record::Note { tick, text })?;
             }
         }
         // every tick: observers (a fault injector) act on the simulated time
-        publish_status(&runner, true);
+        self.ports
+            .publish_status(&self.runner, self.config.swarm.duration, true);
+        Ok(())
     }
-    let wall = start.elapsed();
-    publish_status(&runner, false);
-    let world = runner.world();
-    if let Some(r) = recorder.as_mut() {
-        r.write(&Record::End {
-            ticks: world.tick(),
-            time: world.time(),
-        })?;
-        r.flush()?;
+
+    fn finish(mut self, wall: Duration) -> Result<WorldRun, WorldError> {
+        self.ports
+            .publish_status(&self.runner, self.config.swarm.duration, false);
+        let world = self.runner.world();
+        if let Some(r) = self.recorder.as_mut() {
+            r.write(&Record::End {
+                ticks: world.tick(),
+                time: world.time(),
+            })?;
+            r.flush()?;
+        }
+        info!(
+            ticks = world.tick(),
+            sim_time = world.time(),
+            wall_s = wall.as_secs_f64(),
+            late_ticks = self.pacer.slips(),
+            unverified = self.ports.inbox.unverified,
+            "world stopped"
+        );
+        Ok(WorldRun {
+            summary: self.runner.stats().summary(),
+            wall,
+            stopped_by_signal: self.stopped_by_signal,
+            late_ticks: self.pacer.slips(),
+        })
     }
-    info!(
-        ticks = world.tick(),
-        sim_time = world.time(),
-        wall_s = wall.as_secs_f64(),
-        late_ticks = pacer.slips(),
-        "world stopped"
-    );
-    Ok(WorldRun {
-        summary: runner.stats().summary(),
-        wall,
-        stopped_by_signal,
-        late_ticks: pacer.slips(),
-    })
 }
 
-/// Marks every robot that has sent a heartbeat since the last call, and has the liveness
-/// thread watch the process each one says it runs in.
-fn drain_heartbeats(
-    heartbeats: &Receiver<Heartbeat>,
-    links: &mut [RobotLink],
-    liveness: &Liveness,
-) {
-    while let Ok(Some(hb)) = heartbeats.receive() {
-        if hb.protocol != PROTOCOL_VERSION {
-            continue;
+/// Most samples taken from one service in one pass: a flood does not hold the world up.
+const SAMPLES_PER_PASS: usize = 256;
+
+/// What the world hears from the robots, each sample held against the process that holds the
+/// identity it claims.
+struct Inbox {
+    heartbeats: Receiver<Heartbeat>,
+    holders: Holders,
+    /// Samples dropped because their publisher does not hold the identity they claim.
+    unverified: u64,
+}
+
+impl Inbox {
+    fn verified_as(
+        &mut self,
+        origin: iceoryx2::identifiers::UniquePublisherId,
+        robot: u16,
+    ) -> bool {
+        let verified = self.holders.origin_of(origin) == Origin::Robot(robot);
+        if !verified {
+            self.unverified += 1;
+            if self.unverified <= 10 || self.unverified.is_power_of_two() {
+                warn!(
+                    claimed = robot,
+                    dropped = self.unverified,
+                    "dropped a sample whose publisher does not hold the robot's identity"
+                );
+            }
         }
-        if let Some(l) = links.iter_mut().find(|l| l.id == hb.robot_id) {
-            // a robot that said it is leaving is not coming back on this heartbeat
-            l.heard = hb.status != Status::Leaving as u8;
-            l.heard_at = Some(Instant::now());
-            if l.heard {
-                liveness.watch(l.id, hb.pid);
+        verified
+    }
+
+    /// Takes every heartbeat that came since the last call, and has the liveness thread watch
+    /// the process that holds each robot's identity.
+    fn drain_heartbeats(&mut self, attendance: &mut Attendance, liveness: &Liveness, now_ns: u64) {
+        for _ in 0..SAMPLES_PER_PASS {
+            let Ok(Some(sample)) = self.heartbeats.receive() else {
+                break;
+            };
+            let (hb, origin) = (*sample, sample.origin());
+            drop(sample);
+            if hb.protocol != PROTOCOL_VERSION || !self.verified_as(origin, hb.robot_id) {
+                continue;
+            }
+            let leaving = hb.status == Status::Leaving as u8;
+            if attendance.heartbeat(hb.robot_id, leaving, now_ns) {
+                liveness.watch(hb.robot_id, publisher_pid(origin));
             }
         }
     }
-}
 
-/// Takes the answers that have arrived; a robot whose answer was taken is no longer pending.
-fn take_answers(
-    links: &[RobotLink],
-    pending: &mut Vec<u16>,
-    runner: &mut WorldRunner,
-    lockstep: bool,
-) {
-    for l in links {
-        while let Ok(Some(sample)) = l.actuations.receive() {
-            let a = *sample;
-            drop(sample);
-            if a.robot_id == l.id && runner.answer(&a, lockstep) {
-                pending.retain(|&p| p != l.id);
+    /// Takes the answers that have arrived; a robot whose answer was taken is no longer
+    /// pending.
+    fn take_answers(
+        &mut self,
+        links: &[RobotLink],
+        pending: &mut Vec<u16>,
+        runner: &mut WorldRunner,
+        lockstep: bool,
+    ) {
+        for l in links {
+            for _ in 0..SAMPLES_PER_PASS {
+                let Ok(Some(sample)) = l.actuations.receive() else {
+                    break;
+                };
+                let (a, origin) = (*sample, sample.origin());
+                drop(sample);
+                if a.robot_id != l.id || !self.verified_as(origin, l.id) {
+                    continue;
+                }
+                match runner.answer(&a, lockstep) {
+                    Ok(true) => pending.retain(|&p| p != l.id),
+                    Ok(false) => {}
+                    Err(why) => warn!(robot = l.id, tick = a.tick, %why, "refused an answer"),
+                }
             }
         }
     }
@@ -576,22 +731,6 @@ impl Drop for Liveness {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
-        }
-    }
-}
-
-/// Holds still every present robot whose process has died.
-fn hold_the_dead(
-    liveness: &Liveness,
-    links: &mut [RobotLink],
-    runner: &mut WorldRunner,
-    tick: u64,
-) {
-    for l in links.iter_mut() {
-        if runner.present(l.id) && !liveness.alive(l.id) {
-            warn!(robot = l.id, tick, "robot is gone: holding its body still");
-            runner.set_present(l.id, false);
-            l.heard = false;
         }
     }
 }

@@ -3,7 +3,8 @@
 //! both drive a [`WorldRunner`], so they produce the same recording.
 
 use ipc_types::messages::{
-    ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, Role, SensorFrame,
+    ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, Role, SensorFrame, flag,
+    is_set,
 };
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
@@ -25,6 +26,7 @@ pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
             dx: n.dx,
             dy: n.dy,
             theta: n.theta,
+            _reserved: [0; 6],
         };
     }
     let (outcome_call, outcome_fed) = reading.outcome.unwrap_or((0, false));
@@ -32,11 +34,12 @@ pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
         protocol: PROTOCOL_VERSION,
         robot_id: id,
         neighbour_count: reading.neighbours.len().min(MAX_NEIGHBOURS) as u16,
-        bump: reading.bump,
-        fed_by_light: reading.fed_by_light,
+        bump: flag(reading.bump),
+        fed_by_light: flag(reading.fed_by_light),
         call: reading.call.unwrap_or(0),
         outcome_call,
-        outcome_fed,
+        outcome_fed: flag(outcome_fed),
+        _reserved: [0; 7],
         tick: reading.tick,
         sim_time: reading.time,
         x: reading.state.x,
@@ -62,10 +65,10 @@ pub fn frame_record(f: &SensorFrame) -> FrameRecord {
         light_left: f.light_left,
         light_right: f.light_right,
         energy: f.energy,
-        bump: f.bump,
-        fed_by_light: f.fed_by_light,
+        bump: is_set(f.bump),
+        fed_by_light: is_set(f.fed_by_light),
         call: f.call,
-        outcome: (f.outcome_call != 0).then_some((f.outcome_call, f.outcome_fed)),
+        outcome: (f.outcome_call != 0).then_some((f.outcome_call, is_set(f.outcome_fed))),
         neighbours: f.neighbours[..usize::from(f.neighbour_count).min(MAX_NEIGHBOURS)]
             .iter()
             .map(|n| (n.robot_id, n.dx, n.dy, n.theta))
@@ -82,7 +85,7 @@ pub fn actuation_record(a: &ActuationFrame) -> ActuationRecord {
         answering_call: a.answering_call,
         activity: a.activity,
         role: a.role,
-        hungry: a.hungry,
+        hungry: is_set(a.hungry),
         place: (a.place_ix, a.place_iy),
         place_visits: a.place_visits,
         learned: a.learned,
@@ -94,19 +97,40 @@ pub fn actuation_record(a: &ActuationFrame) -> ActuationRecord {
         own_kd: a.own_kd,
         p_exp_light: a.p_exp_light,
         p_exp_call: a.p_exp_call,
-        p_sl: a.has_p_sl.then_some(a.p_sl),
-        p_rsp: a.has_p_rsp.then_some(a.p_rsp),
+        p_sl: is_set(a.has_p_sl).then_some(a.p_sl),
+        p_rsp: is_set(a.has_p_rsp).then_some(a.p_rsp),
         group_verdict: (a.group_call != 0).then_some((
             a.group_call,
-            a.group_respond,
+            is_set(a.group_respond),
             a.group_p_rsp,
         )),
     }
 }
 
+/// Why the world refused a robot's answer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnswerRefused {
+    /// It is of another version of the protocol.
+    #[error("it is of protocol {0}")]
+    Protocol(u16),
+    /// A command no body can take.
+    #[error("its {field} is {value}, not a finite number")]
+    NotFinite {
+        /// `torque` or `speed`.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+}
+
 /// The command an actuation asks for, if its numbers are ones a body can take.
-fn command_of(a: &ActuationFrame) -> Option<Command> {
-    (a.torque.is_finite() && a.speed.is_finite()).then_some(Command {
+fn command_of(a: &ActuationFrame) -> Result<Command, AnswerRefused> {
+    for (field, value) in [("torque", a.torque), ("speed", a.speed)] {
+        if !value.is_finite() {
+            return Err(AnswerRefused::NotFinite { field, value });
+        }
+    }
+    Ok(Command {
         torque: a.torque,
         speed: a.speed,
         answering_call: (a.answering_call != 0).then_some(a.answering_call),
@@ -196,21 +220,23 @@ impl WorldRunner {
     }
 
     /// Takes a robot's answer. In lockstep only an answer to the current tick counts; in real
-    /// time the newest command holds whatever tick it answered. Returns whether it was taken.
-    pub fn answer(&mut self, a: &ActuationFrame, lockstep: bool) -> bool {
+    /// time the newest command holds whatever tick it answered. Returns whether it was taken,
+    /// or why it was refused when it asks for what no body can do.
+    pub fn answer(&mut self, a: &ActuationFrame, lockstep: bool) -> Result<bool, AnswerRefused> {
         let tick = self.world.tick();
         let i = usize::from(a.robot_id).wrapping_sub(1);
+        if a.protocol != PROTOCOL_VERSION {
+            return Err(AnswerRefused::Protocol(a.protocol));
+        }
         let fits = if lockstep {
             a.tick == tick
         } else {
             a.tick <= tick
         };
-        if a.protocol != PROTOCOL_VERSION || !fits || !self.present(a.robot_id) {
-            return false;
+        if !fits || !self.present(a.robot_id) {
+            return Ok(false);
         }
-        let Some(cmd) = command_of(a) else {
-            return false;
-        };
+        let cmd = command_of(a)?;
         self.world.command(i, cmd);
         if a.role == Role::Pivot as u8 {
             self.pivot = Some(a.robot_id);
@@ -219,7 +245,7 @@ impl WorldRunner {
         }
         self.actuations.retain(|r| r.robot != a.robot_id);
         self.actuations.push(actuation_record(a));
-        true
+        Ok(true)
     }
 
     /// Puts a tick's frames in the order to hand them out: the reverse of the relay (which runs
@@ -300,7 +326,7 @@ mod tests {
         runner.handout_order(&mut frames);
         assert_eq!(ids(&frames), [4, 3, 2, 1]);
         for (id, role) in [(1, Role::Follower), (2, Role::Pivot), (3, Role::Follower)] {
-            assert!(runner.answer(&answer_of(id, role), false));
+            assert_eq!(runner.answer(&answer_of(id, role), false), Ok(true));
         }
         runner.handout_order(&mut frames);
         assert_eq!(
@@ -309,8 +335,11 @@ mod tests {
             "the relay 1 → 3 → 4 → 2, reversed"
         );
         // the lead moves on: robot 2 answers as a follower, robot 4 as the pivot
-        assert!(runner.answer(&answer_of(2, Role::Follower), false));
-        assert!(runner.answer(&answer_of(4, Role::Pivot), false));
+        assert_eq!(
+            runner.answer(&answer_of(2, Role::Follower), false),
+            Ok(true)
+        );
+        assert_eq!(runner.answer(&answer_of(4, Role::Pivot), false), Ok(true));
         runner.handout_order(&mut frames);
         assert_eq!(ids(&frames), [4, 3, 2, 1]);
     }

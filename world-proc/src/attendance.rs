@@ -1,0 +1,171 @@
+//! Who takes part in the world's ticks: a robot that heartbeats joins at the next tick; one
+//! whose process died, or (in lockstep) that misses its answer deadline or falls silent past
+//! the liveness deadline, is held still until it heartbeats again. The world process and the
+//! simulators apply these rules the same way, on a clock of nanoseconds.
+
+use crate::runner::WorldRunner;
+
+/// Why a robot was held still.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Held {
+    /// Its process died.
+    Dead,
+    /// Lockstep: it did not answer a tick by the answer deadline.
+    Late,
+    /// Lockstep: it was silent past the liveness deadline while the world waited for it.
+    Silent,
+}
+
+impl std::fmt::Display for Held {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Held::Dead => "robot is gone: holding its body still",
+            Held::Late => "no answer within the deadline: holding it still",
+            Held::Silent => "robot has gone silent: holding it still",
+        })
+    }
+}
+
+/// What the world has heard of each robot.
+#[derive(Debug, Clone)]
+pub struct Attendance {
+    /// Heard since it last left or was held: it takes part from the next tick.
+    heard: Vec<bool>,
+    /// When its last heartbeat arrived (ns).
+    heard_at_ns: Vec<Option<u64>>,
+    silence_ns: u64,
+}
+
+impl Attendance {
+    /// A swarm of `robots`, none heard yet; silence past `silence_ns` counts.
+    pub fn new(robots: u16, silence_ns: u64) -> Self {
+        Self {
+            heard: vec![false; usize::from(robots)],
+            heard_at_ns: vec![None; usize::from(robots)],
+            silence_ns,
+        }
+    }
+
+    fn index(&self, robot: u16) -> Option<usize> {
+        usize::from(robot)
+            .checked_sub(1)
+            .filter(|&i| i < self.heard.len())
+    }
+
+    /// A heartbeat of `robot` (verified as its own) arrived at `now_ns`; `leaving`: it said it
+    /// is shutting down. Returns whether the robot is heard now.
+    pub fn heartbeat(&mut self, robot: u16, leaving: bool, now_ns: u64) -> bool {
+        let Some(i) = self.index(robot) else {
+            return false;
+        };
+        // a robot that said it is leaving is not coming back on this heartbeat
+        self.heard[i] = !leaving;
+        self.heard_at_ns[i] = Some(now_ns);
+        self.heard[i]
+    }
+
+    /// Whether `robot` has been heard since it last left or was held.
+    pub fn heard(&self, robot: u16) -> bool {
+        self.index(robot).is_some_and(|i| self.heard[i])
+    }
+
+    /// The robots not heard yet.
+    pub fn missing(&self) -> Vec<u16> {
+        (1..=self.heard.len() as u16)
+            .filter(|&r| !self.heard(r))
+            .collect()
+    }
+
+    /// Holds `robot` still until it heartbeats again.
+    pub fn hold(&mut self, runner: &mut WorldRunner, robot: u16) {
+        runner.set_present(robot, false);
+        if let Some(i) = self.index(robot) {
+            self.heard[i] = false;
+        }
+    }
+
+    /// At a tick's start: robots heard whose nodes are alive join. Returns who joined.
+    pub fn joins(&self, runner: &mut WorldRunner, alive: impl Fn(u16) -> bool) -> Vec<u16> {
+        let joined: Vec<u16> = (1..=self.heard.len() as u16)
+            .filter(|&r| self.heard(r) && !runner.present(r) && alive(r))
+            .collect();
+        for &r in &joined {
+            runner.set_present(r, true);
+        }
+        joined
+    }
+
+    /// Holds still every present robot whose process has died. Returns who was held.
+    pub fn hold_dead(&mut self, runner: &mut WorldRunner, alive: impl Fn(u16) -> bool) -> Vec<u16> {
+        let dead: Vec<u16> = (1..=self.heard.len() as u16)
+            .filter(|&r| runner.present(r) && !alive(r))
+            .collect();
+        for &r in &dead {
+            self.hold(runner, r);
+        }
+        dead
+    }
+
+    /// Lockstep: holds still every robot of `pending` silent past the deadline at `now_ns`,
+    /// and keeps in `pending` only those still present. Returns who was held.
+    pub fn hold_silent(
+        &mut self,
+        runner: &mut WorldRunner,
+        pending: &mut Vec<u16>,
+        now_ns: u64,
+    ) -> Vec<u16> {
+        let silent: Vec<u16> = pending
+            .iter()
+            .copied()
+            .filter(|&r| {
+                self.index(r)
+                    .and_then(|i| self.heard_at_ns[i])
+                    .is_some_and(|t| now_ns.saturating_sub(t) > self.silence_ns)
+            })
+            .collect();
+        for &r in &silent {
+            self.hold(runner, r);
+        }
+        pending.retain(|&r| runner.present(r));
+        silent
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_config::SwarmConfig;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn robots_join_when_heard_and_alive_and_are_held_when_dead_or_silent() {
+        let config = SwarmConfig::default();
+        let mut runner = WorldRunner::new(&config);
+        let mut a = Attendance::new(3, 300 * MS);
+        assert_eq!(a.missing(), vec![1, 2, 3]);
+        assert!(a.heartbeat(1, false, 0));
+        assert!(a.heartbeat(2, false, 0));
+        assert!(!a.heartbeat(3, true, 0), "a leaving robot is not heard");
+        assert_eq!(
+            a.joins(&mut runner, |r| r != 2),
+            vec![1],
+            "robot 2's node is not alive yet"
+        );
+        assert_eq!(a.joins(&mut runner, |_| true), vec![2]);
+        assert_eq!(a.hold_dead(&mut runner, |r| r != 1), vec![1]);
+        assert!(!runner.present(1) && !a.heard(1));
+        let mut pending = vec![2];
+        assert!(
+            a.hold_silent(&mut runner, &mut pending, 200 * MS)
+                .is_empty()
+        );
+        assert_eq!(a.hold_silent(&mut runner, &mut pending, 301 * MS), vec![2]);
+        assert!(pending.is_empty() && !runner.present(2));
+        assert!(
+            a.heartbeat(2, false, 400 * MS),
+            "heard again, it joins again"
+        );
+        assert_eq!(a.joins(&mut runner, |_| true), vec![2]);
+    }
+}
