@@ -12,6 +12,7 @@ macro_rules! say {
 }
 
 pub mod analysis;
+pub mod chaos;
 pub mod fault_bench;
 pub mod faults;
 pub mod figures;

@@ -216,6 +216,37 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         settle: f64,
     },
+    /// Run the deterministic swarm simulator with faults: the real robot members, world runner
+    /// and journals in this process on a simulated clock, under seeded fault schedules (kills
+    /// at any instant, stops, torn and flipped journals, lost, doubled and reordered messages,
+    /// forged messages, impostors). Checks safety after every step and that every live robot
+    /// decides again within 1 s of the last fault; a failing seed replays exactly.
+    Chaos {
+        /// Schedules to run (default: 1000, or as many as fit in --seconds).
+        #[arg(long)]
+        schedules: Option<u64>,
+        /// Wall seconds to run for, at most.
+        #[arg(long, value_name = "SECONDS")]
+        seconds: Option<f64>,
+        /// The first seed; the schedules run are seeds from it on.
+        #[arg(long, default_value_t = 0)]
+        from: u64,
+        /// Threads, each running whole schedules (default: one per CPU).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Replay one seed: its schedule, what happened and its verdict.
+        #[arg(long, value_name = "SEED")]
+        replay: Option<u64>,
+        /// With --replay: print every event of the run.
+        #[arg(long)]
+        trace: bool,
+        /// Write chaos.json, what the schedules showed, into DIR.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// No progress line.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Launch a swarm several times and report the median real-time factor and each process's
     /// peak memory.
     BenchLaunch {
@@ -385,6 +416,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             simulate_command(&config, &out, settle)
         }
         Command::BenchLaunch { swarm, runs, out } => bench_launch(&swarm.options(), runs, &out),
+        Command::Chaos {
+            schedules,
+            seconds,
+            from,
+            threads,
+            replay,
+            trace,
+            out,
+            quiet,
+        } => {
+            let options = swarm_tools::chaos::ChaosOptions {
+                from,
+                schedules: schedules.or(seconds.is_none().then_some(1000)),
+                seconds,
+                threads: threads
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)),
+                replay,
+                trace,
+                quiet,
+            };
+            swarm_tools::chaos::chaos_command(&options, out.as_deref())
+        }
         Command::Figures {
             seed,
             out,
