@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+mod validate;
+
 /// The default configuration, as kept in the repository.
 pub const DEFAULT_TOML: &str = include_str!("../swarm.toml");
 
@@ -581,333 +583,6 @@ impl SwarmConfig {
     pub fn substeps(&self) -> u32 {
         (self.control_dt() / self.swarm.physics_dt).round() as u32
     }
-
-    /// Checks every rule of the model; the first broken one is returned.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let s = &self.swarm;
-        if s.robots == 0 || s.robots > MAX_ROBOTS {
-            return Err(invalid(
-                "swarm.robots",
-                s.robots,
-                format!("must be between 1 and {MAX_ROBOTS}"),
-            ));
-        }
-        non_negative("swarm.duration", s.duration)?;
-        positive("swarm.control_hz", s.control_hz)?;
-        positive("swarm.physics_dt", s.physics_dt)?;
-        let steps = self.control_dt() / s.physics_dt;
-        if steps < 1.0 || (steps - steps.round()).abs() > 1e-6 {
-            return Err(invalid(
-                "swarm.physics_dt",
-                s.physics_dt,
-                format!(
-                    "must divide the control period 1/control_hz = {} s a whole number of times",
-                    self.control_dt()
-                ),
-            ));
-        }
-        if s.answer_deadline_ms == 0 {
-            return Err(invalid("swarm.answer_deadline_ms", 0, "must be positive"));
-        }
-
-        let l = &self.liveness;
-        if l.heartbeat_ms == 0 {
-            return Err(invalid("liveness.heartbeat_ms", 0, "must be positive"));
-        }
-        if l.deadline_ms <= l.heartbeat_ms {
-            return Err(invalid(
-                "liveness.deadline_ms",
-                l.deadline_ms,
-                format!(
-                    "must exceed liveness.heartbeat_ms = {}, else every robot looks hung",
-                    l.heartbeat_ms
-                ),
-            ));
-        }
-
-        if self.memory.compact_every == 0 {
-            return Err(invalid("memory.compact_every", 0, "must be at least 1"));
-        }
-
-        let p = &self.plant;
-        positive("plant.mass", p.mass)?;
-        positive("plant.spring", p.spring)?;
-        positive("plant.damping", p.damping)?;
-        positive("plant.radius", p.radius)?;
-
-        let g = &self.gains;
-        for (field, v) in [
-            ("gains.kp0", g.kp0),
-            ("gains.kd0", g.kd0),
-            ("gains.kps", g.kps),
-            ("gains.kds", g.kds),
-            ("gains.s1", g.s1),
-            ("gains.s2", g.s2),
-            ("gains.cell_size", g.cell_size),
-        ] {
-            positive(field, v)?;
-        }
-        if g.kp0 <= p.spring {
-            return Err(invalid(
-                "gains.kp0",
-                g.kp0,
-                format!(
-                    "must exceed plant.spring (k) = {}, else the robot cannot turn",
-                    p.spring
-                ),
-            ));
-        }
-        if g.kp0 <= g.kd0 {
-            return Err(invalid(
-                "gains.kp0",
-                g.kp0,
-                format!("must exceed gains.kd0 = {} (the paper's kp0 > kd0)", g.kd0),
-            ));
-        }
-        if g.kps < g.kp0 {
-            return Err(invalid(
-                "gains.kps",
-                g.kps,
-                format!(
-                    "is a saturation and may not be below its start gains.kp0 = {}",
-                    g.kp0
-                ),
-            ));
-        }
-        if g.kds < g.kd0 {
-            return Err(invalid(
-                "gains.kds",
-                g.kds,
-                format!(
-                    "is a saturation and may not be below its start gains.kd0 = {}",
-                    g.kd0
-                ),
-            ));
-        }
-
-        let d = &self.decision;
-        unit_open_closed("decision.mood_weight", d.mood_weight)?;
-        positive("decision.learning_rate", d.learning_rate)?;
-        positive("decision.unlearn_penalty", d.unlearn_penalty)?;
-        non_negative("decision.p_exp_min", d.p_exp_min)?;
-        finite("decision.act_threshold", d.act_threshold)?;
-        if d.act_threshold <= 0.0 || d.act_threshold >= 1.0 {
-            return Err(invalid(
-                "decision.act_threshold",
-                d.act_threshold,
-                "must lie strictly between 0 and 1",
-            ));
-        }
-        positive("decision.interval", d.interval)?;
-
-        let n = &self.senses;
-        positive("senses.happiness_threshold", n.happiness_threshold)?;
-        positive("senses.hunger_threshold", n.hunger_threshold)?;
-        positive("senses.eye_angle_deg", n.eye_angle_deg)?;
-        if n.eye_angle_deg >= 90.0 {
-            return Err(invalid(
-                "senses.eye_angle_deg",
-                n.eye_angle_deg,
-                "must be below 90, else the eyes do not look ahead",
-            ));
-        }
-        positive("senses.eye_offset", n.eye_offset)?;
-        positive("senses.sense_range", n.sense_range)?;
-        non_negative("senses.light_noise_std", n.light_noise_std)?;
-
-        let m = &self.motion;
-        positive("motion.cruise_speed", m.cruise_speed)?;
-        positive("motion.max_speed", m.max_speed)?;
-        if m.cruise_speed > m.max_speed {
-            return Err(invalid(
-                "motion.cruise_speed",
-                m.cruise_speed,
-                format!("may not exceed motion.max_speed = {}", m.max_speed),
-            ));
-        }
-        positive("motion.photo_gain", m.photo_gain)?;
-        positive("motion.max_heading_offset", m.max_heading_offset)?;
-        positive("motion.wander_interval", m.wander_interval)?;
-        positive("motion.wander_turn", m.wander_turn)?;
-
-        let r = &self.reflex;
-        positive("reflex.stuck_eps", r.stuck_eps)?;
-        positive("reflex.stuck_time", r.stuck_time)?;
-        positive("reflex.escape_time", r.escape_time)?;
-        positive("reflex.escape_speed", r.escape_speed)?;
-        if r.escape_speed > m.max_speed {
-            return Err(invalid(
-                "reflex.escape_speed",
-                r.escape_speed,
-                format!("may not exceed motion.max_speed = {}", m.max_speed),
-            ));
-        }
-        positive("reflex.escape_turn", r.escape_turn)?;
-
-        let e = &self.energy;
-        positive("energy.max", e.max)?;
-        non_negative("energy.initial", e.initial)?;
-        if e.initial > e.max {
-            return Err(invalid(
-                "energy.initial",
-                e.initial,
-                format!("may not exceed energy.max = {}", e.max),
-            ));
-        }
-        positive("energy.decay", e.decay)?;
-        positive("energy.feed_rate", e.feed_rate)?;
-        positive("energy.home_meal", e.home_meal)?;
-        if n.hunger_threshold >= e.max {
-            return Err(invalid(
-                "senses.hunger_threshold",
-                n.hunger_threshold,
-                format!(
-                    "must be below energy.max = {}, else the robot is never sated",
-                    e.max
-                ),
-            ));
-        }
-
-        let c = &self.calls;
-        non_negative("calls.first", c.first)?;
-        positive("calls.period", c.period)?;
-        positive("calls.window", c.window)?;
-        if c.window > c.period {
-            return Err(invalid(
-                "calls.window",
-                c.window,
-                format!(
-                    "may not exceed calls.period = {}: calls would overlap",
-                    c.period
-                ),
-            ));
-        }
-        unit_closed("calls.reward_probability", c.reward_probability)?;
-
-        let a = &self.arena;
-        positive("arena.width", a.width)?;
-        positive("arena.height", a.height)?;
-        positive("arena.start_spacing", a.start_spacing)?;
-        if a.start_spacing < 2.0 * p.radius {
-            return Err(invalid(
-                "arena.start_spacing",
-                a.start_spacing,
-                format!(
-                    "must be at least two body radii ({}), else robots start inside each other",
-                    2.0 * p.radius
-                ),
-            ));
-        }
-        let h = &self.home;
-        positive("home.radius", h.radius)?;
-        inside_arena("home", h.x, h.y, a)?;
-
-        if self.lights.is_empty() {
-            return Err(invalid(
-                "lights",
-                "[]",
-                "must hold at least one light: light is the robots' food",
-            ));
-        }
-        for (i, l) in self.lights.iter().enumerate() {
-            inside_arena(&format!("lights[{i}]"), l.x, l.y, a)?;
-            positive(&format!("lights[{i}].intensity"), l.intensity)?;
-            positive(&format!("lights[{i}].d0"), l.d0)?;
-        }
-        for (i, m) in self.light_moves.iter().enumerate() {
-            let at = format!("light_moves[{i}]");
-            non_negative(&format!("{at}.at"), m.at)?;
-            if m.light >= self.lights.len() {
-                return Err(invalid(
-                    &format!("{at}.light"),
-                    m.light,
-                    format!("names no light: there are {}", self.lights.len()),
-                ));
-            }
-            inside_arena(&at, m.x, m.y, a)?;
-        }
-        for (i, o) in self.obstacles.iter().enumerate() {
-            let at = format!("obstacles[{i}]");
-            match *o {
-                Obstacle::Circle { x, y, radius } => {
-                    inside_arena(&at, x, y, a)?;
-                    positive(&format!("{at}.radius"), radius)?;
-                }
-                Obstacle::Box {
-                    x,
-                    y,
-                    width,
-                    height,
-                } => {
-                    inside_arena(&at, x, y, a)?;
-                    positive(&format!("{at}.width"), width)?;
-                    positive(&format!("{at}.height"), height)?;
-                }
-            }
-        }
-
-        let f = &self.formation;
-        positive("formation.spacing", f.spacing)?;
-        if f.spacing < 2.0 * p.radius {
-            return Err(invalid(
-                "formation.spacing",
-                f.spacing,
-                format!(
-                    "must be at least two body radii ({}): slots would overlap",
-                    2.0 * p.radius
-                ),
-            ));
-        }
-        non_negative("formation.slot_gain", f.slot_gain)?;
-        non_negative("formation.max_slot_correction", f.max_slot_correction)?;
-        non_negative("formation.speed_gain", f.speed_gain)?;
-        positive("formation.slot_tolerance", f.slot_tolerance)?;
-        non_negative("formation.lead_margin", f.lead_margin)?;
-        non_negative("formation.lead_dwell", f.lead_dwell)?;
-        if f.round_ticks == 0 {
-            return Err(invalid("formation.round_ticks", 0, "must be at least 1"));
-        }
-        positive("formation.max_lead_turn", f.max_lead_turn)?;
-        positive("formation.lead_slowdown", f.lead_slowdown)?;
-        if f.relay_timeout_ms == 0 {
-            return Err(invalid("formation.relay_timeout_ms", 0, "must be positive"));
-        }
-
-        let fig = &self.figures;
-        if fig.trials == 0 {
-            return Err(invalid("figures.trials", 0, "must be at least 1"));
-        }
-        unit_closed("figures.p_find_seeking", fig.p_find_seeking)?;
-        unit_closed("figures.p_find_wandering", fig.p_find_wandering)?;
-        if fig.visits == 0 {
-            return Err(invalid("figures.visits", 0, "must be at least 1"));
-        }
-        if fig.robots == 0 || fig.robots > MAX_ROBOTS {
-            return Err(invalid(
-                "figures.robots",
-                fig.robots,
-                format!("must be between 1 and {MAX_ROBOTS}"),
-            ));
-        }
-        if fig.response_visits.is_empty()
-            || fig.response_visits.windows(2).any(|w| w[0] >= w[1])
-            || fig.response_visits[0] == 0
-            || fig.response_visits.iter().any(|&v| v > fig.visits)
-        {
-            return Err(invalid(
-                "figures.response_visits",
-                format!("{:?}", fig.response_visits),
-                format!(
-                    "must be visits in strictly increasing order within 1..={}",
-                    fig.visits
-                ),
-            ));
-        }
-        finite("figures.theta0", fig.theta0)?;
-        finite("figures.theta_ref", fig.theta_ref)?;
-        positive("figures.response_duration", fig.response_duration)?;
-        Ok(())
-    }
 }
 
 /// Lays `overlay` onto `base`, refusing keys that `base` does not have.
@@ -943,79 +618,6 @@ fn overlay_table(
             },
             Some(slot) => *slot = value,
         }
-    }
-    Ok(())
-}
-
-fn invalid(field: &str, value: impl std::fmt::Display, rule: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid {
-        origin: "configuration".to_string(),
-        field: field.to_string(),
-        value: value.to_string(),
-        rule: rule.into(),
-    }
-}
-
-fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "is not a finite number"))
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    finite(field, v)?;
-    if v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must be positive"))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    finite(field, v)?;
-    if v >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "may not be negative"))
-    }
-}
-
-fn unit_closed(field: &str, v: f64) -> Result<(), ConfigError> {
-    finite(field, v)?;
-    if (0.0..=1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "is a probability and must lie in [0, 1]"))
-    }
-}
-
-fn unit_open_closed(field: &str, v: f64) -> Result<(), ConfigError> {
-    finite(field, v)?;
-    if v > 0.0 && v <= 1.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must lie in (0, 1]"))
-    }
-}
-
-fn inside_arena(field: &str, x: f64, y: f64, a: &ArenaParams) -> Result<(), ConfigError> {
-    finite(&format!("{field}.x"), x)?;
-    finite(&format!("{field}.y"), y)?;
-    if !(0.0..=a.width).contains(&x) {
-        return Err(invalid(
-            &format!("{field}.x"),
-            x,
-            format!("must lie inside the arena, 0..={}", a.width),
-        ));
-    }
-    if !(0.0..=a.height).contains(&y) {
-        return Err(invalid(
-            &format!("{field}.y"),
-            y,
-            format!("must lie inside the arena, 0..={}", a.height),
-        ));
     }
     Ok(())
 }
@@ -1126,6 +728,36 @@ mod tests {
     fn negative_sizes_are_refused_at_the_type() {
         let e = err("[swarm]\nrobots = -2\n");
         assert!(e.contains("`swarm.robots`"), "{e}");
+    }
+
+    #[test]
+    fn values_beyond_their_range_are_refused_before_the_physics_can_diverge() {
+        let e = err("[plant]\nmass = 1e-300\n");
+        assert!(
+            e.contains("plant.mass = 0.000000") || e.contains("plant.mass = 1e-300"),
+            "{e}"
+        );
+        assert!(e.contains("may not be below 0.001"), "{e}");
+        let e = err("[gains]\nkp0 = 1e308\n");
+        assert!(
+            e.contains("gains.kp0") && e.contains("may not exceed 1000"),
+            "{e}"
+        );
+        // within each range, but together beyond what the 1 ms RK4 substep integrates
+        let e = err("[plant]\nmass = 0.002\n[gains]\nkps = 900.0\nkds = 900.0\n");
+        assert!(
+            e.contains("plant.mass = 0.002") && e.contains("would diverge"),
+            "{e}"
+        );
+        assert!(err("[motion]\nmax_speed = 1e9\n").contains("motion.max_speed"));
+        assert!(
+            err("[swarm]\nanswer_deadline_ms = 99999999\n").contains("swarm.answer_deadline_ms")
+        );
+        let e = err("[liveness]\nresync_ms = 50\n");
+        assert!(
+            e.contains("liveness.resync_ms = 50 must exceed liveness.heartbeat_ms = 50"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -53,6 +53,16 @@ pub enum IpcError {
         /// The holder's pid, when it could be read.
         pid: Option<u32>,
     },
+    /// A live process of the swarm holds a node: the swarm is in use.
+    #[error("swarm `{swarm}` is in use: its node {node} lives{}", pid.map(|p| format!(" (pid {p})")).unwrap_or_default())]
+    InUse {
+        /// The swarm.
+        swarm: String,
+        /// The live node's name.
+        node: String,
+        /// Its process.
+        pid: Option<u32>,
+    },
     /// iceoryx2 refused to create or open something.
     #[error("cannot {action} `{name}`: {detail}")]
     Port {
@@ -64,13 +74,14 @@ pub enum IpcError {
         detail: String,
     },
     /// A file of the namespace could not be used.
-    #[error("cannot {action} {path}: {source}")]
+    #[error("cannot {action} {path}")]
     Io {
         /// What was being done.
         action: &'static str,
         /// The file.
         path: PathBuf,
         /// What the OS said.
+        #[source]
         source: std::io::Error,
     },
 }

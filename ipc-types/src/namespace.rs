@@ -426,6 +426,39 @@ impl Namespace {
         files
     }
 
+    /// Removes what an earlier run of this swarm left when nothing of it lives (its launcher
+    /// was killed, say, and its processes died with it); returns how many files went. A swarm
+    /// of which a process still holds its lock, or has a live node, is refused: it runs.
+    pub fn clear_if_abandoned(&self) -> Result<usize, IpcError> {
+        if self.files().is_empty() {
+            return Ok(0);
+        }
+        for entry in std::fs::read_dir(self.root())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let path = entry.path();
+            let Some(name) = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.strip_suffix(".lock"))
+            else {
+                continue;
+            };
+            // taking the lock says nobody holds it; it is let go at once
+            drop(self.lock_process(name)?);
+        }
+        if let Some(live) = self.nodes()?.into_iter().find(|n| n.alive) {
+            return Err(IpcError::InUse {
+                swarm: self.id.clone(),
+                node: live.name.unwrap_or_else(|| "(unnamed)".to_string()),
+                pid: live.pid,
+            });
+        }
+        self.remove_files()
+    }
+
     /// Removes every file of this swarm. Call it only when no process of the swarm is left.
     pub fn remove_files(&self) -> Result<usize, IpcError> {
         let files = self.files();
@@ -551,6 +584,31 @@ mod tests {
             );
             n.remove_files().unwrap();
         }
+    }
+
+    #[test]
+    fn an_abandoned_namespace_is_cleared_and_a_live_one_refused() {
+        let ns = Namespace::new(&format!("abandon-{}", std::process::id() % 100_000)).unwrap();
+        assert_eq!(ns.clear_if_abandoned().unwrap(), 0, "nothing to clear");
+        // a run whose processes are gone: a lock nobody holds, a node that was dropped
+        drop(ns.lock_process("world").unwrap());
+        drop(ns.create_node("world").unwrap());
+        assert!(!ns.files().is_empty());
+        assert!(ns.clear_if_abandoned().unwrap() > 0);
+        assert!(ns.files().is_empty());
+        // a live process's lock, then a live node, refuse
+        let held = ns.lock_process("robot-1").unwrap();
+        let e = ns.clear_if_abandoned().unwrap_err();
+        assert!(matches!(e, IpcError::AlreadyRunning { .. }), "{e}");
+        drop(held);
+        let node = ns.create_node("observer").unwrap();
+        let e = ns.clear_if_abandoned().unwrap_err();
+        assert!(
+            e.to_string().contains("is in use: its node observer lives"),
+            "{e}"
+        );
+        drop(node);
+        ns.remove_files().unwrap();
     }
 
     #[test]

@@ -64,7 +64,10 @@ impl RoundTiming {
 #[derive(Debug, Clone)]
 struct Partial {
     hops: u16,
-    reports: u16,
+    /// Members of the roster it ran over: each reports it once.
+    members: u16,
+    /// Who has reported it.
+    reported: u64,
     first_ns: u64,
     broadcast_ns: u64,
     last_received_ns: u64,
@@ -90,11 +93,23 @@ impl RoundLegs {
     }
 }
 
-/// Gathers round reports into rounds.
+/// Gathers round reports into rounds: a round is complete once every member of the roster it
+/// ran over has reported it, and counts once.
 #[derive(Debug, Default)]
 pub struct RoundTracker {
     open: HashMap<(u64, u64), Partial>,
     done: Vec<RoundTiming>,
+    closed: BTreeSet<(u64, u64)>,
+}
+
+/// A report's stamps are in order (first send, broadcast, receipt) and within a minute of each
+/// other: anything else is not a round this runtime ran.
+fn plausible(r: &RoundReport) -> bool {
+    const MINUTE_NS: u64 = 60_000_000_000;
+    r.first_ns <= r.broadcast_ns
+        && r.broadcast_ns <= r.received_ns
+        && r.received_ns - r.first_ns <= MINUTE_NS
+        && (1..=64).contains(&r.robot_id)
 }
 
 impl RoundTracker {
@@ -103,19 +118,27 @@ impl RoundTracker {
         Self::default()
     }
 
-    /// Takes one member's report.
+    /// Takes one member's report (its publisher checked by the caller).
     pub fn observe(&mut self, r: &RoundReport) {
         let key = (r.epoch, r.round);
+        if self.closed.contains(&key) || !plausible(r) {
+            return;
+        }
         let p = self.open.entry(key).or_insert(Partial {
             hops: r.hops,
-            reports: 0,
+            members: r.members.max(r.hops),
+            reported: 0,
             first_ns: r.first_ns,
             broadcast_ns: r.broadcast_ns,
             last_received_ns: 0,
             sent_ns: vec![0; usize::from(r.hops)],
             followers_received_ns: 0,
         });
-        p.reports += 1;
+        let bit = 1u64 << (r.robot_id - 1);
+        if p.reported & bit != 0 {
+            return;
+        }
+        p.reported |= bit;
         p.last_received_ns = p.last_received_ns.max(r.received_ns);
         let place = usize::from(r.position);
         if let Some(s) = p.sent_ns.get_mut(place) {
@@ -124,9 +147,10 @@ impl RoundTracker {
         if place + 1 < usize::from(p.hops) {
             p.followers_received_ns = p.followers_received_ns.max(r.received_ns);
         }
-        if p.reports >= p.hops
+        if p.reported.count_ones() >= u32::from(p.members)
             && let Some(p) = self.open.remove(&key)
         {
+            self.closed.insert(key);
             self.done.push(RoundTiming {
                 epoch: key.0,
                 round: key.1,
@@ -299,6 +323,46 @@ mod tests {
         assert_eq!(legs.end_to_end(), 8_000);
         t.observe(&report(1, 2, 9_000));
         assert_eq!(t.incomplete(), 1);
+    }
+
+    #[test]
+    fn a_short_fold_counts_once_when_every_member_of_the_roster_reported() {
+        // 32 members, a fold of 10 (the relay timed out before the rest): one round, once
+        let mut t = RoundTracker::new();
+        for robot in 1..=32 {
+            t.observe(&RoundReport {
+                hops: 10,
+                members: 32,
+                ..report(robot, 4, 9_000)
+            });
+            assert_eq!(
+                t.complete().len(),
+                usize::from(robot == 32),
+                "after robot {robot}"
+            );
+        }
+        // a report again, or a late one, adds nothing
+        t.observe(&RoundReport {
+            hops: 10,
+            members: 32,
+            ..report(1, 4, 9_500)
+        });
+        assert_eq!((t.complete().len(), t.incomplete()), (1, 0));
+    }
+
+    #[test]
+    fn reports_with_stamps_out_of_order_or_far_apart_are_not_rounds() {
+        let mut t = RoundTracker::new();
+        t.observe(&RoundReport {
+            received_ns: 1,
+            ..report(1, 1, 0)
+        });
+        t.observe(&RoundReport {
+            first_ns: 0,
+            received_ns: 2_018_566_267_000_000,
+            ..report(2, 1, 0)
+        });
+        assert_eq!((t.complete().len(), t.incomplete()), (0, 0));
     }
 
     #[test]

@@ -153,13 +153,14 @@ pub enum Record {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// The OS refused.
-    #[error("{action} {path}: {source}")]
+    #[error("cannot {action} {path}")]
     Io {
         /// What was being done.
         action: &'static str,
         /// The file.
         path: PathBuf,
         /// What the OS said.
+        #[source]
         source: std::io::Error,
     },
     /// Not a recording, or of another format version.
@@ -243,63 +244,82 @@ impl Recorder {
 
 /// Reads every record of the recording at `path`.
 pub fn read_recording(path: &Path) -> Result<Vec<Record>, RecordingError> {
-    let io = |action, source| RecordingError::Io {
-        action,
+    let (records, damage) = read_recording_until_damage(path)?;
+    match damage {
+        Some(e) => Err(e),
+        None => Ok(records),
+    }
+}
+
+/// Reads the records of the recording at `path` up to the first damaged one (a world killed
+/// while it wrote leaves a torn end), and what was wrong there.
+pub fn read_recording_until_damage(
+    path: &Path,
+) -> Result<(Vec<Record>, Option<RecordingError>), RecordingError> {
+    let file = File::open(path).map_err(|source| RecordingError::Io {
+        action: "open",
         path: path.to_path_buf(),
         source,
-    };
-    let file = File::open(path).map_err(|e| io("open", e))?;
+    })?;
     let mut input = BufReader::new(file);
+    let not_ours = || RecordingError::NotARecording {
+        path: path.to_path_buf(),
+    };
     let mut magic = [0u8; 8];
-    input
-        .read_exact(&mut magic)
-        .map_err(|_| RecordingError::NotARecording {
-            path: path.to_path_buf(),
-        })?;
+    input.read_exact(&mut magic).map_err(|_| not_ours())?;
     if &magic != MAGIC {
-        return Err(RecordingError::NotARecording {
-            path: path.to_path_buf(),
-        });
+        return Err(not_ours());
     }
     let mut records = Vec::new();
     let mut buf = Vec::new();
     loop {
-        let mut len = [0u8; 4];
-        match input.read_exact(&mut len) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
-            Err(e) => return Err(io("read", e)),
-        }
-        let corrupt = |detail: String| RecordingError::Corrupt {
-            path: path.to_path_buf(),
-            index: records.len(),
-            detail,
+        let record = match next_record(&mut input, &mut buf) {
+            Ok(Some(r)) => r,
+            Ok(None) => return Ok((records, None)),
+            Err(detail) => {
+                let index = records.len();
+                let path = path.to_path_buf();
+                let e = RecordingError::Corrupt {
+                    path,
+                    index,
+                    detail,
+                };
+                return Ok((records, Some(e)));
+            }
         };
-        let len = u32::from_le_bytes(len);
-        if len > MAX_RECORD {
-            return Err(corrupt(format!("length {len} is implausible")));
-        }
-        buf.resize(len as usize, 0);
-        input
-            .read_exact(&mut buf)
-            .map_err(|e| corrupt(format!("truncated: {e}")))?;
-        let record: Record = postcard::from_bytes(&buf).map_err(|e| corrupt(e.to_string()))?;
-        if records.is_empty()
-            && !matches!(
-                record,
-                Record::Header {
-                    format: FORMAT_VERSION,
-                    ..
-                }
-            )
-        {
-            return Err(RecordingError::NotARecording {
-                path: path.to_path_buf(),
-            });
+        let header = matches!(
+            record,
+            Record::Header {
+                format: FORMAT_VERSION,
+                ..
+            }
+        );
+        if records.is_empty() && !header {
+            return Err(not_ours());
         }
         records.push(record);
     }
-    Ok(records)
+}
+
+/// The next record of `input`, `None` at a clean end; else what is wrong.
+fn next_record(input: &mut impl Read, buf: &mut Vec<u8>) -> Result<Option<Record>, String> {
+    let mut len = [0u8; 4];
+    match input.read_exact(&mut len) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(None),
+        Err(e) => return Err(e.to_string()),
+    }
+    let len = u32::from_le_bytes(len);
+    if len > MAX_RECORD {
+        return Err(format!("length {len} is implausible"));
+    }
+    buf.resize(len as usize, 0);
+    input
+        .read_exact(buf)
+        .map_err(|e| format!("truncated ({e})"))?;
+    postcard::from_bytes(buf)
+        .map(Some)
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
