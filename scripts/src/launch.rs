@@ -5,12 +5,14 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use ipc_types::services::{self, ServiceLimits};
+use ipc_types::messages::{GroupBroadcast, RoundReport, WorldStatus};
+use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
+use ipc_types::{Holders, Origin};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
-use world_proc::recording::{Record, read_recording};
+use world_proc::recording::{Record, read_recording_until_damage};
 use world_proc::stats::{RobotSummary, RunStats};
 
 use crate::faults::Injector;
@@ -104,6 +106,16 @@ pub struct LaunchSummary {
     pub epochs: Vec<(u64, u32, u16)>,
     /// What the fault plan did and the supervisor saw, in order.
     pub faults: Vec<String>,
+    /// Files a killed launch of this swarm had left, removed before it started.
+    pub cleared_before_start: usize,
+    /// How it ended (and so the exit code).
+    pub end: RunEnd,
+    /// How the world died, if it did.
+    pub world_died: Option<String>,
+    /// Robots the supervisor gave up on.
+    pub given_up: Vec<u16>,
+    /// Where the recording stopped being readable, if it did (a world killed mid-write).
+    pub recording_damage: Option<String>,
 }
 
 /// The decision rounds of a launch, as their members reported them.
@@ -170,86 +182,154 @@ pub fn resolve_config(options: &LaunchOptions) -> anyhow::Result<SwarmConfig> {
     Ok(config)
 }
 
-/// Runs a swarm to its end (or to Ctrl-C) and writes the run directory.
-pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary)> {
-    let config = resolve_config(options)?;
-    let plan = match &options.faults {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading the fault plan {}", path.display()))?;
-            crate::faults::parse_plan(&text, config.swarm.robots)
-                .with_context(|| format!("in {}", path.display()))?
+/// How a launch ended, and the exit code `swarm launch` gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunEnd {
+    /// It ran its duration (or until Ctrl-C): exit 0.
+    Finished,
+    /// The world process died: exit 3.
+    WorldDied,
+    /// The supervisor gave up on a robot (it died too often, or refused its memory): exit 4.
+    GaveUp,
+    /// A swarm of two or more robots decided no round at all: exit 5.
+    NoRounds,
+}
+
+impl RunEnd {
+    /// The exit code of `swarm launch` for this end.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            RunEnd::Finished => 0,
+            RunEnd::WorldDied => 3,
+            RunEnd::GaveUp => 4,
+            RunEnd::NoRounds => 5,
         }
-        None => Vec::new(),
+    }
+}
+
+/// What the launcher saw while the swarm ran.
+struct Watched {
+    tracker: RoundTracker,
+    faults: Vec<String>,
+    peaks: Vec<(String, Option<u32>, Option<u64>)>,
+    interrupted: bool,
+    endings: Vec<Ending>,
+    removed: usize,
+    /// How the world ended, if it ended by itself, and the last tick it reported.
+    world_exit: Option<std::process::ExitStatus>,
+    last_tick: u64,
+    given_up: Vec<u16>,
+}
+
+/// The fault plan of `options`, checked against the swarm's size.
+fn read_plan(options: &LaunchOptions, robots: u16) -> anyhow::Result<Vec<crate::faults::Fault>> {
+    let Some(path) = &options.faults else {
+        return Ok(Vec::new());
     };
-    let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
-    let out = match &options.out {
-        Some(o) => o.clone(),
-        None => {
-            let secs = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or_default();
-            PathBuf::from("runs").join(format!("{secs}-{swarm}"))
-        }
-    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the fault plan {}", path.display()))?;
+    crate::faults::parse_plan(&text, robots).with_context(|| format!("in {}", path.display()))
+}
+
+/// The run directory: `--out`, or `runs/<unix time>-<swarm id>`.
+fn run_dir(options: &LaunchOptions, swarm: &str) -> PathBuf {
+    options.out.clone().unwrap_or_else(|| {
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or_default();
+        PathBuf::from("runs").join(format!("{secs}-{swarm}"))
+    })
+}
+
+/// Makes the run directory and what the processes need in it; returns what to start.
+fn prepare(
+    out: &Path,
+    config: &SwarmConfig,
+    swarm: &str,
+    options: &LaunchOptions,
+) -> anyhow::Result<SwarmSpec> {
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
-    let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
-    let recording = out.join("recording.bin");
-    let report = out.join("world-report.json");
-    let spec = SwarmSpec {
-        swarm: swarm.clone(),
+    Ok(SwarmSpec {
+        swarm: swarm.to_string(),
         config: config_path,
         robots: config.swarm.robots,
-        record: Some(recording.clone()),
-        report: Some(report.clone()),
+        record: Some(out.join("recording.bin")),
+        report: Some(out.join("world-report.json")),
         logs: Some(logs),
         startup_timeout: 30.0,
         env: Vec::new(),
         state: Some(options.state.clone().unwrap_or_else(|| out.join("state"))),
-    };
+    })
+}
 
-    // an observer of the world's progress, in the swarm's namespace
-    let ns = ipc_types::Namespace::new(&swarm)?;
-    let node = ns.create_node("observer-launch")?;
-    let limits = ServiceLimits::for_swarm(config.swarm.robots);
-    let status = services::receiver(&services::world_status(&node, &limits)?)?;
-    let stats = services::receiver(&services::stats(&node, &limits)?)?;
-    let broadcasts = services::receiver(&services::broadcast(&node, &limits)?)?;
-    let notes = services::sender(&services::notes(&node, &limits)?)?;
-    let mut tracker = RoundTracker::new();
-    let mut injector = Injector::new(plan, config.swarm.robots, options.fault_seed);
+/// Runs a swarm to its end (or to Ctrl-C) and writes the run directory. Every argument is
+/// checked before anything is made; what a killed launch of the same swarm left is removed
+/// first (a swarm that still runs is refused).
+pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary)> {
+    let config = resolve_config(options)?;
+    let plan = read_plan(options, config.swarm.robots)?;
+    let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
+    let ns = ipc_types::Namespace::new(&swarm).context("--swarm")?;
+    let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
+    let cleared = ns.clear_if_abandoned()?;
+    let out = run_dir(options, &swarm);
+    let spec = prepare(&out, &config, &swarm, options)?;
+    let watched = watch(&ns, &config, options, plan, programs, spec)?;
+    let summary = summarize(&out, &config, swarm, cleared, watched)?;
+    let json = serde_json::to_string_pretty(&summary)?;
+    std::fs::write(out.join("summary.json"), json)?;
+    Ok((out, summary))
+}
+
+/// Starts the swarm, carries out the plan, restarts the dead when asked, and watches until the
+/// world ends (or Ctrl-C); then ends every process and removes the namespace's files.
+fn watch(
+    ns: &ipc_types::Namespace,
+    config: &SwarmConfig,
+    options: &LaunchOptions,
+    plan: Vec<crate::faults::Fault>,
+    programs: Programs,
+    spec: SwarmSpec,
+) -> anyhow::Result<Watched> {
+    let robots = config.swarm.robots;
+    let mut observer = Observer::open(ns, robots)?;
+    let mut injector = Injector::new(plan, robots, options.fault_seed);
     let policy = RespawnPolicy::default();
-    let mut faults: Vec<String> = Vec::new();
-    let mut sim_time = 0.0;
-    let mut pivot: Option<u16> = None;
-
     let mut running = RunningSwarm::launch(programs, spec)?;
     let progress = Progress::new(config.swarm.duration, options.quiet);
-    let mut peaks: Vec<(String, Option<u32>, Option<u64>)> = std::iter::once("world".to_string())
-        .chain((1..=config.swarm.robots).map(|i| format!("robot-{i}")))
-        .map(|p| (p, None, None))
-        .collect();
-    let mut interrupted = false;
+    let mut w = Watched {
+        tracker: RoundTracker::new(),
+        faults: Vec::new(),
+        peaks: std::iter::once("world".to_string())
+            .chain((1..=robots).map(|i| format!("robot-{i}")))
+            .map(|p| (p, None, None))
+            .collect(),
+        interrupted: false,
+        endings: Vec::new(),
+        removed: 0,
+        world_exit: None,
+        last_tick: 0,
+        given_up: Vec::new(),
+    };
     let mut last_peaks = Instant::now() - Duration::from_secs(1);
     loop {
-        while let Ok(Some(s)) = status.receive() {
-            sim_time = s.sim_time;
-            progress.show(s.sim_time, s.robots_present);
-        }
-        while let Ok(Some(r)) = stats.receive() {
-            tracker.observe(&r);
-        }
-        while let Ok(Some(b)) = broadcasts.receive() {
-            pivot = Some(b.lead);
-        }
-        for did in injector.step(sim_time, pivot, |r| running.robot_pid(r), Some(&notes)) {
-            progress.say(&did);
-            faults.push(did);
+        observer.take(&mut w.tracker, &progress);
+        w.last_tick = observer.tick;
+        let did = injector.step(
+            observer.sim_time,
+            observer.lead,
+            |r| running.robot_pid(r),
+            Some(&observer.notes),
+        );
+        for d in did {
+            progress.say(&d);
+            w.faults.push(d);
         }
         let events = if options.respawn {
             running.supervise(&policy)
@@ -258,9 +338,9 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         };
         for e in events {
             let text = format!("supervisor: {e}");
-            let _ = notes.send_copy(Note::new(&text, monotonic_ns()));
+            let _ = observer.notes.send_copy(Note::new(&text, monotonic_ns()));
             progress.say(&text);
-            faults.push(text);
+            w.faults.push(text);
         }
         if !options.respawn && running.no_robot_left() {
             progress.say("every robot has ended: stopping the world");
@@ -268,49 +348,132 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
         }
         if last_peaks.elapsed() >= Duration::from_millis(200) {
             last_peaks = Instant::now();
-            for (i, (_, pid, peak)) in peaks.iter_mut().enumerate() {
-                *pid = if i == 0 {
-                    running.world_pid()
-                } else {
-                    running.robot_pid(i as u16)
-                };
-                if let Some(kib) = pid.and_then(RunningSwarm::peak_rss_kib) {
-                    *peak = Some(kib);
-                }
-            }
+            record_peaks(&mut w.peaks, &running);
         }
-        if running.world_exited().is_some() {
+        if let Some(status) = running.world_exited() {
+            w.world_exit = Some(status);
             break;
         }
         // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
-        if !pause(&node, Duration::from_millis(20)) {
-            interrupted = true;
+        if !pause(&observer.node, Duration::from_millis(20)) {
+            w.interrupted = true;
             break;
         }
     }
     progress.finish();
     injector.resume_all();
-    let endings = running.shutdown(Duration::from_secs(3));
-    while let Ok(Some(r)) = stats.receive() {
-        tracker.observe(&r);
-    }
-    drop(stats);
-    drop(broadcasts);
-    drop(notes);
-    drop(status);
-    drop(node);
-    let removed = running.namespace().remove_files()?;
-    drop(running);
+    w.given_up = running.given_up();
+    w.endings = running.shutdown(Duration::from_secs(3));
+    observer.take(&mut w.tracker, &progress);
+    drop(observer);
+    w.removed = running.namespace().remove_files()?;
+    Ok(w)
+}
 
-    let world_report = read_world_report(&report);
-    let records = read_recording(&recording)?;
-    let Some(run) = RunStats::of_records(&records) else {
-        bail!("{} has no header", recording.display());
+fn record_peaks(peaks: &mut [(String, Option<u32>, Option<u64>)], running: &RunningSwarm) {
+    for (i, (_, pid, peak)) in peaks.iter_mut().enumerate() {
+        *pid = if i == 0 {
+            running.world_pid()
+        } else {
+            running.robot_pid(i as u16)
+        };
+        if let Some(kib) = pid.and_then(RunningSwarm::peak_rss_kib) {
+            *peak = Some(kib);
+        }
+    }
+}
+
+/// The launcher's view of a running swarm: the world's progress, the round reports and the
+/// lead, each sample taken only from the identity it claims; and a sender of notes.
+struct Observer {
+    // the ports go before their node
+    status: Receiver<WorldStatus>,
+    stats: Receiver<RoundReport>,
+    broadcasts: Receiver<GroupBroadcast>,
+    notes: Sender<Note>,
+    holders: Holders,
+    node: iceoryx2::node::Node<ipc_types::Transport>,
+    sim_time: f64,
+    tick: u64,
+    lead: Option<u16>,
+}
+
+impl Observer {
+    fn open(ns: &ipc_types::Namespace, robots: u16) -> anyhow::Result<Self> {
+        let node = ns.create_node("observer-launch")?;
+        let limits = ServiceLimits::for_swarm(robots);
+        Ok(Self {
+            status: services::receiver(&services::world_status(&node, &limits)?)?,
+            stats: services::receiver(&services::stats(&node, &limits)?)?,
+            broadcasts: services::receiver(&services::broadcast(&node, &limits)?)?,
+            notes: services::sender(&services::notes(&node, &limits)?)?,
+            holders: Holders::new(ns, robots),
+            node,
+            sim_time: 0.0,
+            tick: 0,
+            lead: None,
+        })
+    }
+
+    fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {
+        while let Ok(Some(s)) = self.status.receive() {
+            if self.holders.origin_of(s.origin()) == Origin::World {
+                self.sim_time = s.sim_time;
+                self.tick = s.tick;
+                progress.show(s.sim_time, s.robots_present);
+            }
+        }
+        while let Ok(Some(r)) = self.stats.receive() {
+            if self.holders.origin_of(r.origin()) == Origin::Robot(r.robot_id) {
+                tracker.observe(&r);
+            }
+        }
+        while let Ok(Some(b)) = self.broadcasts.receive() {
+            if self.holders.origin_of(b.origin()) == Origin::Robot(b.pivot) {
+                self.lead = Some(b.lead);
+            }
+        }
+    }
+}
+
+/// How the world ended, in words, when it died.
+fn world_death(status: std::process::ExitStatus, tick: u64) -> Option<String> {
+    use std::os::unix::process::ExitStatusExt as _;
+    if status.success() {
+        return None;
+    }
+    Some(match (status.signal(), status.code()) {
+        (Some(sig), _) => format!("the world process died (signal {sig}) at tick {tick}"),
+        (None, Some(code)) => format!(
+            "the world process ended with exit code {code} at tick {tick} (its log says why)"
+        ),
+        _ => format!("the world process ended at tick {tick}"),
+    })
+}
+
+/// Puts together what the launch did, from the world's report and recording (read up to any
+/// damage: a world killed while it wrote leaves a torn end), and draws the trajectory.
+fn summarize(
+    out: &Path,
+    config: &SwarmConfig,
+    swarm: String,
+    cleared: usize,
+    w: Watched,
+) -> anyhow::Result<LaunchSummary> {
+    let recording = out.join("recording.bin");
+    let world_report = read_world_report(&out.join("world-report.json"));
+    let world_died = w.world_exit.and_then(|s| world_death(s, w.last_tick));
+    let (records, damage) = match read_recording_until_damage(&recording) {
+        Ok(read) => read,
+        Err(e) if world_died.is_some() => (Vec::new(), Some(e)),
+        Err(e) => return Err(e.into()),
     };
-    let processes = peaks
+    let run = RunStats::of_records(&records);
+    let processes = w
+        .peaks
         .into_iter()
         .map(|(process, pid, peak)| {
-            let ending: Option<&Ending> = endings.iter().find(|e| e.process == process);
+            let ending: Option<&Ending> = w.endings.iter().find(|e| e.process == process);
             ProcessReport {
                 exit_code: ending.and_then(|e| e.code),
                 forced: ending.is_some_and(|e| e.forced),
@@ -320,33 +483,46 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
             }
         })
         .collect();
-    let wall_s = world_report["wall_s"].as_f64().unwrap_or(0.0);
-    let summary = LaunchSummary {
+    let rounds = RoundsSummary::of(&w.tracker);
+    let end = if world_died.is_some() {
+        RunEnd::WorldDied
+    } else if !w.given_up.is_empty() {
+        RunEnd::GaveUp
+    } else if config.swarm.robots >= 2 && rounds.complete == 0 && !w.interrupted {
+        RunEnd::NoRounds
+    } else {
+        RunEnd::Finished
+    };
+    if !records.is_empty() {
+        write_trajectory(&out.join("trajectory.png"), config, &paths_of(&records))?;
+    }
+    Ok(LaunchSummary {
         swarm,
         seed: config.swarm.seed,
         robots: config.swarm.robots,
         clock: format!("{:?}", config.swarm.clock).to_lowercase(),
         control_hz: config.swarm.control_hz,
-        ticks: run.ticks,
-        sim_time_s: run.sim_time,
-        wall_s,
+        ticks: run.as_ref().map_or(0, |r| r.ticks),
+        sim_time_s: run.as_ref().map_or(0.0, |r| r.sim_time),
+        wall_s: world_report["wall_s"].as_f64().unwrap_or(0.0),
         real_time_factor: world_report["real_time_factor"].as_f64().unwrap_or(0.0),
         late_ticks: world_report["late_ticks"].as_u64().unwrap_or(0),
-        interrupted,
-        per_robot: run.robots,
+        interrupted: w.interrupted,
+        per_robot: run.map(|r| r.robots).unwrap_or_default(),
         processes,
-        namespace_files_removed: removed,
-        rounds: RoundsSummary::of(&tracker),
+        namespace_files_removed: w.removed,
+        cleared_before_start: cleared,
+        rounds,
         epochs: crate::analysis::epochs(&records)
             .into_iter()
             .map(|(tick, e)| (tick, e.number, e.pivot.get()))
             .collect(),
-        faults,
-    };
-    let json = serde_json::to_string_pretty(&summary)?;
-    std::fs::write(out.join("summary.json"), json)?;
-    write_trajectory(&out.join("trajectory.png"), &config, &paths_of(&records))?;
-    Ok((out, summary))
+        faults: w.faults,
+        end,
+        world_died,
+        given_up: w.given_up,
+        recording_damage: damage.map(|e| e.to_string()),
+    })
 }
 
 /// Each robot's path, from the frames of a recording.
@@ -409,6 +585,19 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         s.real_time_factor,
         if s.interrupted { " (interrupted)" } else { "" }
     );
+    if s.cleared_before_start > 0 {
+        say!(
+            "removed {} files an earlier, killed launch of swarm {} had left",
+            s.cleared_before_start,
+            s.swarm
+        );
+    }
+    if let Some(died) = &s.world_died {
+        say!("{died}");
+    }
+    if let Some(damage) = &s.recording_damage {
+        say!("the recording is read up to its damage: {damage}");
+    }
     if s.late_ticks > 0 {
         say!("{}", late_ticks_line(s.late_ticks));
     }
@@ -434,6 +623,17 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
     }
     if let Some(leads) = leads_line(&s.epochs, s.control_hz) {
         say!("{leads}");
+    }
+    if !s.given_up.is_empty() {
+        say!("the supervisor gave up on robots {:?}", s.given_up);
+    }
+    match s.end {
+        RunEnd::Finished => {}
+        RunEnd::NoRounds => say!("no decision round was decided by the whole swarm"),
+        end => say!(
+            "the run ended badly: {end:?} (exit code {})",
+            end.exit_code()
+        ),
     }
     say!("process     peak RSS   exit");
     for p in &s.processes {

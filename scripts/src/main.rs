@@ -54,7 +54,9 @@ enum Command {
     /// Launch a swarm: the world and N robots as processes in a fresh namespace. Shows progress,
     /// ends everything cleanly at the end or on Ctrl-C, removes the shared-memory files, and
     /// writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into the run
-    /// directory.
+    /// directory. Exit codes: 0 the run went to its end (or Ctrl-C); 1 it could not start or
+    /// an argument is wrong; 3 the world process died; 4 the supervisor gave up on a robot; 5 a
+    /// swarm of two or more robots decided no round.
     Launch {
         #[command(flatten)]
         swarm: SwarmArgs,
@@ -280,7 +282,7 @@ enum Command {
 
 fn main() -> ExitCode {
     match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             // one line, whatever RUST_BACKTRACE says
             eprintln!("error: {e:#}");
@@ -289,7 +291,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Launch {
             swarm,
@@ -315,8 +317,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let (out, summary) = launch(&options)?;
             print_launch_summary(&out, &summary);
-            Ok(())
+            Ok(ExitCode::from(summary.end.exit_code()))
         }
+        command => run_tool(command).map(|()| ExitCode::SUCCESS),
+    }
+}
+
+fn run_tool(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Launch { .. } => Ok(()),
         Command::Inject {
             swarm,
             robots,
