@@ -163,6 +163,12 @@ pub enum RecordingError {
         #[source]
         source: std::io::Error,
     },
+    /// Shorter than its magic bytes: its world died before it wrote anything.
+    #[error("{path} is empty: its world wrote nothing before it ended")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
     /// Not a recording, or of another format version.
     #[error("{path} is not a CIRBA recording of format {FORMAT_VERSION}")]
     NotARecording {
@@ -180,6 +186,10 @@ pub enum RecordingError {
         detail: String,
     },
 }
+
+/// Records a recorder keeps in its buffer at most: a world that dies loses no more than its
+/// last ones, and the file is written in blocks rather than record by record.
+pub const FLUSH_EVERY_RECORDS: usize = 16;
 
 /// Appends records to a recording file.
 #[derive(Debug)]
@@ -229,6 +239,9 @@ impl Recorder {
         self.out.write_all(&bytes).map_err(io)?;
         self.buf = bytes;
         self.count += 1;
+        if self.count.is_multiple_of(FLUSH_EVERY_RECORDS) {
+            self.flush()?;
+        }
         Ok(())
     }
 
@@ -266,7 +279,15 @@ pub fn read_recording_until_damage(
         path: path.to_path_buf(),
     };
     let mut magic = [0u8; 8];
-    input.read_exact(&mut magic).map_err(|_| not_ours())?;
+    match input.read_exact(&mut magic) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+            return Err(RecordingError::Empty {
+                path: path.to_path_buf(),
+            });
+        }
+        Err(_) => return Err(not_ours()),
+    }
     if &magic != MAGIC {
         return Err(not_ours());
     }
@@ -379,6 +400,51 @@ mod tests {
             read_recording(&path),
             Err(RecordingError::NotARecording { .. })
         ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn tick(tick: u64) -> Record {
+        Record::Tick(TickRecord {
+            tick,
+            time: tick as f64 / 100.0,
+            frames: vec![],
+            actuations: vec![],
+            events: vec![],
+        })
+    }
+
+    #[test]
+    fn a_world_that_dies_unflushed_loses_only_its_last_records_and_a_torn_end_is_named() {
+        let dir = std::env::temp_dir().join(format!("cirba-rec-torn-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.bin");
+        let mut r = Recorder::create(&path).unwrap();
+        r.write(&header()).unwrap();
+        for t in 0..40 {
+            r.write(&tick(t)).unwrap();
+        }
+        // a SIGKILL: the buffer is never flushed
+        std::mem::forget(r);
+        let (kept, damage) = read_recording_until_damage(&path).unwrap();
+        assert!(damage.is_none(), "{damage:?}");
+        assert!(kept.len() + FLUSH_EVERY_RECORDS > 41, "{} kept", kept.len());
+
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.truncate(bytes.len() - 3);
+        std::fs::write(&path, &bytes).unwrap();
+        let (torn, damage) = read_recording_until_damage(&path).unwrap();
+        assert_eq!(torn.len(), kept.len() - 1);
+        assert!(
+            matches!(damage, Some(RecordingError::Corrupt { index, .. }) if index == torn.len()),
+            "{damage:?}"
+        );
+
+        std::fs::write(&path, b"").unwrap();
+        let empty = read_recording(&path);
+        assert!(
+            matches!(empty, Err(RecordingError::Empty { .. })),
+            "{empty:?}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
