@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use ipc_types::Namespace;
-use ipc_types::messages::{GroupBroadcast, Heartbeat, RelayFrame, WorldStatus};
+use ipc_types::messages::{
+    ActuationFrame, GroupBroadcast, Heartbeat, RelayFrame, SensorFrame, WorldStatus,
+};
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
 use swarm_config::SwarmConfig;
 use swarm_tools::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
@@ -231,7 +233,8 @@ impl TestSwarm {
 }
 
 /// Reads a swarm's namespace as an observer: the world's status, the pivot's broadcasts, the
-/// robots' heartbeats; and can send group messages as a foreign process would.
+/// robots' heartbeats; and can send any message as a foreign process would (it holds no
+/// identity of the swarm).
 pub struct Observer {
     // the ports must go before their node
     status: Receiver<WorldStatus>,
@@ -241,12 +244,21 @@ pub struct Observer {
     // connected to it is lost
     relay_out: std::collections::HashMap<u16, Sender<RelayFrame>>,
     broadcast_out: Option<Sender<GroupBroadcast>>,
+    heartbeat_out: Option<Sender<Heartbeat>>,
+    frame_out: std::collections::HashMap<u16, Sender<SensorFrame>>,
+    actuation_out: std::collections::HashMap<u16, Sender<ActuationFrame>>,
+    holders: ipc_types::Holders,
     limits: ServiceLimits,
     node: iceoryx2::node::Node<ipc_types::Transport>,
     last: Option<WorldStatus>,
 }
 
 impl Observer {
+    /// An observer of swarm `ns` of `robots` robots, started by someone else (a launch).
+    pub fn attach(ns: &Namespace, robots: u16) -> anyhow::Result<Self> {
+        Self::new(ns, robots)
+    }
+
     fn new(ns: &Namespace, robots: u16) -> anyhow::Result<Self> {
         let name = format!("observer-test-{}", COUNTER.fetch_add(1, Ordering::Relaxed));
         let node = ns.create_node(&name)?;
@@ -257,26 +269,71 @@ impl Observer {
             heartbeats: services::receiver(&services::heartbeat(&node, &limits)?)?,
             relay_out: std::collections::HashMap::new(),
             broadcast_out: None,
+            heartbeat_out: None,
+            frame_out: std::collections::HashMap::new(),
+            actuation_out: std::collections::HashMap::new(),
+            holders: ipc_types::Holders::new(ns, robots),
             limits,
             node,
             last: None,
         })
     }
 
-    /// The broadcasts that arrived since the last call (a subscriber keeps only the newest few).
+    /// The broadcasts that arrived since the last call (a subscriber keeps only the newest
+    /// few) from the robot each names as its pivot: not those a foreign process forged.
     pub fn broadcasts(&mut self) -> Vec<GroupBroadcast> {
         let mut out = Vec::new();
         while let Ok(Some(b)) = self.broadcasts.receive() {
-            out.push(*b);
+            if self.holders.origin_of(b.origin()) == ipc_types::Origin::Robot(b.pivot) {
+                out.push(*b);
+            }
         }
         out
     }
 
-    /// The heartbeats that arrived since the last call.
+    /// Publishes `hb` on the heartbeat service, as a foreign process would.
+    pub fn send_heartbeat(&mut self, hb: Heartbeat) -> anyhow::Result<()> {
+        if self.heartbeat_out.is_none() {
+            let sender = services::sender(&services::heartbeat(&self.node, &self.limits)?)?;
+            self.heartbeat_out = Some(sender);
+        }
+        if let Some(sender) = &self.heartbeat_out {
+            sender.send_copy(hb)?;
+        }
+        Ok(())
+    }
+
+    /// Publishes `frame` on robot `to`'s sensor service and wakes it, as the world would.
+    pub fn send_frame(&mut self, to: u16, frame: SensorFrame) -> anyhow::Result<()> {
+        if !self.frame_out.contains_key(&to) {
+            let sender = services::sender(&services::sensors(&self.node, &self.limits, to)?)?;
+            self.frame_out.insert(to, sender);
+        }
+        if let Some(sender) = self.frame_out.get(&to) {
+            sender.send_copy(frame)?;
+        }
+        self.wake(to)
+    }
+
+    /// Publishes `answer` on robot `robot`'s actuation service, as that robot would.
+    pub fn send_actuation(&mut self, robot: u16, answer: ActuationFrame) -> anyhow::Result<()> {
+        if !self.actuation_out.contains_key(&robot) {
+            let sender = services::sender(&services::actuation(&self.node, &self.limits, robot)?)?;
+            self.actuation_out.insert(robot, sender);
+        }
+        if let Some(sender) = self.actuation_out.get(&robot) {
+            sender.send_copy(answer)?;
+        }
+        Ok(())
+    }
+
+    /// The heartbeats that arrived since the last call, from the robots they name.
     pub fn heartbeats(&mut self) -> Vec<Heartbeat> {
         let mut out = Vec::new();
         while let Ok(Some(h)) = self.heartbeats.receive() {
-            out.push(*h);
+            if self.holders.origin_of(h.origin()) == ipc_types::Origin::Robot(h.robot_id) {
+                out.push(*h);
+            }
         }
         out
     }
@@ -345,4 +402,23 @@ impl Observer {
 /// Whether process `pid` still exists.
 pub fn process_exists(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// A child process killed (SIGKILL) and reaped when dropped, also when a test fails.
+pub struct KilledOnDrop(pub std::process::Child);
+
+impl Drop for KilledOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The process id a swarm's process lock `name` names, once it is written.
+pub fn lock_holder(ns: &Namespace, name: &str) -> Option<u32> {
+    std::fs::read_to_string(ns.lock_path(name))
+        .ok()?
+        .trim()
+        .parse()
+        .ok()
 }

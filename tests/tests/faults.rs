@@ -12,7 +12,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
-use robot_proc::persist::{Journal, memory_digest, restore};
+use robot_proc::persist::{Journal, journal_records, memory_digest, restore, robot_dir};
 use swarm_tests::{Observer, TestSwarm, program};
 use world_proc::recording::Record;
 
@@ -432,49 +432,163 @@ fn journaled_state(tag: &str) -> anyhow::Result<(TestSwarm, std::path::PathBuf)>
     Ok((swarm, state))
 }
 
+/// Where record `index` (from 0) of robot `robot`'s journal lies in the file.
+fn record_span(state: &Path, robot: u16, index: usize) -> anyhow::Result<std::ops::Range<usize>> {
+    let bytes = std::fs::read(robot_dir(state, robot).join("journal.bin"))?;
+    let (records, _) = journal_records(&bytes);
+    records
+        .get(index)
+        .map(|(span, _)| span.clone())
+        .with_context(|| format!("the journal holds {} records", records.len()))
+}
+
 #[test]
-fn a_torn_or_flipped_journal_restores_to_the_last_good_record_with_a_warning() -> anyhow::Result<()>
-{
-    let (first, state) = journaled_state("damaged")?;
-    let journal = robot_proc::persist::robot_dir(&state, 1).join("journal.bin");
+fn a_byte_flipped_in_the_middle_of_a_journal_costs_that_record_alone() -> anyhow::Result<()> {
+    let (first, state) = journaled_state("flipped")?;
     let whole = restore(&state, 1)?;
-    assert!(whole.replayed >= 2, "too little journaled: {whole:?}");
-    let bytes = std::fs::read(&journal)?;
-    for damage in ["torn", "flipped"] {
-        let mut damaged = bytes.clone();
-        match damage {
-            "torn" => damaged.truncate(bytes.len() - 3),
-            _ => {
-                let at = bytes.len() - 6;
-                damaged[at] ^= 0x40;
-            }
-        }
-        std::fs::write(&journal, &damaged)?;
-        let expected = restore(&state, 1)?;
-        assert_eq!(expected.seq, whole.seq - 1, "{damage}: one record less");
-        assert!(!expected.damage.is_empty());
-        let mut swarm = TestSwarm::start_in_state(&format!("{damage}-again"), LOCKSTEP, &state)?;
+    assert!(whole.replayed >= 5, "too little journaled: {whole:?}");
+    let journal = robot_dir(&state, 1).join("journal.bin");
+    let mut bytes = std::fs::read(&journal)?;
+    let middle = record_span(&state, 1, whole.replayed / 2)?;
+    let at = middle.start + middle.len() / 2;
+    bytes[at] ^= 0x40;
+    std::fs::write(&journal, &bytes)?;
+    let damaged = restore(&state, 1)?;
+    assert_eq!(
+        damaged.replayed,
+        whole.replayed - 1,
+        "one record less, and no more"
+    );
+    assert_eq!(damaged.seq, whole.seq, "the records after it are all kept");
+    let mut swarm = TestSwarm::start_in_state("flipped-again", LOCKSTEP, &state)?;
+    let mut observer = swarm.observer()?;
+    let h = heartbeat_of(&mut observer, 1, Duration::from_secs(30), |_| true)?;
+    drop(observer);
+    let log = swarm.log("robot-1");
+    swarm.finish(Duration::from_secs(2))?;
+    let warning = format!(
+        "{} bytes at offset {} are damaged",
+        middle.len(),
+        middle.start
+    );
+    assert!(log.contains(&warning), "no warning naming where:\n{log}");
+    assert!(log.contains("intact records after them are kept"), "{log}");
+    let aside = robot_dir(&state, 1).join(format!("journal.damaged-{}.bin", middle.start));
+    assert_eq!(
+        std::fs::read(&aside)?.len(),
+        middle.len(),
+        "the damaged bytes are kept aside"
+    );
+    assert!(h.learned_seq >= whole.seq, "{h:?}");
+    // what it learned next is numbered above everything it ever used
+    let after = restore(&state, 1)?;
+    assert!(after.damage.is_empty(), "{:?}", after.damage);
+    assert!(
+        after.next_seq > whole.next_seq.max(whole.seq + 1),
+        "{after:?}"
+    );
+    drop(first);
+    Ok(())
+}
+
+#[test]
+fn an_empty_journal_beside_a_good_snapshot_starts_from_the_snapshot() -> anyhow::Result<()> {
+    let mut swarm = TestSwarm::start("empty-journal", LOCKSTEP)?;
+    let mut observer = swarm.observer()?;
+    observer.wait_for_tick(600, Duration::from_secs(60))?;
+    drop(observer);
+    // a clean end compacts: the snapshot holds everything
+    swarm.finish(Duration::from_secs(2))?;
+    let state = swarm.state_dir();
+    let kept = restore(&state, 2)?;
+    assert!(!kept.memory.is_void() && kept.snapshot_seq > 0, "{kept:?}");
+    std::fs::write(robot_dir(&state, 2).join("journal.bin"), b"")?;
+    let mut again = TestSwarm::start_in_state("empty-again", LOCKSTEP, &state)?;
+    let mut observer = again.observer()?;
+    let h = heartbeat_of(&mut observer, 2, Duration::from_secs(30), |_| true)?;
+    drop(observer);
+    let log = again.log("robot-2");
+    again.finish(Duration::from_secs(2))?;
+    assert_eq!(
+        h.memory_digest,
+        memory_digest(&kept.memory),
+        "it started from the snapshot"
+    );
+    assert!(log.contains("the journal is empty"), "no warning:\n{log}");
+    Ok(())
+}
+
+#[test]
+fn robots_killed_in_their_first_moments_are_taken_back_and_the_swarm_decides() -> anyhow::Result<()>
+{
+    let policy = swarm_tools::supervise::RespawnPolicy::default();
+    for (robot, after_ms) in [(1u16, 50u64), (2, 100), (3, 200)] {
+        let mut swarm = TestSwarm::start(&format!("early-{robot}"), REALTIME)?;
+        let started = Instant::now();
+        std::thread::sleep(Duration::from_millis(after_ms).saturating_sub(started.elapsed()));
+        // killed as from outside: the supervisor finds the death and restarts it
+        let pid = swarm
+            .running()
+            .robot_pid(robot)
+            .context("a running robot")?;
+        kill(Pid::from_raw(pid as i32), Signal::SIGKILL)?;
         let mut observer = swarm.observer()?;
-        let h = heartbeat_of(&mut observer, 1, Duration::from_secs(30), |_| true)?;
-        let log = swarm.log("robot-1");
+        let end = Instant::now() + Duration::from_secs(20);
+        let mut full = 0;
+        while Instant::now() < end && full < 10 {
+            swarm.running().supervise(&policy);
+            full += observer
+                .broadcasts()
+                .iter()
+                .filter(|b| b.kind == 0 && b.count == 3 && b.roster_in_use().len() == 3)
+                .count();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let logs = swarm.logs();
         drop(observer);
         swarm.finish(Duration::from_secs(2))?;
         assert!(
-            log.contains("are damaged"),
-            "{damage}: no warning in\n{log}"
+            full >= 10,
+            "robot {robot} killed {after_ms} ms after the start: {full} rounds of all three\n{logs}"
         );
-        assert!(h.learned_seq >= expected.seq, "{damage}: {h:?}");
-        if h.learned_seq == expected.seq {
-            assert_eq!(h.memory_digest, memory_digest(&expected.memory));
-        }
-        // the robot compacted on its clean end: the restore is now whole and undamaged
-        let after = restore(&state, 1)?;
-        assert!(after.damage.is_empty(), "{damage}: {after:?}");
-        assert!(after.seq >= expected.seq);
-        std::fs::write(&journal, &bytes)?;
-        std::fs::remove_file(robot_proc::persist::robot_dir(&state, 1).join("snapshot.bin")).ok();
     }
-    drop(first);
+    Ok(())
+}
+
+#[test]
+fn a_lockstep_run_from_kept_memory_gives_the_same_recording_twice() -> anyhow::Result<()> {
+    let overlay = "[swarm]\nduration = 8.0\nanswer_deadline_ms = 30000\n";
+    let mut first = TestSwarm::start("kept", overlay)?;
+    first.wait_world(Duration::from_secs(120))?;
+    first.finish(Duration::from_secs(2))?;
+    let copy = |to: &str| -> anyhow::Result<std::path::PathBuf> {
+        let dir = first.dir().join(to);
+        for r in 1..=3 {
+            let (from, into) = (robot_dir(&first.state_dir(), r), robot_dir(&dir, r));
+            std::fs::create_dir_all(&into)?;
+            for f in std::fs::read_dir(&from)? {
+                let f = f?;
+                std::fs::copy(f.path(), into.join(f.file_name()))?;
+            }
+        }
+        Ok(dir)
+    };
+    let (a, b) = (copy("state-a")?, copy("state-b")?);
+    let mut recordings = Vec::new();
+    for (tag, state) in [("kept-a", &a), ("kept-b", &b)] {
+        let mut swarm = TestSwarm::start_in_state(tag, overlay, state)?;
+        swarm.wait_world(Duration::from_secs(120))?;
+        recordings.push(swarm.recording_bytes()?);
+        swarm.finish(Duration::from_secs(2))?;
+    }
+    assert!(
+        !restore(&a, 1)?.memory.is_void(),
+        "the runs started from kept memory"
+    );
+    assert!(
+        recordings[0] == recordings[1],
+        "two runs from one kept memory differ"
+    );
     Ok(())
 }
 
