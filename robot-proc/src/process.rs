@@ -263,8 +263,11 @@ impl<'n> Ports<'n> {
     /// Lets go of the connections of publishers toward robots that have gone. A publisher
     /// drops them when it next sends, but one this robot no longer sends on (the relay to
     /// its old successor, once it leads) would keep a dead robot's shared memory forever.
-    fn forget_the_departed(&self) {
+    fn forget_the_departed(&mut self) {
         use iceoryx2::port::update_connections::UpdateConnections as _;
+        // a dead robot's samples still on their way, or its pid taken by another process,
+        // speak for nobody: who holds each identity is read again now, not at the next miss
+        self.holders.refresh();
         for s in self.relay_out.values() {
             let _ = s.update_connections();
         }

@@ -197,6 +197,26 @@ pub enum RunEnd {
 }
 
 impl RunEnd {
+    /// How a launch of `robots` robots ended: the worst of what happened comes first, and a
+    /// launch stopped by Ctrl-C before its first round still ended as asked.
+    pub fn of(
+        world_died: bool,
+        given_up: bool,
+        robots: u16,
+        rounds_complete: u64,
+        interrupted: bool,
+    ) -> Self {
+        if world_died {
+            RunEnd::WorldDied
+        } else if given_up {
+            RunEnd::GaveUp
+        } else if robots >= 2 && rounds_complete == 0 && !interrupted {
+            RunEnd::NoRounds
+        } else {
+            RunEnd::Finished
+        }
+    }
+
     /// The exit code of `swarm launch` for this end.
     pub fn exit_code(self) -> u8 {
         match self {
@@ -484,15 +504,13 @@ fn summarize(
         })
         .collect();
     let rounds = RoundsSummary::of(&w.tracker);
-    let end = if world_died.is_some() {
-        RunEnd::WorldDied
-    } else if !w.given_up.is_empty() {
-        RunEnd::GaveUp
-    } else if config.swarm.robots >= 2 && rounds.complete == 0 && !w.interrupted {
-        RunEnd::NoRounds
-    } else {
-        RunEnd::Finished
-    };
+    let end = RunEnd::of(
+        world_died.is_some(),
+        !w.given_up.is_empty(),
+        config.swarm.robots,
+        rounds.complete as u64,
+        w.interrupted,
+    );
     if !records.is_empty() {
         write_trajectory(&out.join("trajectory.png"), config, &paths_of(&records))?;
     }
@@ -854,6 +872,27 @@ mod tests {
             Some("leads: epoch 1: robot-3 from 0.00 s; epoch 2: robot-1 from 50.00 s")
         );
         assert_eq!(leads_line(&[], 100.0), None);
+    }
+
+    #[test]
+    fn a_launch_ends_with_the_code_of_the_worst_that_happened() {
+        let code = |world_died, given_up, robots, rounds, interrupted| {
+            RunEnd::of(world_died, given_up, robots, rounds, interrupted).exit_code()
+        };
+        assert_eq!(code(false, false, 3, 100, false), 0);
+        assert_eq!(code(true, true, 3, 0, false), 3, "a dead world comes first");
+        assert_eq!(code(false, true, 3, 0, false), 4);
+        assert_eq!(code(false, false, 3, 0, false), 5, "three robots, no round");
+        assert_eq!(
+            code(false, false, 1, 0, false),
+            0,
+            "one robot has no rounds to decide"
+        );
+        assert_eq!(
+            code(false, false, 3, 0, true),
+            0,
+            "stopped before its first round"
+        );
     }
 
     #[test]

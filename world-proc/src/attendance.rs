@@ -69,6 +69,22 @@ impl Attendance {
         self.index(robot).is_some_and(|i| self.heard[i])
     }
 
+    /// Before tick 0, with a listing of the nodes in (`alive`): whether the world may start.
+    /// Every robot must have been heard and be alive, but one heard before and since dead and
+    /// silent past the deadline (killed while the swarm came up) is not waited for: it joins
+    /// when it comes back, as it would have later in the run.
+    pub fn ready_to_start(&self, alive: impl Fn(u16) -> bool, now_ns: u64) -> bool {
+        (1..=self.heard.len() as u16).all(|r| {
+            let live = self.heard(r) && alive(r);
+            let gone = !alive(r)
+                && self
+                    .index(r)
+                    .and_then(|i| self.heard_at_ns[i])
+                    .is_some_and(|t| now_ns.saturating_sub(t) > self.silence_ns);
+            live || gone
+        })
+    }
+
     /// The robots not heard yet.
     pub fn missing(&self) -> Vec<u16> {
         (1..=self.heard.len() as u16)
@@ -137,6 +153,27 @@ mod tests {
     use swarm_config::SwarmConfig;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn the_world_starts_without_a_robot_that_died_as_the_swarm_came_up_but_not_one_still_coming() {
+        let mut a = Attendance::new(3, 300 * MS);
+        let all_but_3 = |r: u16| r != 3;
+        a.heartbeat(1, false, 0);
+        a.heartbeat(2, false, 0);
+        assert!(!a.ready_to_start(|_| true, 0), "robot 3 not heard yet");
+        assert!(
+            !a.ready_to_start(all_but_3, 10 * 1_000 * MS),
+            "never heard: it may still be coming"
+        );
+        a.heartbeat(3, false, MS);
+        assert!(a.ready_to_start(|_| true, 2 * MS));
+        // robot 3 dies before tick 0 and stays dead
+        assert!(
+            !a.ready_to_start(all_but_3, 100 * MS),
+            "not silent long enough"
+        );
+        assert!(a.ready_to_start(all_but_3, 302 * MS));
+    }
 
     #[test]
     fn robots_join_when_heard_and_alive_and_are_held_when_dead_or_silent() {

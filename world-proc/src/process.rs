@@ -151,6 +151,7 @@ impl WorldPorts {
                 heartbeats: services::receiver(&services::heartbeat(node, &limits)?)?,
                 holders: Holders::new(ns, robots),
                 unverified: 0,
+                listings_seen: 0,
             },
             status: services::sender(&services::world_status(node, &limits)?)?,
             notes: services::receiver(&services::notes(node, &limits)?)?,
@@ -284,8 +285,21 @@ impl World<'_> {
                 .publish_status(&self.runner, self.config.swarm.duration, true);
             // heard, and seen alive by a listing: else a listing taken just before a robot's
             // node was made would keep it out of tick 0
-            let robots = self.config.swarm.robots;
-            if (1..=robots).all(|r| self.attendance.heard(r) && self.liveness.seen_alive(r)) {
+            let liveness = &self.liveness;
+            if liveness.listings() > 0
+                && self
+                    .attendance
+                    .ready_to_start(|r| liveness.seen_alive(r), monotonic_ns())
+            {
+                let gone: Vec<u16> = (1..=self.config.swarm.robots)
+                    .filter(|&r| !liveness.seen_alive(r))
+                    .collect();
+                if !gone.is_empty() {
+                    warn!(
+                        ?gone,
+                        "starting without robots that died as the swarm came up"
+                    );
+                }
                 return Ok(());
             }
             if started.elapsed() >= timeout {
@@ -483,6 +497,8 @@ struct Inbox {
     holders: Holders,
     /// Samples dropped because their publisher does not hold the identity they claim.
     unverified: u64,
+    /// The liveness listings taken when `holders` was last read again.
+    listings_seen: u64,
 }
 
 impl Inbox {
@@ -508,6 +524,12 @@ impl Inbox {
     /// Takes every heartbeat that came since the last call, and has the liveness thread watch
     /// the process that holds each robot's identity.
     fn drain_heartbeats(&mut self, attendance: &mut Attendance, liveness: &Liveness, now_ns: u64) {
+        // a listing follows every death and every new robot: a dead robot's samples still on
+        // their way, or its pid taken by another process, then speak for nobody
+        if liveness.listings() != self.listings_seen {
+            self.listings_seen = liveness.listings();
+            self.holders.refresh();
+        }
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.heartbeats.receive() else {
                 break;
@@ -709,6 +731,11 @@ impl Liveness {
         {
             slot.store(pid, Ordering::Release);
         }
+    }
+
+    /// Listings taken so far.
+    fn listings(&self) -> u64 {
+        self.listings.load(Ordering::Acquire)
     }
 
     /// Whether a listing has shown robot `id`'s node alive.

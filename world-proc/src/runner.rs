@@ -343,4 +343,26 @@ mod tests {
         runner.handout_order(&mut frames);
         assert_eq!(ids(&frames), [4, 3, 2, 1]);
     }
+
+    #[test]
+    fn an_answer_no_body_can_take_is_refused_and_moves_nothing() {
+        let config = SwarmConfig::default();
+        let mut runner = WorldRunner::new(&config);
+        runner.set_present(1, true);
+        let mut absurd = answer_of(1, Role::Follower);
+        absurd.torque = f64::NAN;
+        let refused = runner.answer(&absurd, true);
+        assert!(
+            matches!(refused, Err(AnswerRefused::NotFinite { field: "torque", value }) if value.is_nan()),
+            "{refused:?}"
+        );
+        assert!(runner.actuations.is_empty(), "nothing was taken");
+        let mut other = answer_of(1, Role::Follower);
+        other.protocol = PROTOCOL_VERSION + 1;
+        assert_eq!(
+            runner.answer(&other, true),
+            Err(AnswerRefused::Protocol(PROTOCOL_VERSION + 1))
+        );
+        assert_eq!(runner.answer(&answer_of(1, Role::Follower), true), Ok(true));
+    }
 }

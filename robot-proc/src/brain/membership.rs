@@ -1,6 +1,7 @@
 //! Who belongs: a pivot lets go of members gone and takes in robots waiting to join; a follower
-//! whose pivot is gone takes over when it is next in line; a follower whose pivot holds
-//! another epoch, or whose pivot is gone with nobody taking over, asks to be taken in again.
+//! whose pivot is gone takes over when it is next in line; a robot that finds itself in an
+//! epoch its pivot does not hold, or whose pivot is gone with nobody taking over, or that hears
+//! another robot in a newer epoch, asks to be taken in again.
 
 use formation::{GroupGains, MemberSet, RelayFold, RobotId, Roster, RoundOutcome};
 
@@ -35,9 +36,9 @@ impl Brain {
     }
 
     fn lead_poll(&mut self, now_ns: u64) -> Vec<Output> {
-        if self.member_ahead(now_ns) {
-            // a newer epoch holds one of ours: ours is behind, and its pivot takes us in
-            return self.resync(now_ns, Resync::MemberAhead);
+        if self.someone_ahead(now_ns) {
+            // ours is behind, and the newer epoch's pivot takes us in
+            return self.resync(now_ns, Resync::Ahead);
         }
         let lost = self.lost_members(now_ns);
         let joiners = self.joiners(now_ns);
@@ -75,6 +76,9 @@ impl Brain {
             if self.peers.disagrees(pivot, now_ns, self.resync_ns) {
                 return self.resync(now_ns, Resync::PivotElsewhere);
             }
+            if self.someone_ahead(now_ns) {
+                return self.resync(now_ns, Resync::Ahead);
+            }
             return Vec::new();
         }
         let lost = self.lost_members(now_ns);
@@ -104,17 +108,17 @@ impl Brain {
         Vec::new()
     }
 
-    /// Whether a member of this robot's roster has heartbeaten a newer epoch than this one's
-    /// for the resync time (its announcement was lost on the way here).
-    fn member_ahead(&self, now_ns: u64) -> bool {
+    /// Whether another robot, in an epoch and not waiting to join, has heartbeaten a newer
+    /// epoch than this robot's for the resync time: a member whose pivot's announcement never
+    /// came here, or a robot that went on alone while cut off from this one. The newest epoch
+    /// is the one every robot ends in, so its holders never leave it this way.
+    fn someone_ahead(&self, now_ns: u64) -> bool {
         let mine = self.group.roster.epoch();
-        self.group.roster.order().iter().any(|&r| {
-            r != self.id
+        self.peers.others().any(|(r, p)| {
+            !p.joining
+                && p.epoch.is_some_and(|e| e > mine)
                 && self.peers.disagrees(r, now_ns, self.resync_ns)
-                && self
-                    .peers
-                    .get(r)
-                    .is_some_and(|p| !p.joining && p.epoch.is_some_and(|e| e > mine))
+                && !self.peers.gone(r, now_ns)
         })
     }
 

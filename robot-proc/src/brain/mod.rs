@@ -325,15 +325,16 @@ pub struct BrainCounters {
     pub resyncs: u64,
 }
 
-/// Why a follower left its epoch to be taken in again.
+/// Why a robot left its epoch to be taken in again.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Resync {
     /// Its pivot's heartbeats named another epoch for the resync time.
     PivotElsewhere,
     /// Its pivot was gone, and nobody took over for the resync time.
     Orphaned,
-    /// It led, and a member of its roster heartbeat a newer epoch for the resync time.
-    MemberAhead,
+    /// Another robot, in an epoch and not waiting to join, heartbeat a newer epoch than this
+    /// one's for the resync time: the announcement of that epoch was lost on the way here.
+    Ahead,
 }
 
 /// How a robot comes into its swarm.

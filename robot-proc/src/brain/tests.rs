@@ -345,6 +345,31 @@ fn a_pivot_never_heard_of_the_epoch_its_followers_were_told_of_takes_them_in_aga
 }
 
 #[test]
+fn two_robots_that_each_took_the_other_for_gone_and_never_heard_the_others_epoch_reunite() {
+    let mut swarm = Swarm::fresh(2);
+    swarm.run(20);
+    let before = swarm.settled().expect("settled");
+    // each is cut off from the other past the deadline: each goes on alone, in an epoch of
+    // its own, and the announcements of both are lost
+    let config = SwarmConfig::default();
+    swarm.now += (config.liveness.deadline_ms + 1) * MS;
+    let now = swarm.now;
+    for n in [1, 2] {
+        let _ = swarm.brain(n).on_poll(now);
+    }
+    let (e1, e2) = (
+        swarm.brain(1).group().roster.epoch(),
+        swarm.brain(2).group().roster.epoch(),
+    );
+    assert!(e1 > before && e2 > before && e1 != e2, "{e1} {e2}");
+    assert!(swarm.brain(1).group().roster.len() == 1 && swarm.brain(2).group().roster.len() == 1);
+    // the link is back: heartbeats, frames and rounds go through again
+    swarm.run(100);
+    let after = swarm.settled().expect("back in one epoch, deciding");
+    assert!(after > e1.max(e2), "{after}");
+}
+
+#[test]
 fn a_round_far_from_the_members_own_is_refused_and_poisons_nothing() {
     let mut swarm = Swarm::fresh(3);
     swarm.run(20);

@@ -592,9 +592,11 @@ impl<S: Store> Journal<S> {
             buf: Vec::with_capacity(256),
         };
         journal.reserve(0)?;
-        if !restored.damage.is_empty() {
-            // what survived in one copy only (a damaged record a snapshot still held) is held
-            // twice again: the snapshot it came from becomes the previous one
+        if !restored.damage.is_empty() || reading.base().is_some() {
+            // whatever became of the files (a record whose journal copy was damaged, a journal
+            // cut short at a record's boundary, which no reader can tell from a whole one, a
+            // snapshot without its predecessor), everything restored is held twice again: the
+            // snapshot it came from becomes the previous one
             journal.compact(&restored.memory)?;
         }
         Ok((journal, restored))

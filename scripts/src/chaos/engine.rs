@@ -63,6 +63,8 @@ enum Event {
         to: Dest,
         msg: Msg,
         from: Origin,
+        /// The life of the robot process that sent it (for a robot's messages).
+        life: u32,
     },
     Timer {
         robot: u16,
@@ -124,7 +126,7 @@ enum Life {
         member: Box<Member<MemStore>>,
         stopped: bool,
         /// What arrived while it was stopped, in order.
-        held: VecDeque<(Msg, Origin)>,
+        held: VecDeque<(Msg, Origin, u32)>,
     },
     /// Another process holds its identity.
     Impostor,
@@ -341,6 +343,34 @@ impl Sim {
         &mut self.robots[usize::from(id) - 1]
     }
 
+    /// The life of the process that holds the identity `from` names now (0 for the world and
+    /// strangers).
+    fn life_of(&self, from: Origin) -> u32 {
+        match from {
+            Origin::Robot(r) => self
+                .robots
+                .get(usize::from(r).wrapping_sub(1))
+                .map_or(0, |slot| slot.life_no),
+            Origin::World | Origin::Unknown => 0,
+        }
+    }
+
+    /// Who sent a message, as its receiver verifies it on arrival: a robot's message whose
+    /// process no longer holds the identity (it died, and maybe another took it since) comes
+    /// from nobody the swarm knows, as the lock's holder no longer is its publisher.
+    fn verified_on_arrival(&self, from: Origin, life: u32) -> Origin {
+        let Origin::Robot(r) = from else {
+            return from;
+        };
+        let holds = self
+            .robots
+            .get(usize::from(r).wrapping_sub(1))
+            .is_some_and(|slot| {
+                slot.life_no == life && matches!(slot.life, Life::Running { .. } | Life::Impostor)
+            });
+        if holds { from } else { Origin::Unknown }
+    }
+
     /// Runs the schedule to its end and checks what it must.
     pub fn run(mut self) -> Outcome {
         for id in 1..=self.schedule.robots {
@@ -391,7 +421,12 @@ impl Sim {
         match event {
             Event::Start { robot } => self.start(robot),
             Event::WorldTick { tick_gen } => self.world_tick(tick_gen),
-            Event::Deliver { to, msg, from } => self.deliver(to, msg, from),
+            Event::Deliver {
+                to,
+                msg,
+                from,
+                life,
+            } => self.deliver(to, msg, from, life),
             Event::Timer { robot, life } => self.timer(robot, life),
             Event::Listing {
                 robot,

@@ -154,6 +154,13 @@ pub fn run_many(options: &ChaosOptions) -> ChaosReport {
                         break;
                     }
                     let outcome = run_schedule(seed, false);
+                    if let Some(v) = outcome.violations.first().filter(|_| !options.quiet) {
+                        // said at once: a long batch cut short still names what it found
+                        eprintln!(
+                            "chaos: schedule {seed} failed: {}; replay: swarm chaos --replay {seed} --trace",
+                            v.what
+                        );
+                    }
                     let mut guard = shared
                         .lock()
                         .unwrap_or_else(std::sync::PoisonError::into_inner);

@@ -83,9 +83,10 @@ impl Sim {
             Msg::Frame(_) => 2,
             _ => 3,
         };
-        let mut held: Vec<(Msg, Origin)> = held.into_iter().collect();
-        held.sort_by_key(|(m, _)| order(m));
-        for (msg, from) in held {
+        let mut held: Vec<(Msg, Origin, u32)> = held.into_iter().collect();
+        held.sort_by_key(|(m, _, _)| order(m));
+        for (msg, from, life) in held {
+            let from = self.verified_on_arrival(from, life);
             self.hand_over(id, msg, from);
         }
         let at = self.now + 1_000;
@@ -214,6 +215,7 @@ impl Sim {
                 .collect(),
             (Msg::Broadcast(_), _) => (1..=robots).map(Dest::Robot).collect(),
         };
+        let life = self.life_of(from);
         for to in dests {
             self.at(
                 at,
@@ -221,6 +223,7 @@ impl Sim {
                     to,
                     msg: msg.clone(),
                     from,
+                    life,
                 },
             );
         }

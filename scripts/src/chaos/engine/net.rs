@@ -40,6 +40,7 @@ impl Sim {
             at = at.max(self.links[i] + 1);
             self.links[i] = at;
         }
+        let life = self.life_of(from);
         if faulty && self.rng.random_bool(net.duplicate) {
             let again = at + self.rng.random_range(0..5_000_000);
             self.last_disturbance = self.last_disturbance.max(again);
@@ -49,10 +50,19 @@ impl Sim {
                     to,
                     msg: msg.clone(),
                     from,
+                    life,
                 },
             );
         }
-        self.at(at, Event::Deliver { to, msg, from });
+        self.at(
+            at,
+            Event::Deliver {
+                to,
+                msg,
+                from,
+                life,
+            },
+        );
     }
 
     /// Sends `msg` from `from` to every robot but `except` (0: to all).

@@ -130,25 +130,30 @@ impl Sim {
         }
     }
 
-    /// A sample for robot `id` arrives.
-    pub(super) fn deliver_to_robot(&mut self, id: u16, msg: Msg, from: Origin) {
+    /// A sample for robot `id` arrives from `from` in its `life`. A stopped robot's
+    /// subscribers keep the newest few of each publisher; it verifies them when it takes them.
+    pub(super) fn deliver_to_robot(&mut self, id: u16, msg: Msg, from: Origin, life: u32) {
         match &mut self.robot(id).life {
             Life::Running {
                 stopped: true,
                 held,
                 ..
             } => {
-                let same = |(m, o): &(Msg, Origin)| {
-                    *o == from && std::mem::discriminant(m) == std::mem::discriminant(&msg)
+                let same = |(m, o, l): &(Msg, Origin, u32)| {
+                    (*o, *l) == (from, life)
+                        && std::mem::discriminant(m) == std::mem::discriminant(&msg)
                 };
                 if held.iter().filter(|h| same(h)).count() >= super::SUBSCRIBER_BUFFER
                     && let Some(oldest) = held.iter().position(same)
                 {
                     held.remove(oldest);
                 }
-                held.push_back((msg, from));
+                held.push_back((msg, from, life));
             }
-            Life::Running { .. } => self.hand_over(id, msg, from),
+            Life::Running { .. } => {
+                let from = self.verified_on_arrival(from, life);
+                self.hand_over(id, msg, from);
+            }
             _ => {}
         }
     }

@@ -44,14 +44,15 @@ impl Sim {
         self.start_tick();
     }
 
-    /// Before tick 0: every robot heard, and seen alive by a listing.
+    /// Before tick 0: every robot heard and seen alive by a listing, but those that died as
+    /// the swarm came up.
     fn world_startup(&mut self) {
-        let robots = self.schedule.robots;
+        let alive = self.world.alive;
         let ready = self.world.listed
-            && (1..=robots).all(|r| {
-                self.world.attendance.heard(r)
-                    && formation::RobotId::new(r).is_ok_and(|id| self.world.alive.contains(id))
-            });
+            && self.world.attendance.ready_to_start(
+                |r| formation::RobotId::new(r).is_ok_and(|id| alive.contains(id)),
+                self.now,
+            );
         if ready {
             self.world.started = true;
             self.trace(|| "the world starts tick 0".to_string());
@@ -186,11 +187,14 @@ impl Sim {
         }
     }
 
-    /// A message arrives where it was sent.
-    pub(super) fn deliver(&mut self, to: Dest, msg: Msg, from: Origin) {
+    /// A message arrives where it was sent, from `from` in its `life`.
+    pub(super) fn deliver(&mut self, to: Dest, msg: Msg, from: Origin, life: u32) {
         match to {
-            Dest::World => self.deliver_to_world(msg, from),
-            Dest::Robot(r) => self.deliver_to_robot(r, msg, from),
+            Dest::World => {
+                let from = self.verified_on_arrival(from, life);
+                self.deliver_to_world(msg, from)
+            }
+            Dest::Robot(r) => self.deliver_to_robot(r, msg, from, life),
         }
     }
 }
