@@ -1,0 +1,128 @@
+//! The `swarm` command's verbs, one file each: the arguments of each and what it runs.
+
+mod bench_launch;
+mod chaos;
+mod fault_bench;
+mod figures;
+mod inject;
+mod launch;
+mod profile_latency;
+mod relay_node;
+mod simulate;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use swarm_tools::launch::LaunchOptions;
+
+use bench_launch::BenchLaunchArgs;
+use chaos::ChaosArgs;
+use fault_bench::FaultBenchArgs;
+use figures::FiguresArgs;
+use inject::InjectArgs;
+use launch::LaunchArgs;
+use profile_latency::ProfileLatencyArgs;
+use relay_node::RelayNodeArgs;
+use simulate::SimulateArgs;
+
+/// The command line.
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Tools for a swarm of CIRBA robots (Mishra, Kumar, Deb)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+impl Cli {
+    /// Runs the verb asked for.
+    pub fn run(self) -> anyhow::Result<ExitCode> {
+        match self.command {
+            Command::Launch(args) => args.run(),
+            Command::Inject(args) => args.run(),
+            Command::FaultBench(args) => args.run(),
+            Command::ProfileLatency(args) => args.run(),
+            Command::RelayNode(args) => args.run(),
+            Command::Simulate(args) => args.run(),
+            Command::Chaos(args) => args.run(),
+            Command::BenchLaunch(args) => args.run(),
+            Command::Figures(args) => args.run(),
+        }
+    }
+}
+
+/// What a swarm is made of, for the commands that run one.
+#[derive(Args, Clone)]
+pub struct SwarmArgs {
+    /// Number of robots (default: swarm.robots of the configuration, 3).
+    #[arg(long)]
+    robots: Option<u16>,
+    /// Seed of the world and, derived per robot, of every robot.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated seconds to run; 0 runs until Ctrl-C.
+    #[arg(long, value_name = "SIM_SECONDS")]
+    duration: Option<f64>,
+    /// Configuration laid over the defaults (config/swarm.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl SwarmArgs {
+    fn options(self) -> LaunchOptions {
+        LaunchOptions {
+            config: self.config,
+            robots: self.robots,
+            seed: self.seed,
+            duration: self.duration,
+            ..LaunchOptions::default()
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Launch a swarm: the world and N robots as processes in a fresh namespace. Shows progress,
+    /// ends everything cleanly at the end or on Ctrl-C, removes the shared-memory files, and
+    /// writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into the run
+    /// directory. Exit codes: 0 the run went to its end (or Ctrl-C); 1 it could not start or
+    /// an argument is wrong; 3 the world process died; 4 the supervisor gave up on a robot; 5 a
+    /// swarm of two or more robots decided no round.
+    Launch(LaunchArgs),
+    /// Carry out a fault plan against a swarm already running (see launch --faults); what it
+    /// does is written into the swarm's recording.
+    Inject(InjectArgs),
+    /// Kill random robots of a respawning real-time swarm (the pivot among them) N times, and
+    /// stop some past the liveness deadline; print, as percentiles, how long the swarm took to
+    /// find each, elect a new pivot and take the robot back, the rounds lost, and whether any
+    /// learned record, stale file or error was left. Writes fault-bench.json and .csv.
+    FaultBench(FaultBenchArgs),
+    /// Profile the latency of group decisions, hop by hop, in one run: the real swarm's rounds
+    /// in real time, a bare iceoryx2 relay of the same topology and message sizes (the
+    /// transport floor), the same relay over iceoryx2 with the semaphore (futex) event, and
+    /// over Unix domain sockets. Prints one table of p50/p90/p99/p99.9/max per leg, writes
+    /// latency.csv, latency.json and latency.png.
+    ProfileLatency(ProfileLatencyArgs),
+    /// One member of a bare relay (run by profile-latency).
+    #[command(hide = true)]
+    RelayNode(RelayNodeArgs),
+    /// Simulate a swarm in this one process, in lockstep: the same world and robots as a
+    /// launch, with the messages handed over directly. Writes recording.bin, trajectory.png and
+    /// summary.json into DIR and prints what the robots did and how well the formation held.
+    Simulate(SimulateArgs),
+    /// Run the deterministic swarm simulator with faults: the real robot members, world runner
+    /// and journals in this process on a simulated clock, under seeded fault schedules (kills
+    /// at any instant, stops, torn and flipped journals, lost, doubled and reordered messages,
+    /// forged messages, impostors). Checks safety after every step and that every live robot
+    /// decides again within 1 s of the last fault; a failing seed replays exactly. Exits 1
+    /// when any schedule violated safety or liveness.
+    Chaos(ChaosArgs),
+    /// Launch a swarm several times and report the median real-time factor and each process's
+    /// peak memory.
+    BenchLaunch(BenchLaunchArgs),
+    /// Draw the paper's Figures 2, 3 and 4 from the model: PNG, SVG and CSV of each.
+    Figures(FiguresArgs),
+}

@@ -1,0 +1,51 @@
+//! `swarm relay-node`: one member of a bare relay, run by `profile-latency`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use swarm_tools::floor::{FloorMember, run_member};
+
+/// The arguments of `swarm relay-node`.
+#[derive(Args)]
+pub struct RelayNodeArgs {
+    #[arg(long, value_enum)]
+    transport: swarm_tools::floor::FloorTransport,
+    #[arg(long, value_parser = clap::value_parser!(swarm_config::WaitMode))]
+    mode: swarm_config::WaitMode,
+    #[arg(long)]
+    index: usize,
+    #[arg(long)]
+    members: usize,
+    #[arg(long)]
+    relay_bytes: usize,
+    #[arg(long)]
+    broadcast_bytes: usize,
+    #[arg(long)]
+    rounds: u64,
+    #[arg(long)]
+    rate: f64,
+    #[arg(long)]
+    dir: PathBuf,
+    #[arg(long)]
+    swarm: String,
+}
+
+impl RelayNodeArgs {
+    /// Runs this member of the bare relay.
+    pub fn run(self) -> anyhow::Result<ExitCode> {
+        run_member(&FloorMember {
+            index: self.index,
+            members: self.members,
+            transport: self.transport,
+            mode: self.mode,
+            relay_bytes: self.relay_bytes,
+            broadcast_bytes: self.broadcast_bytes,
+            rounds: self.rounds,
+            rate_hz: self.rate,
+            dir: self.dir,
+            swarm: self.swarm,
+        })?;
+        Ok(ExitCode::SUCCESS)
+    }
+}
