@@ -35,12 +35,40 @@ struct JournalTruth {
     written: BTreeMap<u64, Learned>,
     /// The highest sequence number ever handed out, torn records included.
     max_assigned: u64,
-    /// Records whose journal copy was damaged.
-    damaged: BTreeSet<u64>,
+    /// The files as they were before their first damage since the robot last restored: what
+    /// is damaged is what differs from them now (two flips of one bit undo each other).
+    before_damage: BTreeMap<&'static str, Vec<u8>>,
+}
+
+impl JournalTruth {
     /// The records the journal held before it was damaged (`None`: not damaged).
-    journal_before: Option<BTreeSet<u64>>,
-    /// Snapshot files damaged.
-    damaged_snapshots: BTreeSet<&'static str>,
+    fn journal_before(&self) -> Option<BTreeSet<u64>> {
+        let bytes = self.before_damage.get(JOURNAL)?;
+        Some(journal_records(bytes).0.iter().map(|(_, e)| e.seq).collect())
+    }
+
+    /// Records whose journal copy differs now from what was written.
+    fn damaged(&self, store: &MemStore) -> BTreeSet<u64> {
+        let Some(before) = self.before_damage.get(JOURNAL) else {
+            return BTreeSet::new();
+        };
+        let now = store.file(JOURNAL).unwrap_or_default();
+        journal_records(before)
+            .0
+            .iter()
+            .filter(|(span, _)| now.get(span.clone()) != before.get(span.clone()))
+            .map(|(_, e)| e.seq)
+            .collect()
+    }
+
+    /// Snapshot files that differ now from what was written.
+    fn damaged_snapshots(&self, store: &MemStore) -> BTreeSet<&'static str> {
+        self.before_damage
+            .iter()
+            .filter(|(name, bytes)| **name != JOURNAL && store.file(name) != Some(bytes.as_slice()))
+            .map(|(name, _)| *name)
+            .collect()
+    }
 }
 
 /// A round a robot applied.
@@ -227,30 +255,14 @@ impl Checker {
         t.max_assigned = t.max_assigned.max(next_seq.saturating_sub(1));
     }
 
-    /// Robot `robot`'s file `file` is about to be damaged at the byte offsets `at` (or, for the
-    /// journal, cut short at `cut`); `store` holds the files before the damage.
-    pub fn damaging(
-        &mut self,
-        robot: u16,
-        store: &MemStore,
-        file: &'static str,
-        at: &[usize],
-        cut: Option<usize>,
-    ) {
+    /// Robot `robot`'s file `file` is about to be damaged; `store` holds the files before the
+    /// damage.
+    pub fn damaging(&mut self, robot: u16, store: &MemStore, file: &'static str) {
         let t = self.truth(robot);
-        if file != JOURNAL {
-            t.damaged_snapshots.insert(file);
-            return;
-        }
-        let (records, _) = journal_records(store.file(JOURNAL).unwrap_or_default());
-        if t.journal_before.is_none() {
-            t.journal_before = Some(records.iter().map(|(_, e)| e.seq).collect());
-        }
-        for (span, e) in &records {
-            let hit = at.iter().any(|o| span.contains(o)) || cut.is_some_and(|c| span.end > c);
-            if hit {
-                t.damaged.insert(e.seq);
-            }
+        if let Some(bytes) = store.file(file) {
+            t.before_damage
+                .entry(file)
+                .or_insert_with(|| bytes.to_vec());
         }
     }
 
@@ -258,16 +270,18 @@ impl Checker {
     /// every record written that has an intact copy, a snapshot's or the journal's.
     fn expected(&mut self, robot: u16, store: &MemStore) -> (ConceptualMemory, BTreeSet<u64>) {
         let t = self.truth(robot).clone();
+        let damaged_snapshots = t.damaged_snapshots(store);
+        let damaged = t.damaged(store);
         let intact = |name: &'static str| {
-            if t.damaged_snapshots.contains(name) {
+            if damaged_snapshots.contains(name) {
                 return None;
             }
             store.file(name).and_then(snapshot_contents)
         };
         let base = intact(SNAPSHOT).or_else(|| intact(PREVIOUS_SNAPSHOT));
         let base_seq = base.as_ref().map_or(0, |(s, _)| *s);
-        let in_journal: BTreeSet<u64> = match &t.journal_before {
-            Some(before) => before.clone(),
+        let in_journal: BTreeSet<u64> = match t.journal_before() {
+            Some(before) => before,
             None => journal_records(store.file(JOURNAL).unwrap_or_default())
                 .0
                 .iter()
@@ -278,7 +292,7 @@ impl Checker {
             .written
             .keys()
             .copied()
-            .filter(|s| *s <= base_seq || (in_journal.contains(s) && !t.damaged.contains(s)))
+            .filter(|s| *s <= base_seq || (in_journal.contains(s) && !damaged.contains(s)))
             .collect();
         let mut memory = ConceptualMemory::void();
         for s in &recovered {
@@ -293,7 +307,7 @@ impl Checker {
     /// as it must for a damaged newest snapshot to cost nothing.
     fn journal_keeps_enough(&mut self, at_ns: u64, robot: u16, store: &MemStore) {
         let t = self.truth(robot).clone();
-        if t.journal_before.is_some() || !t.damaged_snapshots.is_empty() {
+        if !t.before_damage.is_empty() {
             return;
         }
         let prev = store
@@ -329,8 +343,8 @@ impl Checker {
                 "robot-{robot} restored a memory other than its intact records give ({} written, {} recoverable, damaged {:?} and {:?})",
                 t.written.len(),
                 recovered.len(),
-                t.damaged,
-                t.damaged_snapshots
+                t.damaged(store),
+                t.damaged_snapshots(store)
             );
             self.fail(at_ns, what);
         }
@@ -347,9 +361,7 @@ impl Checker {
         }
         let t = self.truth(robot);
         t.written.retain(|s, _| recovered.contains(s));
-        t.damaged.clear();
-        t.journal_before = None;
-        t.damaged_snapshots.clear();
+        t.before_damage.clear();
     }
 
     /// The rounds robot `robot` applied.

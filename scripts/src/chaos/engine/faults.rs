@@ -159,7 +159,7 @@ impl Sim {
                 } else {
                     self.rng.random_range(header..len)
                 };
-                self.check.damaging(id, store, file, &[], Some(cut));
+                self.check.damaging(id, store, file);
                 if let Some(f) = store.file_mut(file) {
                     f.truncate(cut);
                 }
@@ -174,7 +174,7 @@ impl Sim {
                 // a byte flipped twice is not damaged
                 at.sort_unstable();
                 at.dedup();
-                self.check.damaging(id, store, file, &at, None);
+                self.check.damaging(id, store, file);
                 let bit = 1u8 << self.rng.random_range(0..8);
                 if let Some(f) = store.file_mut(file) {
                     for &o in &at {
