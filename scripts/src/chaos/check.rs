@@ -44,7 +44,13 @@ impl JournalTruth {
     /// The records the journal held before it was damaged (`None`: not damaged).
     fn journal_before(&self) -> Option<BTreeSet<u64>> {
         let bytes = self.before_damage.get(JOURNAL)?;
-        Some(journal_records(bytes).0.iter().map(|(_, e)| e.seq).collect())
+        Some(
+            journal_records(bytes)
+                .0
+                .iter()
+                .map(|(_, e)| e.seq)
+                .collect(),
+        )
     }
 
     /// Records whose journal copy differs now from what was written.
@@ -87,8 +93,9 @@ pub struct AppliedRound {
 pub struct Checker {
     bounds: Bounds,
     /// Every round closed in the name of its epoch's pivot, with the gains it was closed with
-    /// (an impostor in the pivot's name may close one too: it is the pivot's word).
-    closed: BTreeMap<(u64, u64), Vec<GroupGains>>,
+    /// and whether the pivot itself closed it (an impostor in the pivot's name may close one
+    /// too: while it lives, it is the pivot's word).
+    closed: BTreeMap<(u64, u64), Vec<(GroupGains, bool)>>,
     journals: Vec<JournalTruth>,
     /// Per robot, the rounds it applied, by round number.
     applied: Vec<BTreeMap<u64, AppliedRound>>,
@@ -143,7 +150,10 @@ impl Checker {
             kd: b.kd_g,
         };
         let closed = self.closed.entry((b.epoch, b.round)).or_default();
-        if genuine && !closed.is_empty() && !closed.contains(&gains) {
+        // an impostor holding the pivot's identity may close its rounds too (members cannot
+        // tell it apart while it lives); the pivot itself closes each round once
+        let by_the_pivot = |(g, real): &(GroupGains, bool)| *real && *g != gains;
+        if genuine && closed.iter().any(by_the_pivot) {
             let what = format!(
                 "robot-{by} closed round {} of epoch {:#x} twice with different gains",
                 b.round, b.epoch
@@ -153,7 +163,7 @@ impl Checker {
         self.closed
             .entry((b.epoch, b.round))
             .or_default()
-            .push(gains);
+            .push((gains, genuine));
     }
 
     /// Robot `robot` applied the round of `report`, and now drives with group gains `gains`.
@@ -173,7 +183,7 @@ impl Checker {
                 );
                 self.fail(at_ns, what);
             }
-            Some(closed) if !gains.is_some_and(|g| closed.contains(&g)) => {
+            Some(closed) if !gains.is_some_and(|g| closed.iter().any(|(c, _)| *c == g)) => {
                 let what = format!(
                     "robot-{robot} applied round {} of epoch {:#x} with gains {gains:?}, not the {closed:?} its pivot closed",
                     report.round, report.epoch
