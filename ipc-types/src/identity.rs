@@ -4,11 +4,16 @@
 //! - iceoryx2 names every sample's publisher (`sample.origin()`), and a publisher's id holds
 //!   the id of the process that made it;
 //! - every process of a swarm holds the lock of its identity (`world.lock`, `robot-<id>.lock`)
-//!   for its life, and the kernel lists who holds each lock (`/proc/locks`).
+//!   for its life, and writes its process id into the lock file once it holds it, before it
+//!   makes any port.
 //!
-//! A sample speaks for robot `n` only when its publisher's process holds robot `n`'s lock.
-//! [`Holders`] keeps who holds which lock, looked up again when a publisher of an unknown
-//! process turns up (a restarted robot), at most every [`Holders::REFRESH`].
+//! A sample speaks for robot `n` only when its publisher's process is the one robot `n`'s lock
+//! file names, and no listing has shown that process's node dead since. [`Holders`] keeps
+//! what each lock file said, and reads one again when a sample claims its identity from
+//! another process (a restarted robot), at most every [`Holders::REFRESH`]. The kernel's own
+//! table of locks (`/proc/locks`) would say who holds each lock, but reading it waits for an
+//! RCU grace period, slowest right after a death, on the path of the roster change that
+//! follows (docs/PROTOCOL.md has the figures).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -44,97 +49,101 @@ pub fn publisher_pid(id: UniquePublisherId) -> u32 {
     UniqueSystemId::from(id.value()).pid().value() as u32
 }
 
+/// What one identity's lock file said, as last read.
+#[derive(Debug, Clone)]
+struct Holder {
+    identity: Origin,
+    path: PathBuf,
+    /// The process the file named, if it named one.
+    pid: Option<u32>,
+    read_at: Option<Instant>,
+    /// A process a listing showed dead while it held the identity: it speaks for nobody until
+    /// the file names another.
+    dead: Option<u32>,
+}
+
+impl Holder {
+    fn read(&mut self, now: Instant) {
+        self.read_at = Some(now);
+        self.pid = std::fs::read_to_string(&self.path)
+            .ok()
+            .and_then(|s| s.trim().parse().ok());
+        if self.pid != self.dead {
+            self.dead = None;
+        }
+    }
+
+    fn is(&self, pid: u32) -> bool {
+        self.pid == Some(pid) && self.dead != Some(pid)
+    }
+}
+
 /// Who holds each identity of a swarm, as last looked up.
 #[derive(Debug)]
 pub struct Holders {
-    /// Each identity with its lock file.
-    locks: Vec<(Origin, PathBuf)>,
-    /// The process holding each identity's lock, as last read.
-    held: Vec<(u32, Origin)>,
-    refreshed: Option<Instant>,
+    /// The world, then robots 1 to n.
+    holders: Vec<Holder>,
 }
 
 impl Holders {
-    /// Shortest time between two lookups: a flood of samples from a stranger costs one lookup
-    /// per this long, not one per sample.
+    /// Shortest time between two readings of one lock file: a flood of samples from a
+    /// stranger in one robot's name costs one reading per this long, not one per sample.
     pub const REFRESH: Duration = Duration::from_millis(2);
 
     /// The identities of swarm `ns` with `robots` robots: the world and robots 1 to `robots`.
     pub fn new(ns: &Namespace, robots: u16) -> Self {
-        let mut locks = vec![(Origin::World, ns.lock_path(WORLD_PROCESS))];
-        locks.extend((1..=robots).map(|r| (Origin::Robot(r), ns.lock_path(&robot_process(r)))));
-        Self {
-            locks,
-            held: Vec::new(),
-            refreshed: None,
+        let holder = |identity, path| Holder {
+            identity,
+            path,
+            pid: None,
+            read_at: None,
+            dead: None,
+        };
+        let mut holders = vec![holder(Origin::World, ns.lock_path(WORLD_PROCESS))];
+        holders.extend(
+            (1..=robots).map(|r| holder(Origin::Robot(r), ns.lock_path(&robot_process(r)))),
+        );
+        Self { holders }
+    }
+
+    /// Who published a sample, whose publisher is `id`, that claims to come from `claimed`:
+    /// `claimed` when the publisher's process holds that identity, else [`Origin::Unknown`].
+    pub fn origin_of(&mut self, id: UniquePublisherId, claimed: Origin) -> Origin {
+        self.origin_of_pid(publisher_pid(id), claimed)
+    }
+
+    /// Whether process `pid` holds the identity `claimed`: `claimed` if so, else `Unknown`.
+    pub fn origin_of_pid(&mut self, pid: u32, claimed: Origin) -> Origin {
+        let Some(h) = self.holders.iter_mut().find(|h| h.identity == claimed) else {
+            return Origin::Unknown;
+        };
+        if h.is(pid) {
+            return claimed;
         }
-    }
-
-    /// Who published a sample whose publisher is `id`.
-    pub fn origin_of(&mut self, id: UniquePublisherId) -> Origin {
-        self.origin_of_pid(publisher_pid(id))
-    }
-
-    /// Which identity the process `pid` holds.
-    pub fn origin_of_pid(&mut self, pid: u32) -> Origin {
-        if let Some(o) = self.lookup(pid) {
-            return o;
+        let now = Instant::now();
+        if h.read_at
+            .is_none_or(|t| now.duration_since(t) >= Self::REFRESH)
+        {
+            h.read(now);
         }
-        if self.refreshed.is_none_or(|t| t.elapsed() >= Self::REFRESH) {
-            self.refresh();
-        }
-        self.lookup(pid).unwrap_or(Origin::Unknown)
+        if h.is(pid) { claimed } else { Origin::Unknown }
     }
 
-    fn lookup(&self, pid: u32) -> Option<Origin> {
-        self.held.iter().find(|(p, _)| *p == pid).map(|(_, o)| *o)
-    }
-
-    /// Reads again who holds each lock.
-    pub fn refresh(&mut self) {
-        self.refreshed = Some(Instant::now());
-        let table = std::fs::read_to_string("/proc/locks").unwrap_or_default();
-        let flocks = flock_holders(&table);
-        self.held = self
-            .locks
-            .iter()
-            .filter_map(|(origin, path)| {
-                let key = file_key(path)?;
-                let pid = flocks.iter().find(|(k, _)| *k == key)?.1;
-                Some((pid, *origin))
-            })
-            .collect();
-    }
-}
-
-/// A file as the kernel names it in `/proc/locks`: device major, minor, and inode.
-type FileKey = (u64, u64, u64);
-
-fn file_key(path: &std::path::Path) -> Option<FileKey> {
-    use std::os::unix::fs::MetadataExt as _;
-    let m = std::fs::metadata(path).ok()?;
-    let dev = m.dev();
-    Some((libc::major(dev) as u64, libc::minor(dev) as u64, m.ino()))
-}
-
-/// The holder of every whole-file lock (`flock`) in a `/proc/locks` table: lines such as
-/// `1: FLOCK  ADVISORY  WRITE 7682 fe:00:10010669 0 EOF`; waiters (`-> FLOCK ...`) hold nothing.
-fn flock_holders(table: &str) -> Vec<(FileKey, u32)> {
-    table
-        .lines()
-        .filter_map(|line| {
-            let mut w = line.split_whitespace().skip(1);
-            if w.next()? != "FLOCK" {
-                return None;
+    /// The robots a listing shows dead (`alive(id)` false): the processes that held their
+    /// identities speak for nobody from now on, though their samples are still on the way and
+    /// their pids may be taken by other processes. A robot restarted since names its new
+    /// process in its lock file, which is read again at its first sample.
+    pub fn forget_the_dead(&mut self, alive: impl Fn(u16) -> bool) {
+        for h in &mut self.holders {
+            if let Origin::Robot(r) = h.identity
+                && !alive(r)
+                && h.pid.is_some()
+            {
+                h.dead = h.pid;
+                h.read_at = None;
             }
-            let pid: u32 = w.nth(2)?.parse().ok()?;
-            let mut dev = w.next()?.split(':');
-            let major = u64::from_str_radix(dev.next()?, 16).ok()?;
-            let minor = u64::from_str_radix(dev.next()?, 16).ok()?;
-            let inode = dev.next()?.parse().ok()?;
-            Some(((major, minor, inode), pid))
-        })
-        .collect()
+        }
+    }
 }
 
 #[cfg(test)]
@@ -142,24 +151,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_lock_table_names_who_holds_each_whole_file_lock() {
-        let table = "1: FLOCK  ADVISORY  WRITE 7682 fe:00:10010669 0 EOF\n\
-                     1: -> FLOCK  ADVISORY  WRITE 9999 fe:00:10010669 0 EOF\n\
-                     2: POSIX  ADVISORY  WRITE 123 00:1a:42 0 EOF\n\
-                     3: FLOCK  ADVISORY  WRITE 55 00:2b:7 0 EOF\n";
-        assert_eq!(
-            flock_holders(table),
-            vec![((0xfe, 0, 10010669), 7682), ((0, 0x2b, 7), 55)]
-        );
-    }
-
-    #[test]
     fn a_publisher_of_the_process_that_holds_a_robots_lock_speaks_for_that_robot() {
         use crate::RemovedOnDrop as Removed;
         use crate::services::{self, ServiceLimits};
         let ns =
             Removed(Namespace::new(&format!("ident-{}", std::process::id() % 100_000)).unwrap());
-        let _lock = ns.0.lock_process(&robot_process(2)).unwrap();
+        let lock = ns.0.lock_process(&robot_process(2)).unwrap();
         let node = ns.0.create_node("robot-2").unwrap();
         let limits = ServiceLimits::for_swarm(3);
         let service = services::heartbeat(&node, &limits).unwrap();
@@ -171,8 +168,33 @@ mod tests {
         let sample = subscriber.receive().unwrap().expect("a sample");
         assert_eq!(publisher_pid(sample.origin()), std::process::id());
         let mut holders = Holders::new(&ns.0, 3);
-        assert_eq!(holders.origin_of(sample.origin()), Origin::Robot(2));
+        let me = Origin::Robot(2);
+        assert_eq!(holders.origin_of(sample.origin(), me), me);
+        // in another robot's name, or the world's, it speaks for nobody
+        assert_eq!(
+            holders.origin_of(sample.origin(), Origin::Robot(1)),
+            Origin::Unknown
+        );
+        assert_eq!(
+            holders.origin_of(sample.origin(), Origin::World),
+            Origin::Unknown
+        );
+        assert_eq!(
+            holders.origin_of(sample.origin(), Origin::Robot(9)),
+            Origin::Unknown
+        );
         // a process that holds no lock is nobody the swarm knows
-        assert_eq!(holders.origin_of_pid(1), Origin::Unknown);
+        assert_eq!(holders.origin_of_pid(1, me), Origin::Unknown);
+        // listed dead: its samples still on the way speak for nobody
+        holders.forget_the_dead(|r| r != 2);
+        assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
+        std::thread::sleep(Holders::REFRESH);
+        assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
+        // a new holder (restarted, it comes a backoff later) is believed at its first sample
+        drop(lock);
+        std::fs::write(ns.0.lock_path(&robot_process(2)), "4242").unwrap();
+        std::thread::sleep(Holders::REFRESH);
+        assert_eq!(holders.origin_of_pid(4242, me), me);
+        assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
     }
 }

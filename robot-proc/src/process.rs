@@ -20,7 +20,7 @@ use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
 use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_on_listener,
 };
-use ipc_types::{Holders, IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
+use ipc_types::{Holders, IpcError, Namespace, Origin, Transport, WORLD_PROCESS, robot_process};
 use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
@@ -263,11 +263,12 @@ impl<'n> Ports<'n> {
     /// Lets go of the connections of publishers toward robots that have gone. A publisher
     /// drops them when it next sends, but one this robot no longer sends on (the relay to
     /// its old successor, once it leads) would keep a dead robot's shared memory forever.
-    fn forget_the_departed(&mut self) {
+    fn forget_the_departed(&mut self, alive: formation::MemberSet) {
         use iceoryx2::port::update_connections::UpdateConnections as _;
         // a dead robot's samples still on their way, or its pid taken by another process,
-        // speak for nobody: who holds each identity is read again now, not at the next miss
-        self.holders.refresh();
+        // speak for nobody: its holder is looked up afresh, not taken from before its death
+        self.holders
+            .forget_the_dead(|r| RobotId::new(r).is_ok_and(|id| alive.contains(id)));
         for s in self.relay_out.values() {
             let _ = s.update_connections();
         }
@@ -343,7 +344,9 @@ impl<'n> Ports<'n> {
             // received when taken from the service, as the bare relays stamp theirs: decoding
             // and checking it is this member's own work, after the receipt
             let received_ns = monotonic_ns();
-            let from = self.holders.origin_of(sample.origin());
+            let from = self
+                .holders
+                .origin_of(sample.origin(), Origin::Robot(sample.pivot));
             // the pivot's own broadcast comes back to it through the service: nobody waits
             if sample.pivot != self.me {
                 self.let_the_others_take_it();
@@ -357,7 +360,9 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.relay_in.receive() else {
                 break;
             };
-            let from = self.holders.origin_of(sample.origin());
+            let from = self
+                .holders
+                .origin_of(sample.origin(), Origin::Robot(sample.from));
             let dropped = member.handle_relay(&sample, from, monotonic_ns())?;
             drop(sample);
             report_drop(member, dropped, "relay");
@@ -367,7 +372,7 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.sensors.receive() else {
                 break;
             };
-            let from = self.holders.origin_of(sample.origin());
+            let from = self.holders.origin_of(sample.origin(), Origin::World);
             let frame = *sample;
             drop(sample);
             let dropped = member.handle_frame(&frame, from, monotonic_ns())?;
@@ -383,7 +388,9 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.heartbeat_in.receive() else {
                 break;
             };
-            let from = self.holders.origin_of(sample.origin());
+            let from = self
+                .holders
+                .origin_of(sample.origin(), Origin::Robot(sample.robot_id));
             let dropped = member.handle_heartbeat(&sample, from, monotonic_ns());
             drop(sample);
             report_drop(member, dropped, "heartbeat");
@@ -534,7 +541,7 @@ fn serve(
         };
         if let Some(alive) = listed {
             member.handle_listing(alive, monotonic_ns())?;
-            ports.forget_the_departed();
+            ports.forget_the_departed(alive);
         }
         member.handle_timeout(monotonic_ns())?;
         ports.publish_all(member)?;

@@ -437,19 +437,21 @@ impl Observer {
 
     fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {
         while let Ok(Some(s)) = self.status.receive() {
-            if self.holders.origin_of(s.origin()) == Origin::World {
+            if self.holders.origin_of(s.origin(), Origin::World) == Origin::World {
                 self.sim_time = s.sim_time;
                 self.tick = s.tick;
                 progress.show(s.sim_time, s.robots_present);
             }
         }
         while let Ok(Some(r)) = self.stats.receive() {
-            if self.holders.origin_of(r.origin()) == Origin::Robot(r.robot_id) {
+            let claimed = Origin::Robot(r.robot_id);
+            if self.holders.origin_of(r.origin(), claimed) == claimed {
                 tracker.observe(&r);
             }
         }
         while let Ok(Some(b)) = self.broadcasts.receive() {
-            if self.holders.origin_of(b.origin()) == Origin::Robot(b.pivot) {
+            let claimed = Origin::Robot(b.pivot);
+            if self.holders.origin_of(b.origin(), claimed) == claimed {
                 self.lead = Some(b.lead);
             }
         }

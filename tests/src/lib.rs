@@ -284,7 +284,8 @@ impl Observer {
     pub fn broadcasts(&mut self) -> Vec<GroupBroadcast> {
         let mut out = Vec::new();
         while let Ok(Some(b)) = self.broadcasts.receive() {
-            if self.holders.origin_of(b.origin()) == ipc_types::Origin::Robot(b.pivot) {
+            let claimed = ipc_types::Origin::Robot(b.pivot);
+            if self.holders.origin_of(b.origin(), claimed) == claimed {
                 out.push(*b);
             }
         }
@@ -331,7 +332,8 @@ impl Observer {
     pub fn heartbeats(&mut self) -> Vec<Heartbeat> {
         let mut out = Vec::new();
         while let Ok(Some(h)) = self.heartbeats.receive() {
-            if self.holders.origin_of(h.origin()) == ipc_types::Origin::Robot(h.robot_id) {
+            let claimed = ipc_types::Origin::Robot(h.robot_id);
+            if self.holders.origin_of(h.origin(), claimed) == claimed {
                 out.push(*h);
             }
         }

@@ -497,7 +497,7 @@ struct Inbox {
     holders: Holders,
     /// Samples dropped because their publisher does not hold the identity they claim.
     unverified: u64,
-    /// The liveness listings taken when `holders` was last read again.
+    /// The liveness listings taken when `holders` last forgot the dead.
     listings_seen: u64,
 }
 
@@ -507,7 +507,8 @@ impl Inbox {
         origin: iceoryx2::identifiers::UniquePublisherId,
         robot: u16,
     ) -> bool {
-        let verified = self.holders.origin_of(origin) == Origin::Robot(robot);
+        let claimed = Origin::Robot(robot);
+        let verified = self.holders.origin_of(origin, claimed) == claimed;
         if !verified {
             self.unverified += 1;
             if self.unverified <= 10 || self.unverified.is_power_of_two() {
@@ -528,7 +529,7 @@ impl Inbox {
         // their way, or its pid taken by another process, then speak for nobody
         if liveness.listings() != self.listings_seen {
             self.listings_seen = liveness.listings();
-            self.holders.refresh();
+            self.holders.forget_the_dead(|r| liveness.alive(r));
         }
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.heartbeats.receive() else {
