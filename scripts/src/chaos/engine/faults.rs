@@ -290,21 +290,6 @@ impl Sim {
         self.disturbed();
         self.trace(|| format!("the impostor of robot-{id} dies"));
         // its process is gone: the world and the robots find out as for any death
-        let sees = self.now + self.rng.random_range(200_000..5_000_000);
-        self.at(sees, Event::WorldSees);
-        for r in 1..=self.schedule.robots {
-            let life = self.robot(r).life_no;
-            if r != id && self.robot(r).running() {
-                let at = self.now + self.rng.random_range(1..=6) * MS;
-                self.at(
-                    at,
-                    Event::Listing {
-                        robot: r,
-                        life,
-                        periodic: false,
-                    },
-                );
-            }
-        }
+        self.others_find_out_death_of(id);
     }
 }

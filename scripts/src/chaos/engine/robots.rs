@@ -447,10 +447,14 @@ impl Sim {
                 self.trace(|| format!("the supervisor gives robot-{id} up"));
             }
         }
+        self.others_find_out_death_of(id);
+    }
+
+    /// The world notices a dead process and removes its node's resources, which tells every
+    /// robot it had a notifier to; each lists the nodes at once.
+    pub(super) fn others_find_out_death_of(&mut self, id: u16) {
         let sees = self.now + self.rng.random_range(200_000..5_000_000);
         self.at(sees, Event::WorldSees);
-        // the world removes the dead node's resources, which tells every robot it had a
-        // notifier to; each lists the nodes at once
         for r in 1..=self.schedule.robots {
             let life = self.robot(r).life_no;
             if r != id && self.robot(r).running() {
