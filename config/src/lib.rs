@@ -32,12 +32,12 @@ pub fn derive_seed(base: u64, stream: u64) -> u64 {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read configuration {path}: {source}")]
+    #[error("cannot read configuration {path}: {cause}")]
     Read {
         /// The file asked for.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The text is not TOML.
     #[error("{origin} is not valid TOML: {message}")]
@@ -515,9 +515,9 @@ impl Default for SwarmConfig {
 impl SwarmConfig {
     /// Reads `path`, lays it over the defaults and validates the result.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::from_toml(&text, &path.display().to_string())
     }
@@ -802,6 +802,13 @@ mod tests {
     fn a_missing_file_names_the_path() {
         let e = SwarmConfig::load(Path::new("/nonexistent/swarm.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/swarm.toml"), "{e}");
+    }
+
+    #[test]
+    fn the_os_reason_is_said_once_even_down_the_source_chain() {
+        let e = SwarmConfig::load(Path::new("/nonexistent/swarm.toml")).unwrap_err();
+        assert!(e.to_string().contains("os error 2"), "{e}");
+        assert!(std::error::Error::source(&e).is_none(), "{e}");
     }
 
     #[test]

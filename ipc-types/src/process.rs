@@ -155,12 +155,12 @@ impl SchedPolicy {
 #[derive(Debug, thiserror::Error)]
 pub enum SchedError {
     /// The kernel refused the policy (a seccomp filter, say).
-    #[error("the kernel refused scheduling policy {policy:?} for this thread: {source}")]
+    #[error("the kernel refused scheduling policy {policy:?} for this thread: {cause}")]
     Refused {
         /// The policy asked for.
         policy: SchedPolicy,
         /// What the kernel said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// `/proc/<pid>/stat` could not be read or did not hold a policy.
     #[error("no scheduling policy readable for pid {pid} from /proc: {why}")]
@@ -185,7 +185,7 @@ pub fn set_sched_policy(policy: SchedPolicy) -> Result<(), SchedError> {
     } else {
         Err(SchedError::Refused {
             policy,
-            source: std::io::Error::last_os_error(),
+            cause: std::io::Error::last_os_error(),
         })
     }
 }

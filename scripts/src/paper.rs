@@ -14,12 +14,12 @@ use crate::plot::{PALETTE, Panel, PlotError, Series, Stroke, write_figure};
 #[derive(Debug, thiserror::Error)]
 pub enum FigureError {
     /// The output directory or a data file could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {cause}")]
     Write {
         /// The file or directory.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A plot failed.
     #[error(transparent)]
@@ -137,9 +137,9 @@ fn series_names(points: &[GainPoint]) -> Vec<String> {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), FigureError> {
-    std::fs::write(path, text).map_err(|source| FigureError::Write {
+    std::fs::write(path, text).map_err(|cause| FigureError::Write {
         path: path.to_path_buf(),
-        source,
+        cause,
     })
 }
 
@@ -151,9 +151,9 @@ pub fn write_figures(
     prefix: &str,
     source: &str,
 ) -> Result<Vec<PathBuf>, FigureError> {
-    std::fs::create_dir_all(dir).map_err(|source| FigureError::Write {
+    std::fs::create_dir_all(dir).map_err(|cause| FigureError::Write {
         path: dir.to_path_buf(),
-        source,
+        cause,
     })?;
     let mut files = Vec::new();
     let mut csv = |name: &str, text: String| -> Result<(), FigureError> {

@@ -20,20 +20,20 @@ pub enum SuperviseError {
     )]
     MissingProgram(PathBuf),
     /// A process could not be started.
-    #[error("cannot start {what}: {source}")]
+    #[error("cannot start {what}: {cause}")]
     Spawn {
         /// Which process.
         what: String,
         /// What the OS said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A log file could not be created.
-    #[error("cannot create log {path}: {source}")]
+    #[error("cannot create log {path}: {cause}")]
     Log {
         /// The file.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The namespace failed.
     #[error(transparent)]
@@ -82,9 +82,9 @@ impl Programs {
 
     /// The programs built beside the running executable.
     pub fn beside_this_program() -> Result<Self, SuperviseError> {
-        let exe = std::env::current_exe().map_err(|source| SuperviseError::Spawn {
+        let exe = std::env::current_exe().map_err(|cause| SuperviseError::Spawn {
             what: "(locating this program)".to_string(),
-            source,
+            cause,
         })?;
         let mut dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
         // test executables live one level down, in deps/
@@ -386,13 +386,13 @@ impl RunningSwarm {
                     .create(true)
                     .append(true)
                     .open(&path)
-                    .map_err(|source| SuperviseError::Log {
+                    .map_err(|cause| SuperviseError::Log {
                         path: path.clone(),
-                        source,
+                        cause,
                     })?;
                 let err = log
                     .try_clone()
-                    .map_err(|source| SuperviseError::Log { path, source })?;
+                    .map_err(|cause| SuperviseError::Log { path, cause })?;
                 cmd.stdout(log).stderr(err);
             }
             None => {
@@ -412,9 +412,9 @@ impl RunningSwarm {
         if let Some(r) = &self.spec.report {
             cmd.arg("--report").arg(r);
         }
-        let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
+        let child = cmd.spawn().map_err(|cause| SuperviseError::Spawn {
             what: "world-proc".to_string(),
-            source,
+            cause,
         })?;
         self.world = Some(child);
         Ok(())
@@ -438,9 +438,9 @@ impl RunningSwarm {
         if self.started[slot] {
             cmd.arg("--rejoin");
         }
-        let child = cmd.spawn().map_err(|source| SuperviseError::Spawn {
+        let child = cmd.spawn().map_err(|cause| SuperviseError::Spawn {
             what: format!("robot-proc --id {id}"),
-            source,
+            cause,
         })?;
         self.robots[slot] = Some(child);
         self.started[slot] = true;
