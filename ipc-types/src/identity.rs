@@ -21,28 +21,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2_bb_posix::unique_system_id::UniqueSystemId;
 
-use crate::{Namespace, WORLD_PROCESS, robot_process};
-
-/// Who published a sample, as the locks of the swarm's identities tell.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Origin {
-    /// The process that holds the world's identity.
-    World,
-    /// The process that holds robot `n`'s identity.
-    Robot(u16),
-    /// A process that holds none of the swarm's identities: an observer, a tool, a stranger.
-    Unknown,
-}
-
-impl std::fmt::Display for Origin {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Origin::World => write!(f, "the world"),
-            Origin::Robot(n) => write!(f, "robot-{n}"),
-            Origin::Unknown => write!(f, "a process that holds no identity of the swarm"),
-        }
-    }
-}
+use crate::{Namespace, Origin, WORLD_PROCESS, robot_process};
 
 /// The process that made the publisher `id`.
 pub fn publisher_pid(id: UniquePublisherId) -> u32 {

@@ -10,24 +10,33 @@
 //! - [`FutexTransport`]: the service variant with the semaphore event, for the transport floor;
 //! - [`process`]: logging, the monotonic clock and file-descriptor limits of a swarm process.
 
+#[cfg(feature = "shm")]
 mod futex;
+#[cfg(feature = "shm")]
 mod identity;
 pub mod messages;
+#[cfg(feature = "shm")]
 mod namespace;
+mod origin;
+#[cfg(feature = "shm")]
 pub mod process;
+#[cfg(feature = "shm")]
 pub mod services;
 
+#[cfg(feature = "shm")]
 pub use futex::FutexTransport;
-pub use identity::{Holders, Origin, publisher_pid};
+#[cfg(feature = "shm")]
+pub use identity::{Holders, publisher_pid};
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
+#[cfg(feature = "shm")]
 pub use namespace::{
     MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop, Transport, WORLD_PROCESS,
     live_robots, robot_of_process, robot_process,
 };
-
-use std::path::PathBuf;
+pub use origin::Origin;
 
 /// What went wrong at the process boundary.
+#[cfg(feature = "shm")]
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
     /// A swarm id that cannot name a namespace.
@@ -79,13 +88,14 @@ pub enum IpcError {
         /// What was being done.
         action: &'static str,
         /// The file.
-        path: PathBuf,
+        path: std::path::PathBuf,
         /// What the OS said.
         #[source]
         source: std::io::Error,
     },
 }
 
+#[cfg(feature = "shm")]
 impl IpcError {
     /// An iceoryx2 failure while doing `action` on `name`.
     pub fn port(action: &'static str, name: &str, error: impl std::fmt::Debug) -> Self {

@@ -11,6 +11,7 @@
 //! Flags are `u8` (0 or 1), never `bool` or an enum: a byte written by a process this code
 //! did not build cannot make an invalid value of a Rust type.
 
+#[cfg(feature = "shm")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire protocol; a message of another version is dropped and counted.
@@ -56,8 +57,8 @@ pub fn is_set(flag: u8) -> bool {
 
 wire_message! {
     /// One robot within proximity range.
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.NeighbourEntry.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.NeighbourEntry.2"))]
     pub struct NeighbourEntry {
         /// Its position minus the receiver's, x (world frame).
         pub dx: f64,
@@ -74,8 +75,8 @@ wire_message! {
 
 wire_message! {
     /// `world/sensors/<id>`: what robot `id` senses on one tick.
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.SensorFrame.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.SensorFrame.2"))]
     pub struct SensorFrame {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -148,8 +149,8 @@ impl Role {
 wire_message! {
     /// `robot/<id>/actuation`: a robot's command for one tick, and what it decided (for the
     /// world's recording).
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.ActuationFrame.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.ActuationFrame.2"))]
     pub struct ActuationFrame {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -241,8 +242,8 @@ impl Status {
 
 wire_message! {
     /// `group/heartbeat`: a robot is alive, what light it sees and which epoch it is in.
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.Heartbeat.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.Heartbeat.2"))]
     pub struct Heartbeat {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -279,8 +280,8 @@ wire_message! {
 
 wire_message! {
     /// One robot's contribution to a decision round, as it travels the relay.
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.ContributionEntry.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.ContributionEntry.2"))]
     pub struct ContributionEntry {
         /// `kp_i` at its place.
         pub kp: f64,
@@ -307,8 +308,8 @@ wire_message! {
 
 wire_message! {
     /// `group/relay/<id>`: the contributions of a round so far, from robot `id`'s predecessor.
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-    #[type_name("cirba.RelayFrame.2")]
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.RelayFrame.2"))]
     pub struct RelayFrame {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -371,8 +372,8 @@ impl CallDecision {
 
 wire_message! {
     /// `group/broadcast`: the pivot's result of a round, to every member.
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-    #[type_name("cirba.GroupBroadcast.2")]
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.GroupBroadcast.2"))]
     pub struct GroupBroadcast {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -477,8 +478,8 @@ impl GroupBroadcast {
 
 wire_message! {
     /// `world/status`: the world's progress, for observers such as the launcher.
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.WorldStatus.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.WorldStatus.2"))]
     pub struct WorldStatus {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -501,8 +502,8 @@ wire_message! {
 
 wire_message! {
     /// `group/stats`: one member's account of one decision round, for observers (the profiler).
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("cirba.RoundReport.2")]
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.RoundReport.2"))]
     pub struct RoundReport {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -545,8 +546,8 @@ pub const NOTE_LEN: usize = 120;
 wire_message! {
     /// `world/notes`: something done to the swarm from outside (a fault injected, a robot
     /// restarted), for the world to write into its recording at the tick it learns of it.
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-    #[type_name("cirba.Note.2")]
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.Note.2"))]
     pub struct Note {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,

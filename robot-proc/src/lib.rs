@@ -1,26 +1,6 @@
-//! One CIRBA robot (MODEL sections 1 to 4).
-//!
-//! The cognition is pure: [`step`] takes the robot's state and a sensor reading and returns the
-//! updated state and an actuation, with every random draw taken from a generator the caller
-//! passes in. The memory layers are distinct types: [`Phyletic`] is read-only once loaded;
-//! [`ConceptualMemory`] starts void and changes only through [`Learned`] records.
+//! The process shell of one CIRBA robot: its ports on the swarm's shared memory, its identity
+//! lock, the liveness listing, and the loop that feeds [`robot_mind`] what arrives and
+//! publishes what it answers.
 
-pub mod brain;
-pub mod control;
-pub mod decision;
 pub mod liveness;
-pub mod member;
-pub mod memory;
-pub mod mind;
-pub mod persist;
 pub mod process;
-pub mod wire;
-
-pub use brain::{Answer, Applied, Brain, BroadcastMsg, MemberRole, Output, Rejected, RelayMsg};
-pub use memory::{
-    ConceptualMemory, ExecutiveMemory, Learned, PerceptualMemory, Phyletic, Place, PlaceGains,
-};
-pub use mind::{
-    Activity, Actuation, CallOrder, Directive, Escape, Goal, GroupRole, HomeOutcome, Neighbour,
-    RobotState, Sensation, Step, StepReport, WorkingMemory, act, perceive, phototaxis_offset, step,
-};

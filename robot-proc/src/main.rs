@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use ipc_types::process::{LogFormat, exit_with_parent_if_asked, init_logging};
-use robot_proc::brain::Start;
+use robot_mind::brain::Start;
 use robot_proc::process::{RobotOptions, run};
 use swarm_config::SwarmConfig;
 

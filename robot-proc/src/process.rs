@@ -24,13 +24,13 @@ use ipc_types::{Holders, IpcError, Namespace, Origin, Transport, WORLD_PROCESS, 
 use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
-use crate::brain::{Rejected, Start, brain_for};
 use crate::liveness::{BackgroundListing, alive_robots};
-use crate::member::{Incarnation, Member, Transmit};
-use crate::memory::ConceptualMemory;
-use crate::mind::RobotState;
-use crate::persist::{DirStore, Journal, PersistError};
-use crate::wire::stamp_own_hop;
+use robot_mind::brain::{Rejected, Start, brain_for};
+use robot_mind::member::{Incarnation, Member, Transmit};
+use robot_mind::memory::ConceptualMemory;
+use robot_mind::mind::RobotState;
+use robot_mind::persist::{DirStore, Journal, PersistError};
+use robot_mind::wire::stamp_own_hop;
 
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(10);

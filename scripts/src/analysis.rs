@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use formation::{Epoch, Pose2, slot_error, slot_offset};
-use world_proc::recording::{ActuationRecord, Record, TickRecord};
+use world_engine::recording::{ActuationRecord, Record, TickRecord};
 
 /// Role codes in actuation records (ipc-types' `Role`).
 const ROLE_FOLLOWER: u8 = 1;

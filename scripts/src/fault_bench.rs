@@ -21,7 +21,7 @@ use nix::sys::signal::Signal;
 use rand::rngs::ChaCha8Rng;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
-use robot_proc::persist::{memory_digest, restore};
+use robot_mind::persist::{memory_digest, restore};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
 

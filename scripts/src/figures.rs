@@ -7,13 +7,13 @@
 use formation::{Contribution, FoldError, RelayFold, RobotId};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
-use robot_proc::decision::{
+use robot_mind::decision::{
     acts, draw_mood, learn_call, learn_light, p_respond, p_search_light, visit_place,
 };
-use robot_proc::{ConceptualMemory, Phyletic, Place, PlaceGains};
+use robot_mind::{ConceptualMemory, Phyletic, Place, PlaceGains};
 use serde::Serialize;
 use swarm_config::{SwarmConfig, derive_seed};
-use world_proc::{StepSpec, heading_response, overshoot, settling_time, steady_heading};
+use world_engine::{StepSpec, heading_response, overshoot, settling_time, steady_heading};
 
 /// Seed stream of Fig. 2's robot.
 const FIG2_STREAM: u64 = 2;
@@ -255,13 +255,13 @@ pub type RunGains = ((i32, i32), Vec<GainPoint>, u32);
 /// Returns the place, the points, and the visits every robot made there.
 pub fn gains_from_run(
     config: &SwarmConfig,
-    records: &[world_proc::recording::Record],
+    records: &[world_engine::recording::Record],
 ) -> Result<RunGains, FromRunError> {
     use std::collections::BTreeMap;
     // per robot, per place: the gains after visit n
     let mut series: BTreeMap<u16, GainsByPlace> = BTreeMap::new();
     for r in records {
-        let world_proc::recording::Record::Tick(t) = r else {
+        let world_engine::recording::Record::Tick(t) = r else {
             continue;
         };
         for a in &t.actuations {
@@ -373,7 +373,7 @@ impl FigureData {
     /// robot visited most, and the heading responses their group's gains give.
     pub fn from_run(
         config: &SwarmConfig,
-        records: &[world_proc::recording::Record],
+        records: &[world_engine::recording::Record],
     ) -> Result<(Self, (i32, i32)), FromRunError> {
         let (place, gains, visits) = gains_from_run(config, records)?;
         let need = config

@@ -12,8 +12,8 @@ use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
 use ipc_types::{Holders, Origin};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
-use world_proc::recording::{Record, read_recording_until_damage};
-use world_proc::stats::{RobotSummary, RunStats};
+use world_engine::recording::{Record, read_recording_until_damage};
+use world_engine::stats::{RobotSummary, RunStats};
 
 use crate::faults::Injector;
 use crate::plot::write_trajectory;

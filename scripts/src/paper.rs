@@ -32,12 +32,12 @@ pub fn read_run(
     dir: &Path,
 ) -> anyhow::Result<(
     swarm_config::SwarmConfig,
-    Vec<world_proc::recording::Record>,
+    Vec<world_engine::recording::Record>,
 )> {
     use anyhow::Context as _;
     let path = dir.join("recording.bin");
-    let records = world_proc::recording::read_recording(&path)?;
-    let Some(world_proc::recording::Record::Header { config_toml, .. }) = records.first() else {
+    let records = world_engine::recording::read_recording(&path)?;
+    let Some(world_engine::recording::Record::Header { config_toml, .. }) = records.first() else {
         anyhow::bail!("{} has no header", path.display());
     };
     let config = swarm_config::SwarmConfig::from_toml(config_toml, &path.display().to_string())

@@ -9,15 +9,15 @@ use std::path::Path;
 
 use formation::RobotId;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, SensorFrame};
-use robot_proc::brain::brain_for;
-use robot_proc::brain::{Brain, Output, PeerBeat, Start};
-use robot_proc::mind::RobotState;
-use robot_proc::wire::{
+use robot_mind::brain::brain_for;
+use robot_mind::brain::{Brain, Output, PeerBeat, Start};
+use robot_mind::mind::RobotState;
+use robot_mind::wire::{
     actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, sensation_of,
 };
 use swarm_config::SwarmConfig;
-use world_proc::recording::{Record, Recorder, RecordingError, TickRecord};
-use world_proc::runner::WorldRunner;
+use world_engine::recording::{Record, Recorder, RecordingError, TickRecord};
+use world_engine::runner::WorldRunner;
 
 /// A message on its way to a robot.
 enum Delivery {
@@ -261,7 +261,7 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
     let started = std::time::Instant::now();
     let records = simulate_to_file(config, &out.join("recording.bin"))?;
     let wall = started.elapsed().as_secs_f64();
-    let summary = world_proc::stats::RunStats::of_records(&records)
+    let summary = world_engine::stats::RunStats::of_records(&records)
         .ok_or_else(|| anyhow::anyhow!("the recording has no header"))?;
     std::fs::write(
         out.join("summary.json"),
@@ -309,7 +309,7 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
 
 #[cfg(test)]
 mod tests {
-    use robot_proc::brain::MemberRole;
+    use robot_mind::brain::MemberRole;
 
     use super::*;
 
@@ -428,7 +428,7 @@ mod tests {
         run_to(&mut sim, 10.0, &mut ticks);
         let old = sim.brain(3).unwrap();
         assert!(!old.joining(), "robot 3 is back in a roster");
-        assert_eq!(old.role(), robot_proc::brain::MemberRole::Follower);
+        assert_eq!(old.role(), robot_mind::brain::MemberRole::Follower);
         assert_eq!(old.group().roster.pivot(), heir);
         assert_eq!(old.group().roster.len(), 3);
         one_pivot_per_epoch(&ticks);

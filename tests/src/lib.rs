@@ -15,7 +15,7 @@ use ipc_types::messages::{
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
 use swarm_config::SwarmConfig;
 use swarm_tools::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
-use world_proc::recording::{Record, read_recording};
+use world_engine::recording::{Record, read_recording};
 
 /// The directory the workspace's programs are built into (`target/debug` for `cargo test`).
 pub fn bin_dir() -> anyhow::Result<PathBuf> {

@@ -12,9 +12,9 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
-use robot_proc::persist::{Journal, journal_records, memory_digest, restore, robot_dir};
+use robot_mind::persist::{Journal, journal_records, memory_digest, restore, robot_dir};
 use swarm_tests::{Observer, TestSwarm, program};
-use world_proc::recording::Record;
+use world_engine::recording::Record;
 
 /// Real time, until stopped: faults land in wall time, as they do in a deployment.
 const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\n";
@@ -624,11 +624,11 @@ fn bad_state_is_refused_clearly_and_left_as_it_was() -> anyhow::Result<()> {
     // another robot's journal, and one of another version
     let state = scratch.path().join("state");
     let (mut j, _) = Journal::open(&state, 2, 1000)?;
-    j.append(&[robot_proc::memory::Learned::LightExperience { p_exp_light: 0.5 }])?;
+    j.append(&[robot_mind::memory::Learned::LightExperience { p_exp_light: 0.5 }])?;
     drop(j);
-    std::fs::create_dir_all(robot_proc::persist::robot_dir(&state, 1))?;
-    let foreign = robot_proc::persist::robot_dir(&state, 1).join("journal.bin");
-    let original = std::fs::read(robot_proc::persist::robot_dir(&state, 2).join("journal.bin"))?;
+    std::fs::create_dir_all(robot_mind::persist::robot_dir(&state, 1))?;
+    let foreign = robot_mind::persist::robot_dir(&state, 1).join("journal.bin");
+    let original = std::fs::read(robot_mind::persist::robot_dir(&state, 2).join("journal.bin"))?;
     std::fs::write(&foreign, &original)?;
     let err = one_line(&robot_with_state(&swarm, &state)?);
     assert!(err.contains("belongs to robot 2, not to robot 1"), "{err}");

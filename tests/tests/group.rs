@@ -12,7 +12,7 @@ use swarm_tests::TestSwarm;
 use swarm_tools::analysis::{epochs, slot_errors, ticks};
 use swarm_tools::figures::FigureData;
 use swarm_tools::sim::{Simulation, simulate_to_file};
-use world_proc::recording::Record;
+use world_engine::recording::Record;
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
 const PATIENT: &str = "answer_deadline_ms = 30000\n";

@@ -158,7 +158,7 @@ fn a_dead_world_is_named_the_summary_written_and_the_launch_fails_with_its_code(
     // the recording holds every tick up to the last block the world wrote before it died
     let recorded = summary["ticks"].as_u64().context("ticks")?;
     assert!(
-        recorded + world_proc::recording::FLUSH_EVERY_RECORDS as u64 >= 100,
+        recorded + world_engine::recording::FLUSH_EVERY_RECORDS as u64 >= 100,
         "{summary}"
     );
     assert!(

@@ -7,8 +7,8 @@ use anyhow::Context;
 use nix::sys::signal::Signal;
 use sha2::{Digest, Sha256};
 use swarm_tests::{Scratch, TestSwarm, process_exists, program};
-use world_proc::recording::Record;
-use world_proc::stats::RunStats;
+use world_engine::recording::Record;
+use world_engine::stats::RunStats;
 
 /// Robots that start hungry about 2 m from the light, with nothing in the way.
 const NEAR_THE_LIGHT: &str = r#"
@@ -23,7 +23,7 @@ x = 6.5
 y = 5.5
 "#;
 
-fn ticks(records: &[Record]) -> Vec<&world_proc::recording::TickRecord> {
+fn ticks(records: &[Record]) -> Vec<&world_engine::recording::TickRecord> {
     records
         .iter()
         .filter_map(|r| match r {
@@ -275,7 +275,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let first = swarm.running().robot_pid(2).context("robot 2 runs")?;
     let config = swarm.dir().join("config.toml");
     let state = swarm.state_dir();
-    let learned = robot_proc::persist::restore(&state, 2)?.seq;
+    let learned = robot_mind::persist::restore(&state, 2)?.seq;
     let out = program("robot-proc")?
         .args(["--swarm", swarm.namespace().id(), "--id", "2", "--config"])
         .arg(&config)
@@ -294,7 +294,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let after = observer.wait_for_tick(before.tick + 200, Duration::from_secs(60))?;
     assert_eq!(after.robots_present, 3, "the swarm lost a robot");
     // the refused one never touched the live robot's journal
-    let kept = robot_proc::persist::restore(&state, 2)?;
+    let kept = robot_mind::persist::restore(&state, 2)?;
     assert!(kept.seq >= learned && kept.damage.is_empty(), "{kept:?}");
     assert!(
         swarm.running().robot_exited(2).is_none(),

@@ -1,19 +1,4 @@
-//! The world of a CIRBA swarm (MODEL sections 3 and 5).
-//!
-//! The physics is pure: [`World`] owns the true state of every body and advances it by the
-//! commands it is given, in RK4 substeps; randomness (sensor noise, home rewards) comes from a
-//! generator the caller passes in. It decides nothing for a robot.
+//! The process shell of a CIRBA swarm's world: its ports on the swarm's shared memory, its
+//! clock (lockstep or real time), and the loop that drives [`world_engine`]'s runner.
 
-pub mod arena;
-pub mod attendance;
-pub mod pacing;
-pub mod plant;
 pub mod process;
-pub mod recording;
-pub mod runner;
-pub mod stats;
-pub mod world;
-
-pub use arena::Arena;
-pub use plant::{BodyState, StepSpec, heading_response, overshoot, settling_time, steady_heading};
-pub use world::{Body, CallSchedule, Command, Proximity, Reading, World, WorldEvent, start_states};

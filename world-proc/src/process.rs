@@ -29,11 +29,11 @@ use rustix::process::{Pid, PidfdFlags, pidfd_open};
 use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
-use crate::attendance::{Attendance, Held};
-use crate::pacing::TickPacer;
-use crate::recording::{Record, Recorder, RecordingError};
-use crate::runner::WorldRunner;
-use crate::stats::RunSummary;
+use world_engine::attendance::{Attendance, Held};
+use world_engine::pacing::TickPacer;
+use world_engine::recording::{Record, Recorder, RecordingError};
+use world_engine::runner::WorldRunner;
+use world_engine::stats::RunSummary;
 
 /// How long the liveness thread sleeps on the robots' process handles before it looks for
 /// newly announced robots.

@@ -13,8 +13,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use formation::{Bounds, Epoch, GroupGains};
 use ipc_types::messages::{ActuationFrame, GroupBroadcast, RoundReport};
-use robot_proc::memory::{ConceptualMemory, Learned};
-use robot_proc::persist::{
+use robot_mind::memory::{ConceptualMemory, Learned};
+use robot_mind::persist::{
     JOURNAL, MemStore, PREVIOUS_SNAPSHOT, Restored, SNAPSHOT, journal_records, scan,
     snapshot_contents,
 };
@@ -236,10 +236,10 @@ impl Checker {
         let mut reused = Vec::new();
         let t = self.truth(robot);
         for bytes in appended {
-            let found = scan(&bytes, robot_proc::persist::MAX_ENTRY, |_| true);
+            let found = scan(&bytes, robot_mind::persist::MAX_ENTRY, |_| true);
             for f in found.records {
                 let Ok(e) =
-                    postcard::from_bytes::<robot_proc::persist::JournalEntry>(&bytes[f.payload])
+                    postcard::from_bytes::<robot_mind::persist::JournalEntry>(&bytes[f.payload])
                 else {
                     continue;
                 };

@@ -6,7 +6,7 @@ use rand::RngExt;
 use super::{Dest, Event, JOURNAL, Life, Msg, Sim};
 use crate::chaos::forge::forge;
 use crate::chaos::schedule::{Channel, Damage, Fault, Forgery, MS};
-use robot_proc::persist::{JOURNAL_HEADER, PREVIOUS_SNAPSHOT, SNAPSHOT};
+use robot_mind::persist::{JOURNAL_HEADER, PREVIOUS_SNAPSHOT, SNAPSHOT};
 
 /// Bytes of a snapshot's header, which damage leaves alone: a damaged header is refused, not
 /// repaired (the robot says which file, and its supervisor gives up on it).
@@ -146,7 +146,7 @@ impl Sim {
     fn damage_file(
         &mut self,
         id: u16,
-        store: &mut robot_proc::persist::MemStore,
+        store: &mut robot_mind::persist::MemStore,
         file: &'static str,
         header: usize,
         len: usize,

@@ -4,8 +4,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use formation::Pose2;
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
-use robot_proc::memory::Phyletic;
-use robot_proc::mind::{RobotState, Sensation, step};
+use robot_mind::memory::Phyletic;
+use robot_mind::mind::{RobotState, Sensation, step};
 use std::hint::black_box;
 use swarm_config::SwarmConfig;
 

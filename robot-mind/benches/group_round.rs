@@ -7,9 +7,9 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use formation::{Pose2, RobotId};
-use robot_proc::brain::{Brain, Output, Start, brain_for};
-use robot_proc::mind::{RobotState, Sensation};
-use robot_proc::wire::{broadcast_frame, broadcast_msg, relay_frame, relay_msg};
+use robot_mind::brain::{Brain, Output, Start, brain_for};
+use robot_mind::mind::{RobotState, Sensation};
+use robot_mind::wire::{broadcast_frame, broadcast_msg, relay_frame, relay_msg};
 use swarm_config::SwarmConfig;
 
 const ROBOTS: u16 = 3;

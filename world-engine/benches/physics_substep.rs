@@ -3,7 +3,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use swarm_config::SwarmConfig;
-use world_proc::plant::{BodyState, rk4_substep};
+use world_engine::plant::{BodyState, rk4_substep};
 
 fn substep(c: &mut Criterion) {
     let config = SwarmConfig::default();
