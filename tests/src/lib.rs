@@ -13,8 +13,8 @@ use ipc_types::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, RelayFrame, SensorFrame, WorldStatus,
 };
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
+use supervisor::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::SwarmConfig;
-use swarm_tools::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use world_engine::recording::{Record, read_recording};
 
 /// The directory the workspace's programs are built into (`target/debug` for `cargo test`).

@@ -11,8 +11,8 @@ use ipc_types::messages::{
     ActuationFrame, ContributionEntry, GroupBroadcast, Heartbeat, PROTOCOL_VERSION, RelayFrame,
     SensorFrame, Status,
 };
+use simulator::sim::simulate_to_file;
 use swarm_tests::{Observer, TestSwarm};
-use swarm_tools::sim::simulate_to_file;
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
 const PATIENT: &str = "answer_deadline_ms = 30000\n";

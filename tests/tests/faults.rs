@@ -521,7 +521,7 @@ fn an_empty_journal_beside_a_good_snapshot_starts_from_the_snapshot() -> anyhow:
 #[test]
 fn robots_killed_in_their_first_moments_are_taken_back_and_the_swarm_decides() -> anyhow::Result<()>
 {
-    let policy = swarm_tools::supervise::RespawnPolicy::default();
+    let policy = supervisor::supervise::RespawnPolicy::default();
     for (robot, after_ms) in [(1u16, 50u64), (2, 100), (3, 200)] {
         let mut swarm = TestSwarm::start(&format!("early-{robot}"), REALTIME)?;
         let started = Instant::now();

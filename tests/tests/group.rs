@@ -7,11 +7,11 @@ use std::time::Duration;
 use anyhow::Context;
 use formation::Epoch;
 use ipc_types::messages::{PROTOCOL_VERSION, RelayFrame};
+use paper_figures::figures::FigureData;
+use simulator::sim::{Simulation, simulate_to_file};
+use supervisor::analysis::{epochs, slot_errors, ticks};
 use swarm_config::SwarmConfig;
 use swarm_tests::TestSwarm;
-use swarm_tools::analysis::{epochs, slot_errors, ticks};
-use swarm_tools::figures::FigureData;
-use swarm_tools::sim::{Simulation, simulate_to_file};
 use world_engine::recording::Record;
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
@@ -293,7 +293,7 @@ fn figures_drawn_from_a_run_look_like_the_papers() -> anyhow::Result<()> {
     let (mut swarm, records) = run("figrun", &overlay)?;
     swarm.finish(Duration::from_secs(2))?;
     let (data, _) = FigureData::from_run(swarm.config(), &records)?;
-    let fluctuation = |s: &str| swarm_tools::figures::step_fluctuation(&data.gains, s, 40, false);
+    let fluctuation = |s: &str| paper_figures::figures::step_fluctuation(&data.gains, s, 40, false);
     for r in ["robot1", "robot2", "robot3"] {
         assert!(
             fluctuation("group") < fluctuation(r),

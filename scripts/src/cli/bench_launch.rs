@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use swarm_tools::launch::bench_launch;
+use supervisor::launch::bench_launch;
 
 use super::SwarmArgs;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use swarm_tools::chaos::{ChaosOptions, chaos_command};
+use simulator::chaos::{ChaosOptions, chaos_command};
 
 /// The arguments of `swarm chaos`.
 #[derive(Args)]

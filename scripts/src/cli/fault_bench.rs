@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use benchmarks::fault_bench::{FaultBenchOptions, fault_bench};
 use clap::Args;
-use swarm_tools::fault_bench::{FaultBenchOptions, fault_bench};
 
 /// The arguments of `swarm fault-bench`.
 #[derive(Args)]

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use swarm_tools::paper::figures_command;
+use paper_figures::paper::figures_command;
 
 /// The arguments of `swarm figures`.
 #[derive(Args)]

@@ -25,7 +25,7 @@ pub struct InjectArgs {
 impl InjectArgs {
     /// Carries out the plan against the running swarm.
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        swarm_tools::faults::inject_command(&self.swarm, self.robots, &self.plan, self.fault_seed)?;
+        supervisor::faults::inject_command(&self.swarm, self.robots, &self.plan, self.fault_seed)?;
         Ok(ExitCode::SUCCESS)
     }
 }

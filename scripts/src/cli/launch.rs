@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use swarm_tools::launch::{LaunchOptions, launch, print_launch_summary};
+use supervisor::launch::{LaunchOptions, launch, print_launch_summary};
 
 use super::SwarmArgs;
 

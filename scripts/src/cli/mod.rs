@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use swarm_tools::launch::LaunchOptions;
+use supervisor::launch::LaunchOptions;
 
 use bench_launch::BenchLaunchArgs;
 use chaos::ChaosArgs;

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use benchmarks::profile::{ProfileOptions, parse_cpus, profile};
 use clap::Args;
-use swarm_tools::profile::{ProfileOptions, parse_cpus, profile};
 
 /// The arguments of `swarm profile-latency`.
 #[derive(Args)]
@@ -34,7 +34,7 @@ pub struct ProfileLatencyArgs {
     #[arg(long, default_value = "runs/profile")]
     out: PathBuf,
     /// Exit non-zero when the swarm's end-to-end p99 exceeds this (e.g. p99=2ms).
-    #[arg(long, value_parser = swarm_tools::profile::parse_budget)]
+    #[arg(long, value_parser = benchmarks::profile::parse_budget)]
     budget: Option<std::time::Duration>,
     /// Kill the first follower after this many measured rounds, and report the gap until
     /// the roster re-formed and the latency after.

@@ -3,14 +3,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use benchmarks::floor::{FloorMember, run_member};
 use clap::Args;
-use swarm_tools::floor::{FloorMember, run_member};
 
 /// The arguments of `swarm relay-node`.
 #[derive(Args)]
 pub struct RelayNodeArgs {
     #[arg(long, value_enum)]
-    transport: swarm_tools::floor::FloorTransport,
+    transport: benchmarks::floor::FloorTransport,
     #[arg(long, value_parser = clap::value_parser!(swarm_config::WaitMode))]
     mode: swarm_config::WaitMode,
     #[arg(long)]

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use swarm_tools::launch::resolve_config;
-use swarm_tools::sim::simulate_command;
+use simulator::sim::simulate_command;
+use supervisor::launch::resolve_config;
 
 use super::SwarmArgs;
 

@@ -19,14 +19,15 @@ pub mod schedule;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+use supervisor::say;
 
 use serde::Serialize;
 
 pub use engine::{BOUND_NS, Outcome, Sim, config_of};
 pub use schedule::Schedule;
 
-use crate::rounds::Percentiles;
 use schedule::MS;
+use supervisor::rounds::Percentiles;
 
 /// Runs the schedule of `seed`; `trace` keeps a line per event.
 pub fn run_schedule(seed: u64, trace: bool) -> Outcome {
@@ -141,7 +142,7 @@ pub fn run_many(options: &ChaosOptions) -> ChaosReport {
     let started = Instant::now();
     let shared = Mutex::new((ChaosReport::default(), Convergence::default()));
     let progress =
-        crate::launch::count_bar(options.schedules.unwrap_or(0)).filter(|_| !options.quiet);
+        supervisor::launch::count_bar(options.schedules.unwrap_or(0)).filter(|_| !options.quiet);
     std::thread::scope(|scope| {
         for _ in 0..options.threads.max(1) {
             scope.spawn(|| {

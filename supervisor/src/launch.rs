@@ -16,11 +16,11 @@ use world_engine::recording::{Record, read_recording_until_damage};
 use world_engine::stats::{RobotSummary, RunStats};
 
 use crate::faults::Injector;
-use crate::plot::write_trajectory;
 use crate::rounds::{Percentiles, RoundTracker};
 use crate::supervise::{Ending, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
 use ipc_types::messages::Note;
 use ipc_types::process::{monotonic_ns, pause};
+use paper_figures::plot::write_trajectory;
 
 /// What to launch.
 #[derive(Debug, Clone, Default)]

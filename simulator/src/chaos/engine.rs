@@ -22,7 +22,7 @@ use world_engine::runner::WorldRunner;
 use super::check::Checker;
 use super::forge::{Genuine, Msg};
 use super::schedule::{MS, Schedule};
-use crate::supervise::{DeathLedger, RespawnPolicy};
+use supervisor::supervise::{DeathLedger, RespawnPolicy};
 
 /// How long a lockstep tick takes once its answers are in: the world's physics and its
 /// robots' work (a real run does ~110 µs on these machines; slower here keeps the simulated

@@ -24,12 +24,12 @@ use serde::Serialize;
 use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
 use crate::floor::FloorTransport;
-use crate::plot::{PALETTE, Panel, Series, Stroke, write_figure};
-use crate::rounds::{
+use crate::steal::{HostSteal, StealLog, read_steal_ms};
+use paper_figures::plot::{PALETTE, Panel, Series, Stroke, write_figure};
+use supervisor::rounds::{
     Percentiles, RoundGaps, RoundLegs, RoundTracker, missing_round_times, round_gaps,
 };
-use crate::steal::{HostSteal, StealLog, read_steal_ms};
-use crate::supervise::{Programs, RunningSwarm, SwarmSpec};
+use supervisor::supervise::{Programs, RunningSwarm, SwarmSpec};
 
 /// What to profile.
 #[derive(Debug, Clone)]
@@ -285,7 +285,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         std::mem::size_of::<GroupBroadcast>(),
     );
     let steps = 1 + FLOORS.len() as u64 * (1 + u64::from(options.sweep) * SWEEP.len() as u64);
-    let bar = crate::launch::count_bar(steps);
+    let bar = supervisor::launch::count_bar(steps);
     let say = |text: &str| match &bar {
         Some(b) => b.set_message(text.to_string()),
         None => eprintln!("{text}"),
@@ -359,7 +359,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
                 budget
             );
         }
-        crate::say!(
+        supervisor::say!(
             "within budget: end-to-end p99 {:.1} µs ≤ {budget:?}",
             swarm.end_to_end.p99
         );
@@ -437,7 +437,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, config.to_toml())?;
     let world_report = dir.join("world-report.json");
-    let id = crate::launch::fresh_swarm_id();
+    let id = supervisor::launch::fresh_swarm_id();
     let ns = ipc_types::Namespace::new(&id)?;
     let node = ns.create_node("observer-profile")?;
     let limits = ServiceLimits::for_swarm(options.robots);
@@ -467,7 +467,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(node);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
-    let late_ticks = crate::launch::read_world_report(&world_report)["late_ticks"].as_u64();
+    let late_ticks = supervisor::launch::read_world_report(&world_report)["late_ticks"].as_u64();
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,
         ..phase
@@ -674,11 +674,11 @@ fn floor_rounds(
         std::fs::remove_dir_all(&dir)?;
     }
     std::fs::create_dir_all(&dir)?;
-    let id = crate::launch::fresh_swarm_id();
+    let id = supervisor::launch::fresh_swarm_id();
     let me = std::env::current_exe().context("finding this program")?;
     let total = options.warmup + rounds;
     // a node of its own, for pauses that Ctrl-C and SIGTERM end
-    let pause_ns = ipc_types::Namespace::new(&crate::launch::fresh_swarm_id())?;
+    let pause_ns = ipc_types::Namespace::new(&supervisor::launch::fresh_swarm_id())?;
     let pause = pause_ns.create_node("profile-pause")?;
     let mut children: Vec<Child> = Vec::new();
     let spawned: anyhow::Result<()> = (|| {
@@ -953,7 +953,7 @@ pub fn iceoryx2_ahead_from(sweep: &[SweepPoint]) -> Option<usize> {
 
 /// Prints the table of a profile.
 pub fn print_report(r: &ProfileReport, out: &Path) {
-    crate::say!(
+    supervisor::say!(
         "group decision latency: {} robots, {} rounds per s, {} mode{}, robots scheduled {}; relay frame {} B, broadcast {} B",
         r.robots,
         r.rate_hz,
@@ -965,7 +965,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         r.message_bytes.0,
         r.message_bytes.1
     );
-    crate::say!(
+    supervisor::say!(
         "{:14} {:12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "system",
         "leg (µs)",
@@ -988,22 +988,22 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             .map(|(l, p)| (l.as_str(), p))
             .chain([("end to end", &s.end_to_end)])
         {
-            crate::say!("{:14} {:12} {}", s.system, leg, p.columns());
+            supervisor::say!("{:14} {:12} {}", s.system, leg, p.columns());
         }
     }
     if let Some((p50, p99)) = r.swarm_over_floor {
-        crate::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+        supervisor::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
     }
     let gaps = r.swarm_round_gaps;
     let span = gaps.decided + gaps.missing;
     if span > 0 {
-        crate::say!(
+        supervisor::say!(
             "swarm rounds never decided between the measured ones: {} of {span} ({:.2}%)",
             gaps.missing,
             100.0 * gaps.missing as f64 / span as f64
         );
         if let Some(h) = r.host_steal {
-            crate::say!(
+            supervisor::say!(
                 "host steal time while they ran (the hypervisor held this machine's vCPUs back): {:.0} ms; {} of the {} undecided rounds were due within {} ms before it showed",
                 h.stolen_ms,
                 h.missing_near_steal,
@@ -1013,18 +1013,18 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         }
     }
     if let Some(late) = r.world_late_ticks {
-        crate::say!("{}", crate::launch::late_ticks_line(late));
+        supervisor::say!("{}", supervisor::launch::late_ticks_line(late));
     }
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
-        crate::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
+        supervisor::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
     }
     if let Some((p50, p99)) = r.futex_over_uds {
-        crate::say!(
+        supervisor::say!(
             "iceoryx2 with the semaphore event / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99"
         );
     }
     if let Some(k) = &r.kill {
-        crate::say!(
+        supervisor::say!(
             "killed robot-{} after {} rounds: the roster re-formed {:.1} ms later; end to end p50 {} before, {} after ({} rounds over the survivors)",
             k.robot,
             k.at_round,
@@ -1037,8 +1037,8 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         );
     }
     if !r.sweep.is_empty() {
-        crate::say!("payload sweep, bare relays, end to end p50 (µs):");
-        crate::say!(
+        supervisor::say!("payload sweep, bare relays, end to end p50 (µs):");
+        supervisor::say!(
             "{:>9} {:>10} {:>15} {:>10}  fastest",
             "bytes",
             "iceoryx2",
@@ -1047,7 +1047,7 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         );
         for p in &r.sweep {
             let (best, at) = p.best_iceoryx2();
-            crate::say!(
+            supervisor::say!(
                 "{:>9} {:>10.1} {:>15.1} {:>10.1}  {}",
                 p.bytes,
                 p.iceoryx2.p50,
@@ -1057,11 +1057,11 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             );
         }
         match iceoryx2_ahead_from(&r.sweep) {
-            Some(bytes) => crate::say!("iceoryx2 beats UDS from {bytes} B on"),
-            None => crate::say!("iceoryx2 did not stay ahead of UDS up to the largest size"),
+            Some(bytes) => supervisor::say!("iceoryx2 beats UDS from {bytes} B on"),
+            None => supervisor::say!("iceoryx2 did not stay ahead of UDS up to the largest size"),
         }
     }
-    crate::say!(
+    supervisor::say!(
         "written into {}: latency.csv, latency.json, latency.png, latency.svg",
         out.display()
     );

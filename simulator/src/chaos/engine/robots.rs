@@ -12,7 +12,7 @@ use super::{
     PersistError, RobotState, Sim, Start, Transmit, brain_for,
 };
 use crate::chaos::schedule::MS;
-use crate::supervise::AfterDeath;
+use supervisor::supervise::AfterDeath;
 
 /// What a member asked for in one drain, with the gains it drove with when it reported a
 /// round.

@@ -6,6 +6,7 @@
 
 use std::collections::VecDeque;
 use std::path::Path;
+use supervisor::say;
 
 use formation::RobotId;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, SensorFrame};
@@ -267,22 +268,23 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
         out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    crate::plot::write_trajectory(
+    paper_figures::plot::write_trajectory(
         &out.join("trajectory.png"),
         config,
-        &crate::launch::paths_of(&records),
+        &supervisor::launch::paths_of(&records),
     )?;
     say!(
         "simulated {} robots for {:.1} s in {wall:.2} wall s",
         config.swarm.robots,
         summary.sim_time
     );
-    crate::launch::print_robot_table(&summary.robots);
-    let mut errors: Vec<f64> = crate::analysis::slot_errors(&records, config.formation.spacing)
-        .into_iter()
-        .filter(|s| s.time >= settle)
-        .map(|s| s.error)
-        .collect();
+    supervisor::launch::print_robot_table(&summary.robots);
+    let mut errors: Vec<f64> =
+        supervisor::analysis::slot_errors(&records, config.formation.spacing)
+            .into_iter()
+            .filter(|s| s.time >= settle)
+            .map(|s| s.error)
+            .collect();
     if !errors.is_empty() {
         errors.sort_by(f64::total_cmp);
         let at = |q: f64| errors[((errors.len() - 1) as f64 * q).round() as usize];
@@ -300,7 +302,7 @@ pub fn simulate_command(config: &SwarmConfig, out: &Path, settle: f64) -> anyhow
             config.formation.slot_tolerance
         );
     }
-    for (tick, e) in crate::analysis::epochs(&records) {
+    for (tick, e) in supervisor::analysis::epochs(&records) {
         say!("tick {tick:6}: {e}");
     }
     say!("written into {}", out.display());

@@ -320,31 +320,43 @@ fn response_panel(responses: &[HeadingResponse]) -> Panel {
     }
 }
 
-/// Prints the key numbers of the figures.
+/// One line on stdout; a reader that has gone (`swarm figures | head`) is not an error.
+fn say(line: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
+
+/// Prints the figures' key numbers.
 pub fn print_figure_summary(s: &FigureSummary) {
     let opt = |v: Option<u32>| v.map_or("never".to_string(), |v| v.to_string());
-    say!("Figures, seed {}", s.seed);
+    say(format_args!("Figures, seed {}", s.seed));
     if s.p_sl_first_one.is_some() || s.p_sl_first10 > 0.0 {
-        say!(
+        say(format_args!(
             "Fig. 2  first 10 trials: mean P_sl {:.3}, mean P_rsp {:.3}; P_sl first 1 at trial {}, P_rsp at trial {}; {} dips of P_rsp after",
             s.p_sl_first10,
             s.p_rsp_first10,
             opt(s.p_sl_first_one),
             opt(s.p_rsp_first_one),
             s.p_rsp_dips
-        );
+        ));
     }
-    say!("Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):");
+    say(format_args!(
+        "Fig. 3  after 40 visits (kp, kd) and step std (kp, kd):"
+    ));
     for ((name, kp, kd), (_, fkp, fkd)) in s.gains_after_40.iter().zip(&s.fluctuation) {
-        say!("          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}");
+        say(format_args!(
+            "          {name:<7} {kp:5.2} {kd:5.2}   {fkp:.4} {fkd:.4}"
+        ));
     }
-    say!("Fig. 4  visit  kp     kd     2% settling  overshoot");
+    say(format_args!(
+        "Fig. 4  visit  kp     kd     2% settling  overshoot"
+    ));
     for (visit, kp, kd, ts, os) in &s.responses {
         let ts = ts.map_or("not settled".to_string(), |t| format!("{t:.2} s"));
-        say!(
+        say(format_args!(
             "        {visit:5}  {kp:5.2}  {kd:5.2}  {ts:>11}  {:8.1}%",
             os * 100.0
-        );
+        ));
     }
 }
 
@@ -378,12 +390,14 @@ pub fn figures_command(
             .with_context(|| format!("drawing the figures of {}", dir.display()))?;
         let source = format!("run {} (place {place:?})", dir.display());
         files.extend(write_figures(&run_data, &out, "run_", &source)?);
-        say!("\nFrom the run, at the place every robot visited most, {place:?}:");
+        say(format_args!(
+            "\nFrom the run, at the place every robot visited most, {place:?}:"
+        ));
         print_figure_summary(&FigureSummary::of(&run_data));
     }
-    say!("\nwritten:");
+    say(format_args!("\nwritten:"));
     for f in files {
-        say!("  {}", f.display());
+        say(format_args!("  {}", f.display()));
     }
     Ok(())
 }

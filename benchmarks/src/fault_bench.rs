@@ -8,6 +8,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use supervisor::say;
 
 use anyhow::{Context, bail};
 use iceoryx2::node::Node;
@@ -16,17 +17,17 @@ use ipc_types::process::{monotonic_ns, pause};
 use ipc_types::services::{self, Receiver, ServiceLimits};
 use ipc_types::{Namespace, Transport};
 
-use crate::rounds::rounds_missing;
 use nix::sys::signal::Signal;
 use rand::rngs::ChaCha8Rng;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use robot_mind::persist::{memory_digest, restore};
 use serde::Serialize;
+use supervisor::rounds::rounds_missing;
 use swarm_config::{ClockMode, SwarmConfig};
 
-use crate::rounds::Percentiles;
-use crate::supervise::{Programs, RespawnPolicy, RunningSwarm, SupervisorEvent, SwarmSpec};
+use supervisor::rounds::Percentiles;
+use supervisor::supervise::{Programs, RespawnPolicy, RunningSwarm, SupervisorEvent, SwarmSpec};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -423,7 +424,7 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     std::fs::write(&config_path, config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
-    let swarm_id = crate::launch::fresh_swarm_id();
+    let swarm_id = supervisor::launch::fresh_swarm_id();
     let spec = SwarmSpec {
         swarm: swarm_id.clone(),
         config: config_path,
@@ -517,7 +518,7 @@ impl Bench<'_> {
             .chain(std::iter::repeat_n(FaultKind::Stop, self.options.stops))
             .collect();
         kinds.shuffle(&mut rng);
-        let bar = crate::launch::count_bar(kinds.len() as u64);
+        let bar = supervisor::launch::count_bar(kinds.len() as u64);
         let mut kills_at: HashMap<u16, Vec<Instant>> = HashMap::new();
         let mut cycles = Vec::new();
 
