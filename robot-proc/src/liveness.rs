@@ -10,7 +10,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use formation::{MemberSet, RobotId};
 use ipc_types::live_robots;
@@ -49,6 +49,9 @@ pub struct BackgroundListing {
 }
 
 impl BackgroundListing {
+    /// How long dropping the listing waits for its thread to end.
+    const END_WAIT: Duration = Duration::from_millis(50);
+
     /// Starts listing `ns` one `period` after the latest listing, the robot's own included
     /// (the first one period from now).
     pub fn spawn(ns: Namespace, period: Duration) -> std::io::Result<Self> {
@@ -95,8 +98,17 @@ impl Drop for BackgroundListing {
             .lock()
             .unwrap_or_else(PoisonError::into_inner) = true;
         self.shared.ended.notify_all();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        let Some(thread) = self.thread.take() else {
+            return;
+        };
+        // Under SCHED_IDLE the thread may not run for seconds on a busy machine: wait a little
+        // for it, then leave it to end with the process rather than hold the robot's exit up.
+        let waiting_since = Instant::now();
+        while !thread.is_finished() && waiting_since.elapsed() < Self::END_WAIT {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        if thread.is_finished() {
+            let _ = thread.join();
         }
     }
 }
