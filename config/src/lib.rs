@@ -1,6 +1,6 @@
 //! The one typed configuration of a CIRBA swarm.
 //!
-//! Every constant and default of the model (MODEL.md) lives in `config/swarm.toml`, which is
+//! Every constant and default of the model (docs/MODEL.md) lives in `config/swarm.toml`, which is
 //! compiled into this crate. A user's file is laid over it: it names only what it changes, a key
 //! the defaults do not have is an error, and the result is validated as a whole, with errors
 //! that name the field and the rule it breaks.
@@ -14,8 +14,7 @@ mod validate;
 /// The default configuration, as kept in the repository.
 pub const DEFAULT_TOML: &str = include_str!("../swarm.toml");
 
-/// Largest swarm the runtime is built for; service limits are sized for it.
-pub const MAX_ROBOTS: u16 = 64;
+pub use ipc_types::MAX_ROBOTS;
 
 /// An independent seed for stream `stream` (a robot's id, a figure's series) of seed `base`.
 ///
@@ -80,6 +79,24 @@ pub enum ConfigError {
         rule: String,
     },
 }
+
+/// Writes each variant as the configuration spells it.
+macro_rules! display_as_configured {
+    ($ty:ty { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(match self {
+                    $(Self::$variant => $name,)+
+                })
+            }
+        }
+    };
+}
+
+display_as_configured!(ClockMode { Lockstep => "lockstep", Realtime => "realtime" });
+display_as_configured!(MoodSource { Seeded => "seeded", Entropy => "entropy" });
+display_as_configured!(WaitMode { Event => "event", Spin => "spin" });
+display_as_configured!(RobotScheduling { Batch => "batch", Normal => "normal" });
 
 /// How the world advances time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -408,7 +425,7 @@ pub enum Obstacle {
     },
 }
 
-/// Formation and the group protocol (MODEL section 6).
+/// Formation and the group protocol (docs/MODEL.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FormationParams {
@@ -802,6 +819,26 @@ mod tests {
     fn a_missing_file_names_the_path() {
         let e = SwarmConfig::load(Path::new("/nonexistent/swarm.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/swarm.toml"), "{e}");
+    }
+
+    #[test]
+    fn modes_print_as_the_configuration_spells_them() {
+        fn spelled<T: Serialize + std::fmt::Display>(value: T) {
+            let serde = toml::Value::try_from(&value).expect("a mode serializes");
+            assert_eq!(serde.as_str(), Some(value.to_string().as_str()));
+        }
+        [ClockMode::Lockstep, ClockMode::Realtime]
+            .into_iter()
+            .for_each(spelled);
+        [MoodSource::Seeded, MoodSource::Entropy]
+            .into_iter()
+            .for_each(spelled);
+        [WaitMode::Event, WaitMode::Spin]
+            .into_iter()
+            .for_each(spelled);
+        [RobotScheduling::Batch, RobotScheduling::Normal]
+            .into_iter()
+            .for_each(spelled);
     }
 
     #[test]

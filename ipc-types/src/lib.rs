@@ -1,5 +1,5 @@
 //! What crosses a process boundary in a CIRBA swarm, and what every swarm process shares at its
-//! boundary (ARCHITECTURE, "What crosses a process boundary").
+//! boundary (docs/ARCHITECTURE.md, "Processes and services").
 //!
 //! - [`messages`]: the `#[repr(C)]` `ZeroCopySend` layouts, with a protocol version;
 //! - [`names`]: the service names, spelled once;
@@ -27,7 +27,7 @@ pub mod services;
 pub use futex::FutexTransport;
 #[cfg(feature = "shm")]
 pub use identity::{Holders, publisher_pid};
-pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION};
+pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION, ROBOT_SLOTS};
 #[cfg(feature = "shm")]
 pub use namespace::{
     MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop, Transport, WORLD_PROCESS,

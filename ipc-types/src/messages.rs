@@ -17,8 +17,12 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Version of the wire protocol; a message of another version is dropped and counted.
 pub const PROTOCOL_VERSION: u16 = 2;
 
-/// Largest swarm the messages can describe.
-pub const MAX_ROBOTS: usize = 64;
+/// Largest swarm the runtime is built for: the messages describe it, the services are sized for
+/// it, and the configuration refuses more.
+pub const MAX_ROBOTS: u16 = 64;
+
+/// Length of every per-robot array of a message: [`MAX_ROBOTS`] entries.
+pub const ROBOT_SLOTS: usize = MAX_ROBOTS as usize;
 
 /// Largest number of neighbours one sensor frame reports (the nearest ones).
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -326,7 +330,7 @@ wire_message! {
         /// The control tick the round belongs to.
         pub tick: u64,
         /// The contributions, in the order the hops added them.
-        pub contributions: [ContributionEntry; MAX_ROBOTS],
+        pub contributions: [ContributionEntry; ROBOT_SLOTS],
     }
 }
 
@@ -340,7 +344,7 @@ impl Default for RelayFrame {
             epoch: 0,
             round: 0,
             tick: 0,
-            contributions: [ContributionEntry::default(); MAX_ROBOTS],
+            contributions: [ContributionEntry::default(); ROBOT_SLOTS],
         }
     }
 }
@@ -426,11 +430,11 @@ wire_message! {
         /// CLOCK_MONOTONIC when the pivot sent it, nanoseconds.
         pub sent_ns: u64,
         /// The roster from now on, in relay order, pivot last.
-        pub roster: [u16; MAX_ROBOTS],
+        pub roster: [u16; ROBOT_SLOTS],
         /// Who takes over if the pivot fails, most light first.
-        pub succession: [u16; MAX_ROBOTS],
+        pub succession: [u16; ROBOT_SLOTS],
         /// Every hop's contribution, with its stamp.
-        pub contributions: [ContributionEntry; MAX_ROBOTS],
+        pub contributions: [ContributionEntry; ROBOT_SLOTS],
     }
 }
 
@@ -462,9 +466,9 @@ impl Default for GroupBroadcast {
             lead_omega: 0.0,
             worst_slot_error: 0.0,
             sent_ns: 0,
-            roster: [0; MAX_ROBOTS],
-            succession: [0; MAX_ROBOTS],
-            contributions: [ContributionEntry::default(); MAX_ROBOTS],
+            roster: [0; ROBOT_SLOTS],
+            succession: [0; ROBOT_SLOTS],
+            contributions: [ContributionEntry::default(); ROBOT_SLOTS],
         }
     }
 }

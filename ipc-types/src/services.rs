@@ -53,7 +53,7 @@ impl ServiceLimits {
     /// The limits for a swarm of `robots` robots (at least 1, at most [`MAX_ROBOTS`]).
     pub fn for_swarm(robots: u16) -> Self {
         Self {
-            robots: usize::from(robots).clamp(1, MAX_ROBOTS),
+            robots: usize::from(robots.clamp(1, MAX_ROBOTS)),
         }
     }
 

@@ -7,8 +7,8 @@ use formation::{
     RoundOutcome,
 };
 use ipc_types::messages::{
-    ActuationFrame, CallDecision, ContributionEntry, GroupBroadcast, MAX_NEIGHBOURS, MAX_ROBOTS,
-    PROTOCOL_VERSION, RelayFrame, Role, RoundReport, SensorFrame, flag, is_set,
+    ActuationFrame, CallDecision, ContributionEntry, GroupBroadcast, MAX_NEIGHBOURS,
+    PROTOCOL_VERSION, ROBOT_SLOTS, RelayFrame, Role, RoundReport, SensorFrame, flag, is_set,
 };
 
 use crate::brain::{Answer, BroadcastKind, BroadcastMsg, MemberRole, Rejected, RelayMsg};
@@ -116,12 +116,12 @@ fn entry(c: &Contribution) -> ContributionEntry {
     }
 }
 
-fn entries(fold: &RelayFold) -> ([ContributionEntry; MAX_ROBOTS], u16) {
-    let mut out = [ContributionEntry::default(); MAX_ROBOTS];
+fn entries(fold: &RelayFold) -> ([ContributionEntry; ROBOT_SLOTS], u16) {
+    let mut out = [ContributionEntry::default(); ROBOT_SLOTS];
     for (slot, c) in out.iter_mut().zip(fold.contributions()) {
         *slot = entry(c);
     }
-    (out, fold.len().min(MAX_ROBOTS) as u16)
+    (out, fold.len().min(ROBOT_SLOTS) as u16)
 }
 
 /// A robot id of a swarm of `robots`.
@@ -140,7 +140,7 @@ fn epoch(wire: u64, robots: u16) -> WireResult<Epoch> {
 
 fn fold_of(entries: &[ContributionEntry], count: u16, robots: u16) -> WireResult<RelayFold> {
     let mut fold = RelayFold::new();
-    for e in entries.iter().take(usize::from(count).min(MAX_ROBOTS)) {
+    for e in entries.iter().take(usize::from(count).min(ROBOT_SLOTS)) {
         fold.add(Contribution {
             robot: robot(e.robot_id, robots)?,
             kp: e.kp,
@@ -189,11 +189,11 @@ pub fn relay_msg(f: &RelayFrame, robots: u16) -> WireResult<RelayMsg> {
 /// The shared-memory layout of a broadcast.
 pub fn broadcast_frame(m: &BroadcastMsg) -> GroupBroadcast {
     let (contributions, count) = entries(&m.fold);
-    let mut roster = [0u16; MAX_ROBOTS];
+    let mut roster = [0u16; ROBOT_SLOTS];
     for (slot, id) in roster.iter_mut().zip(m.outcome.next.order()) {
         *slot = id.get();
     }
-    let mut succession = [0u16; MAX_ROBOTS];
+    let mut succession = [0u16; ROBOT_SLOTS];
     for (slot, id) in succession.iter_mut().zip(&m.outcome.succession) {
         *slot = id.get();
     }
@@ -206,9 +206,9 @@ pub fn broadcast_frame(m: &BroadcastMsg) -> GroupBroadcast {
         protocol: PROTOCOL_VERSION,
         pivot: m.pivot.get(),
         lead: m.outcome.next.pivot().get(),
-        roster_len: m.outcome.next.len().min(MAX_ROBOTS) as u16,
+        roster_len: m.outcome.next.len().min(ROBOT_SLOTS) as u16,
         count,
-        succession_len: m.outcome.succession.len().min(MAX_ROBOTS) as u16,
+        succession_len: m.outcome.succession.len().min(ROBOT_SLOTS) as u16,
         _reserved: [0; 2],
         kind: match m.kind {
             BroadcastKind::Round => 0,
@@ -260,7 +260,7 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
     for &id in f
         .roster
         .iter()
-        .take(usize::from(f.roster_len).min(MAX_ROBOTS))
+        .take(usize::from(f.roster_len).min(ROBOT_SLOTS))
     {
         members.insert(robot(id, robots)?);
     }
@@ -269,7 +269,7 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
     let succession = f
         .succession
         .iter()
-        .take(usize::from(f.succession_len).min(MAX_ROBOTS))
+        .take(usize::from(f.succession_len).min(ROBOT_SLOTS))
         .map(|&id| robot(id, robots))
         .collect::<WireResult<Vec<_>>>()?;
     let verdict = match CallDecision::from_u8(f.decision) {

@@ -13,7 +13,7 @@ use ipc_types::{Holders, Origin};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
 use world_engine::recording::{Record, read_recording_until_damage};
-use world_engine::stats::{RobotSummary, RunStats};
+use world_engine::stats::{RobotSummary, RunStats, WorldReport};
 
 use crate::faults::Injector;
 use crate::rounds::{Percentiles, RoundTracker};
@@ -194,6 +194,17 @@ pub enum RunEnd {
     GaveUp,
     /// A swarm of two or more robots decided no round at all: exit 5.
     NoRounds,
+}
+
+impl std::fmt::Display for RunEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RunEnd::Finished => "finished",
+            RunEnd::WorldDied => "world_died",
+            RunEnd::GaveUp => "gave_up",
+            RunEnd::NoRounds => "no_rounds",
+        })
+    }
 }
 
 impl RunEnd {
@@ -483,7 +494,7 @@ fn summarize(
     w: Watched,
 ) -> anyhow::Result<LaunchSummary> {
     let recording = out.join("recording.bin");
-    let world_report = read_world_report(&out.join("world-report.json"));
+    let world_report = WorldReport::read(&out.join("world-report.json"));
     let world_died = w.world_exit.and_then(|s| world_death(s, w.last_tick));
     let (records, damage) = match read_recording_until_damage(&recording) {
         Ok(read) => read,
@@ -520,13 +531,13 @@ fn summarize(
         swarm,
         seed: config.swarm.seed,
         robots: config.swarm.robots,
-        clock: format!("{:?}", config.swarm.clock).to_lowercase(),
+        clock: config.swarm.clock.to_string(),
         control_hz: config.swarm.control_hz,
         ticks: run.as_ref().map_or(0, |r| r.ticks),
         sim_time_s: run.as_ref().map_or(0.0, |r| r.sim_time),
-        wall_s: world_report["wall_s"].as_f64().unwrap_or(0.0),
-        real_time_factor: world_report["real_time_factor"].as_f64().unwrap_or(0.0),
-        late_ticks: world_report["late_ticks"].as_u64().unwrap_or(0),
+        wall_s: world_report.as_ref().map_or(0.0, |r| r.wall_s),
+        real_time_factor: world_report.as_ref().map_or(0.0, |r| r.real_time_factor),
+        late_ticks: world_report.as_ref().map_or(0, |r| r.late_ticks),
         interrupted: w.interrupted,
         per_robot: run.map(|r| r.robots).unwrap_or_default(),
         processes,
@@ -559,14 +570,6 @@ pub fn paths_of(records: &[Record]) -> Vec<(u16, Vec<(f64, f64)>)> {
     }
     paths.sort_by_key(|(id, _)| *id);
     paths
-}
-
-/// The report the world writes as it ends (`world-proc --report`); `Null` where it wrote none.
-pub fn read_world_report(path: &Path) -> serde_json::Value {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default()
 }
 
 /// The line that tells how many ticks the world started more than half a period late.
@@ -650,10 +653,7 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
     match s.end {
         RunEnd::Finished => {}
         RunEnd::NoRounds => say!("no decision round was decided by the whole swarm"),
-        end => say!(
-            "the run ended badly: {end:?} (exit code {})",
-            end.exit_code()
-        ),
+        end => say!("the run ended badly: {end} (exit code {})", end.exit_code()),
     }
     say!("process     peak RSS   exit");
     for p in &s.processes {
@@ -861,6 +861,19 @@ pub fn bench_launch(options: &LaunchOptions, runs: u32, out: &Path) -> anyhow::R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_end_prints_as_summary_json_spells_it() {
+        for end in [
+            RunEnd::Finished,
+            RunEnd::WorldDied,
+            RunEnd::GaveUp,
+            RunEnd::NoRounds,
+        ] {
+            let json = serde_json::to_value(end).expect("serializes");
+            assert_eq!(json.as_str(), Some(end.to_string().as_str()));
+        }
+    }
 
     #[test]
     fn leads_are_timed_by_the_control_rate_of_the_run() {

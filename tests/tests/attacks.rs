@@ -86,7 +86,7 @@ fn forged_heartbeats(observer: &mut Observer) -> anyhow::Result<()> {
 
 /// Relays claiming robot 1 on robot 2's service, as fast as they go.
 fn relay_flood(observer: &mut Observer, real: &GroupBroadcast, count: usize) -> anyhow::Result<()> {
-    let mut contributions = [ContributionEntry::default(); ipc_types::MAX_ROBOTS];
+    let mut contributions = [ContributionEntry::default(); ipc_types::ROBOT_SLOTS];
     contributions[0] = ContributionEntry {
         robot_id: 1,
         kp: 2.5,
@@ -253,7 +253,7 @@ fn a_published_sample_read_raw_holds_nothing_its_sender_did_not_write() -> anyho
     let contributions = std::mem::offset_of!(GroupBroadcast, contributions);
     let entry = std::mem::size_of::<ContributionEntry>();
     let pad = std::mem::offset_of!(ContributionEntry, _reserved);
-    for i in 0..ipc_types::MAX_ROBOTS {
+    for i in 0..ipc_types::ROBOT_SLOTS {
         let at = contributions + i * entry + pad;
         assert_eq!(&raw[at..at + 5], &[0; 5], "contribution {i}");
     }

@@ -97,7 +97,7 @@ fn mutate_broadcast(rng: &mut ChaCha8Rng, b: &mut GroupBroadcast, robots: u16) {
             }
             6 => b.decision = rng.random(),
             7 => b.epoch = newer_epoch(rng, b.epoch, robots),
-            _ => b.count = rng.random_range(0..=MAX_ROBOTS as u16 + 3),
+            _ => b.count = rng.random_range(0..=MAX_ROBOTS + 3),
         }
     }
 }
@@ -113,7 +113,7 @@ fn mutate_relay(rng: &mut ChaCha8Rng, r: &mut RelayFrame, robots: u16) {
             }
             3 => r.contributions[0].kp = absurd(rng),
             4 => r.contributions[0].robot_id = any_robot(rng, robots),
-            _ => r.count = rng.random_range(0..=MAX_ROBOTS as u16 + 3),
+            _ => r.count = rng.random_range(0..=MAX_ROBOTS + 3),
         }
     }
 }
