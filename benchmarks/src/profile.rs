@@ -467,7 +467,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(node);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
-    let late_ticks = supervisor::launch::read_world_report(&world_report)["late_ticks"].as_u64();
+    let late_ticks = world_engine::stats::WorldReport::read(&world_report).map(|r| r.late_ticks);
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,
         ..phase

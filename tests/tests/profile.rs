@@ -1,6 +1,7 @@
 //! The latency profiler against real processes: its numbers must be real.
 
 use std::collections::BTreeMap;
+use world_engine::stats::WorldReport;
 
 use anyhow::Context;
 use swarm_tests::{Scratch, program};
@@ -120,11 +121,10 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let late = report["world_late_ticks"]
         .as_u64()
         .context("the world's late ticks")?;
-    let world: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
-        out.join("swarm/world-report.json"),
-    )?)?;
-    assert_eq!(world["late_ticks"].as_u64(), Some(late));
-    let ticks = world["ticks"].as_u64().context("the world's ticks")?;
+    let world =
+        WorldReport::read(&out.join("swarm/world-report.json")).context("the world's report")?;
+    assert_eq!(world.late_ticks, late);
+    let ticks = world.ticks;
     assert!(late <= ticks, "{late} late of {ticks} ticks");
     assert!(
         stdout.contains(&format!("the world started {late} of its ticks")),

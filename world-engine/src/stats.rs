@@ -3,12 +3,12 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::recording::{Record, TickRecord};
 
 /// One robot's run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotSummary {
     /// Robot id.
     pub robot: u16,
@@ -45,6 +45,40 @@ pub struct RunSummary {
     pub sim_time: f64,
     /// Per robot, by id.
     pub robots: Vec<RobotSummary>,
+}
+
+/// What the world process reports as it ends (`world-proc --report FILE`, as JSON): written by
+/// the world, read by the launch and the profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldReport {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+    /// Wall seconds from the first tick to the last.
+    pub wall_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+    /// Whether SIGINT or SIGTERM ended the run rather than its duration.
+    pub stopped_by_signal: bool,
+    /// Real-time ticks that started more than half a period late (0 in lockstep).
+    pub late_ticks: u64,
+    /// Per robot, by id.
+    pub robots: Vec<RobotSummary>,
+}
+
+impl WorldReport {
+    /// The report as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The report in `path`, or `None` when the world wrote none or it does not parse (a world
+    /// that died writes none).
+    pub fn read(path: &std::path::Path) -> Option<Self> {
+        let text = std::fs::read_to_string(path).ok()?;
+        serde_json::from_str(&text).ok()
+    }
 }
 
 /// What is known of one place a robot visited.

@@ -51,7 +51,7 @@ fn main() -> ExitCode {
                 startup_timeout: Duration::from_secs_f64(cli.startup_timeout.max(0.0)),
             })?;
             if let Some(path) = report {
-                std::fs::write(&path, run.report_json())
+                std::fs::write(&path, run.report().to_json())
                     .with_context(|| format!("writing the report {}", path.display()))?;
             }
             Ok(run)

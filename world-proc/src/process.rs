@@ -33,7 +33,7 @@ use world_engine::attendance::{Attendance, Held};
 use world_engine::pacing::TickPacer;
 use world_engine::recording::{Record, Recorder, RecordingError};
 use world_engine::runner::WorldRunner;
-use world_engine::stats::RunSummary;
+use world_engine::stats::{RunSummary, WorldReport};
 
 /// How long the liveness thread sleeps on the robots' process handles before it looks for
 /// newly announced robots.
@@ -85,18 +85,17 @@ impl WorldRun {
         self.summary.sim_time / self.wall.as_secs_f64().max(1e-9)
     }
 
-    /// The closing report as JSON.
-    pub fn report_json(&self) -> String {
-        let report = serde_json::json!({
-            "ticks": self.summary.ticks,
-            "sim_time_s": self.summary.sim_time,
-            "wall_s": self.wall.as_secs_f64(),
-            "real_time_factor": self.real_time_factor(),
-            "stopped_by_signal": self.stopped_by_signal,
-            "late_ticks": self.late_ticks,
-            "robots": self.summary.robots,
-        });
-        serde_json::to_string_pretty(&report).unwrap_or_default()
+    /// The closing report.
+    pub fn report(&self) -> WorldReport {
+        WorldReport {
+            ticks: self.summary.ticks,
+            sim_time_s: self.summary.sim_time,
+            wall_s: self.wall.as_secs_f64(),
+            real_time_factor: self.real_time_factor(),
+            stopped_by_signal: self.stopped_by_signal,
+            late_ticks: self.late_ticks,
+            robots: self.summary.robots.clone(),
+        }
     }
 }
 
