@@ -1,5 +1,5 @@
 //! One robot's perception-action cycle: a sensor reading and the robot's state in, an actuation
-//! and the updated state out (MODEL sections 1 to 4).
+//! and the updated state out (docs/MODEL.md §1–4).
 //!
 //! Levels, from the top: decisions (eq. 3, 4) choose a goal; the executive turns the goal into a
 //! heading reference and a speed; the PD controller (eq. 6) with the gains learned at the
@@ -151,7 +151,7 @@ pub struct CallOrder {
     pub respond: bool,
 }
 
-/// What the group tells a member to act by (MODEL sections 4 and 6).
+/// What the group tells a member to act by (docs/MODEL.md §4, §6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Directive {
     /// Pivot or follower.
@@ -399,9 +399,60 @@ pub fn act(
         working,
     } = state;
     let place = phy.place_of(s.pose.x, s.pose.y);
-    let now = s.time;
+    if let Some(escaping) = reflex(phy, working, s, place, rng) {
+        return escaping;
+    }
+    let p_rsp = decide_call(phy, conceptual, working, s, directive, rng);
+    let following = directive.and_then(|d| match d.role {
+        GroupRole::Follower { slot } => Some((d, slot)),
+        GroupRole::Pivot { .. } => None,
+    });
+    // a follower's light seeking is its lead's; a robot on its own or leading decides by eq. 3
+    let p_sl = match following {
+        None => decide_light(phy, conceptual, working, s, rng),
+        Some(_) => None,
+    };
+    let m = phy.motion();
+    let (mut theta_ref, mut speed, answering_call, activity) =
+        steer(phy, working, s, following, rng);
+    if let Some(d) = directive
+        && let GroupRole::Pivot { followers } = d.role
+        && followers > 0
+        && activity != Activity::GoHome
+    {
+        (theta_ref, speed) = lead_gently(phy, d, s, theta_ref, speed);
+    }
+    let gains = match directive {
+        Some(d) => d.gains,
+        None => conceptual.gains_at(phy, place),
+    };
+    let actuation = Actuation {
+        torque: pd_torque(gains, wrap_angle(theta_ref), s.pose.theta, s.omega),
+        speed: speed.clamp(-m.max_speed, m.max_speed),
+        answering_call,
+    };
+    working.last_speed = actuation.speed;
+    let report = StepReport {
+        activity,
+        hungry: working.hungry,
+        place,
+        gains,
+        p_sl,
+        p_rsp,
+    };
+    (actuation, report)
+}
 
-    // The reflex: phyletic memory only, whatever the group says.
+/// The reflex: phyletic memory only, whatever the group says. Starts, continues or ends an
+/// escape; while one runs, it is the robot's whole step.
+fn reflex(
+    phy: &Phyletic,
+    working: &mut WorkingMemory,
+    s: &Sensation,
+    place: Place,
+    rng: &mut impl Rng,
+) -> Option<(Actuation, StepReport)> {
+    let now = s.time;
     if working.escape.is_some_and(|e| now >= e.until) {
         working.escape = None;
         working.stuck.reset(&s.pose, now);
@@ -415,35 +466,42 @@ pub fn act(
             until: now + r.escape_time,
         });
     }
-    if let Some(escape) = working.escape {
-        let innate = PlaceGains {
-            kp: phy.gains().kp0,
-            kd: phy.gains().kd0,
-        };
-        // reverse while turning, then drive off on the new heading: a reversal alone would
-        // let the goal steer the robot straight back into what it hit
-        let reversing = escape.until - now > 0.5 * phy.reflex().escape_time;
-        let speed = phy.reflex().escape_speed;
-        let actuation = Actuation {
-            torque: pd_torque(innate, escape.heading, s.pose.theta, s.omega),
-            speed: if reversing { -speed } else { speed },
-            answering_call: None,
-        };
-        working.last_speed = actuation.speed;
-        let report = StepReport {
-            activity: Activity::Escape,
-            hungry: working.hungry,
-            place,
-            gains: innate,
-            p_sl: None,
-            p_rsp: None,
-        };
-        return (actuation, report);
-    }
+    let escape = working.escape?;
+    let innate = PlaceGains {
+        kp: phy.gains().kp0,
+        kd: phy.gains().kd0,
+    };
+    // reverse while turning, then drive off on the new heading: a reversal alone would
+    // let the goal steer the robot straight back into what it hit
+    let reversing = escape.until - now > 0.5 * phy.reflex().escape_time;
+    let speed = phy.reflex().escape_speed;
+    let actuation = Actuation {
+        torque: pd_torque(innate, escape.heading, s.pose.theta, s.omega),
+        speed: if reversing { -speed } else { speed },
+        answering_call: None,
+    };
+    working.last_speed = actuation.speed;
+    let report = StepReport {
+        activity: Activity::Escape,
+        hungry: working.hungry,
+        place,
+        gains: innate,
+        p_sl: None,
+        p_rsp: None,
+    };
+    Some((actuation, report))
+}
 
-    // Decisions: home calls by eq. 4 alone, or by the group's eq. 13.
-    let mut p_sl = None;
-    let mut p_rsp = None;
+/// Home calls: by the group's verdict (eq. 13) for a member, by eq. 4 for a robot on its own.
+/// Returns the robot's own `P_rsp` when it drew one.
+fn decide_call(
+    phy: &Phyletic,
+    conceptual: &ConceptualMemory,
+    working: &mut WorkingMemory,
+    s: &Sensation,
+    directive: Option<&Directive>,
+    rng: &mut impl Rng,
+) -> Option<f64> {
     let going_home = matches!(working.goal, Goal::GoHome { .. });
     match directive {
         Some(d) => {
@@ -456,46 +514,61 @@ pub fn act(
                     working.goal = Goal::GoHome { call: order.call };
                 }
             }
+            None
         }
         None => {
-            if let Some(call) = s.call
-                && working.hungry
-                && working.decided_call != Some(call)
-                && !going_home
-            {
-                working.decided_call = Some(call);
-                let p = p_respond(phy, conceptual, draw_mood(rng));
-                p_rsp = Some(p);
-                if acts(phy, p) {
-                    working.goal = Goal::GoHome { call };
-                }
+            let call = s.call?;
+            if !working.hungry || working.decided_call == Some(call) || going_home {
+                return None;
             }
+            working.decided_call = Some(call);
+            let p = p_respond(phy, conceptual, draw_mood(rng));
+            if acts(phy, p) {
+                working.goal = Goal::GoHome { call };
+            }
+            Some(p)
         }
     }
-    let following = directive.and_then(|d| match d.role {
-        GroupRole::Follower { slot } => Some((d, slot)),
-        GroupRole::Pivot { .. } => None,
-    });
-    // a follower's light seeking is its lead's; a robot on its own or leading decides by eq. 3
-    if following.is_none() {
-        match working.goal {
-            Goal::Wander { .. } if working.hungry && now >= working.next_light_decision => {
-                working.next_light_decision = now + phy.decision().interval;
-                let p = p_search_light(phy, conceptual, draw_mood(rng));
-                p_sl = Some(p);
-                if acts(phy, p) {
-                    working.goal = Goal::SeekLight;
-                }
-            }
-            Goal::SeekLight if !working.hungry => working.goal = wander_from(&s.pose, now),
-            _ => {}
-        }
-    }
+}
 
-    // The executive: a heading reference and a speed for the goal.
+/// Light seeking by eq. 3, for a robot on its own or leading. Returns `P_sl` when it drew one.
+fn decide_light(
+    phy: &Phyletic,
+    conceptual: &ConceptualMemory,
+    working: &mut WorkingMemory,
+    s: &Sensation,
+    rng: &mut impl Rng,
+) -> Option<f64> {
+    let now = s.time;
+    match working.goal {
+        Goal::Wander { .. } if working.hungry && now >= working.next_light_decision => {
+            working.next_light_decision = now + phy.decision().interval;
+            let p = p_search_light(phy, conceptual, draw_mood(rng));
+            if acts(phy, p) {
+                working.goal = Goal::SeekLight;
+            }
+            Some(p)
+        }
+        Goal::SeekLight if !working.hungry => {
+            working.goal = wander_from(&s.pose, now);
+            None
+        }
+        _ => None,
+    }
+}
+
+/// The executive: a heading reference, a speed, the call being answered and the activity, for
+/// the robot's goal or its slot in the formation.
+fn steer(
+    phy: &Phyletic,
+    working: &mut WorkingMemory,
+    s: &Sensation,
+    following: Option<(&Directive, usize)>,
+    rng: &mut impl Rng,
+) -> (f64, f64, Option<u32>, Activity) {
     let m = phy.motion();
-    let (mut theta_ref, mut speed, answering_call, activity) = match (&mut working.goal, following)
-    {
+    let now = s.time;
+    match (&mut working.goal, following) {
         (Goal::GoHome { call }, _) => {
             let home = phy.home();
             let (dx, dy) = (home.x - s.pose.x, home.y - s.pose.y);
@@ -526,38 +599,24 @@ pub fn act(
             None,
             Activity::SeekLight,
         ),
-    };
-    if let Some(d) = directive
-        && let GroupRole::Pivot { followers } = d.role
-        && followers > 0
-        && activity != Activity::GoHome
-    {
-        // a lead with followers turns gently and waits for the one furthest from its slot
-        let f = phy.formation();
-        let error = wrap_angle(theta_ref - s.pose.theta).clamp(-f.max_lead_turn, f.max_lead_turn);
-        theta_ref = s.pose.theta + error;
-        // slower, never stopped: a follower ahead of its slot waits for the slot to reach it
-        speed /= 1.0 + d.worst_slot_error / f.lead_slowdown;
     }
-    let gains = match directive {
-        Some(d) => d.gains,
-        None => conceptual.gains_at(phy, place),
-    };
-    let actuation = Actuation {
-        torque: pd_torque(gains, wrap_angle(theta_ref), s.pose.theta, s.omega),
-        speed: speed.clamp(-m.max_speed, m.max_speed),
-        answering_call,
-    };
-    working.last_speed = actuation.speed;
-    let report = StepReport {
-        activity,
-        hungry: working.hungry,
-        place,
-        gains,
-        p_sl,
-        p_rsp,
-    };
-    (actuation, report)
+}
+
+/// A lead with followers turns gently and waits for the one furthest from its slot: slower,
+/// never stopped, since a follower ahead of its slot waits for the slot to reach it.
+fn lead_gently(
+    phy: &Phyletic,
+    d: &Directive,
+    s: &Sensation,
+    theta_ref: f64,
+    speed: f64,
+) -> (f64, f64) {
+    let f = phy.formation();
+    let error = wrap_angle(theta_ref - s.pose.theta).clamp(-f.max_lead_turn, f.max_lead_turn);
+    (
+        s.pose.theta + error,
+        speed / (1.0 + d.worst_slot_error / f.lead_slowdown),
+    )
 }
 
 #[cfg(test)]
