@@ -138,7 +138,26 @@ impl Simulation {
             .into_iter()
             .map(|f| (f.robot_id, Delivery::Frame(Box::new(f))))
             .collect();
-        // every living robot heartbeats, lists the nodes, and looks for the gone
+        let mut pending_outputs = self.housekeeping(now_ns);
+        loop {
+            let (to, outputs) = if let Some(p) = pending_outputs.pop_front() {
+                p
+            } else if let Some((to, delivery)) = queue.pop_front() {
+                match self.deliver(to, delivery, now_ns) {
+                    Some(outputs) => (to, outputs),
+                    None => continue,
+                }
+            } else {
+                break;
+            };
+            self.dispatch(to, outputs, &mut queue, &mut pending_outputs);
+        }
+        self.runner.advance()
+    }
+
+    /// Every living robot heartbeats, lists the nodes and looks for the gone; what each
+    /// answers, by robot.
+    fn housekeeping(&mut self, now_ns: u64) -> VecDeque<(u16, Vec<Output>)> {
         let alive: formation::MemberSet = RobotId::all(self.robots)
             .filter(|id| self.brains[id.index()].is_some())
             .collect();
@@ -154,7 +173,7 @@ impl Simulation {
                 })
             })
             .collect();
-        let mut polled = Vec::new();
+        let mut polled = VecDeque::new();
         for id in RobotId::all(self.robots) {
             if !self.live(id.index()) {
                 continue;
@@ -166,68 +185,71 @@ impl Simulation {
                 brain.on_heartbeat(*beat, now_ns);
             }
             brain.on_liveness(alive, now_ns);
-            polled.push((id.get(), brain.on_poll(now_ns)));
+            polled.push_back((id.get(), brain.on_poll(now_ns)));
         }
-        let mut pending_outputs: VecDeque<(u16, Vec<Output>)> = polled.into();
-        loop {
-            let (to, outputs) = if let Some(p) = pending_outputs.pop_front() {
-                p
-            } else if let Some((to, delivery)) = queue.pop_front() {
-                let index = usize::from(to).wrapping_sub(1);
-                if index >= self.brains.len() || !self.live(index) {
-                    continue;
+        polled
+    }
+
+    /// Hands `delivery` to robot `to`'s brain; `None` when nobody lives there to take it or
+    /// the brain dropped it (counted).
+    fn deliver(&mut self, to: u16, delivery: Delivery, now_ns: u64) -> Option<Vec<Output>> {
+        let index = usize::from(to).wrapping_sub(1);
+        if index >= self.brains.len() || !self.live(index) {
+            return None;
+        }
+        let brain = self.brains[index].as_mut()?;
+        let outputs = match delivery {
+            Delivery::Frame(f) => brain.on_frame(f.tick, sensation_of(&f), now_ns),
+            Delivery::Relay(r) => {
+                relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
+            }
+            Delivery::Broadcast(b) => {
+                broadcast_msg(&b, self.robots).and_then(|m| brain.on_broadcast(m, now_ns))
+            }
+        };
+        match outputs {
+            Ok(o) => Some(o),
+            Err(_) => {
+                self.dropped += 1;
+                None
+            }
+        }
+    }
+
+    /// Carries out what robot `to` answered: messages onto the queue, answers to the world.
+    fn dispatch(
+        &mut self,
+        to: u16,
+        outputs: Vec<Output>,
+        queue: &mut VecDeque<(u16, Delivery)>,
+        pending_outputs: &mut VecDeque<(u16, Vec<Output>)>,
+    ) {
+        for output in outputs {
+            match output {
+                Output::Relay(m) => {
+                    queue.push_back((m.to.get(), Delivery::Relay(Box::new(relay_frame(&m)))))
                 }
-                let Some(brain) = self.brains[index].as_mut() else {
-                    continue;
-                };
-                let outputs = match delivery {
-                    Delivery::Frame(f) => brain.on_frame(f.tick, sensation_of(&f), now_ns),
-                    Delivery::Relay(r) => {
-                        relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
-                    }
-                    Delivery::Broadcast(b) => {
-                        broadcast_msg(&b, self.robots).and_then(|m| brain.on_broadcast(m, now_ns))
-                    }
-                };
-                match outputs {
-                    Ok(o) => (to, o),
-                    Err(_) => {
-                        self.dropped += 1;
-                        continue;
-                    }
-                }
-            } else {
-                break;
-            };
-            for output in outputs {
-                match output {
-                    Output::Relay(m) => {
-                        queue.push_back((m.to.get(), Delivery::Relay(Box::new(relay_frame(&m)))))
-                    }
-                    Output::Broadcast(m) => {
-                        let frame = Box::new(broadcast_frame(&m));
-                        self.last_broadcast = Some(frame.clone());
-                        for id in 1..=self.robots {
-                            if id != to {
-                                queue.push_back((id, Delivery::Broadcast(frame.clone())));
-                            }
+                Output::Broadcast(m) => {
+                    let frame = Box::new(broadcast_frame(&m));
+                    self.last_broadcast = Some(frame.clone());
+                    for id in 1..=self.robots {
+                        if id != to {
+                            queue.push_back((id, Delivery::Broadcast(frame.clone())));
                         }
                     }
-                    Output::Applied(..) => {}
-                    Output::Answer(a) => {
-                        let _ = self.runner.answer(&actuation_frame(to, &a), true);
-                    }
-                    Output::SettleOwnRound => {
-                        if let Some(Some(brain)) =
-                            self.brains.get_mut(usize::from(to).wrapping_sub(1))
-                        {
-                            pending_outputs.push_front((to, brain.settle_own_round()));
-                        }
+                }
+                Output::Applied(..) => {}
+                Output::Answer(a) => {
+                    let _ = self.runner.answer(&actuation_frame(to, &a), true);
+                }
+                Output::SettleOwnRound => {
+                    if let Some(Some(brain)) = self.brains.get_mut(usize::from(to).wrapping_sub(1))
+                    {
+                        pending_outputs.push_front((to, brain.settle_own_round()));
                     }
                 }
             }
         }
-        self.runner.advance()
     }
 
     /// Runs until `duration` simulated seconds (the configuration's when `None`).

@@ -1,4 +1,4 @@
-//! The true state of every body, and what each robot senses of it (MODEL section 5).
+//! The true state of every body, and what each robot senses of it (docs/MODEL.md §5).
 //!
 //! [`World`] decides nothing for a robot: it integrates the commands it is given, feeds whoever
 //! is in the light or rewarded at home, raises home calls on schedule, and reports readings.
@@ -329,6 +329,18 @@ impl World {
     /// Advances one control tick: physics in RK4 substeps with contacts, then energy, feeding,
     /// home rewards (drawn from `rng`) and the call schedule.
     pub fn advance(&mut self, rng: &mut impl Rng) -> Vec<WorldEvent> {
+        let bumped = self.integrate();
+        self.feed_by_light(bumped);
+        self.tick += 1;
+        let mut events = Vec::new();
+        let raised = self.raise_calls_and_move_lights(&mut events);
+        self.reward_at_home(raised, rng, &mut events);
+        events
+    }
+
+    /// The tick's physics: RK4 substeps of every present body, each followed by contacts.
+    /// Returns, per body, whether it touched a wall, an obstacle or another body.
+    fn integrate(&mut self) -> Vec<bool> {
         let dt = 1.0 / self.control_hz / f64::from(self.substeps);
         let radius = self.plant.radius;
         let movable: Vec<bool> = self.bodies.iter().map(|b| b.present).collect();
@@ -354,7 +366,11 @@ impl World {
                 b.state.y = p.y;
             }
         }
+        bumped
+    }
 
+    /// Bump sensors, and energy: decay, and feeding while the light exceeds `L_h`.
+    fn feed_by_light(&mut self, bumped: Vec<bool>) {
         let tick_dt = 1.0 / self.control_hz;
         let threshold = self.senses.happiness_threshold;
         let lights: Vec<f64> = self
@@ -381,10 +397,13 @@ impl World {
             b.energy =
                 (b.energy + (gain - self.energy.decay) * tick_dt).clamp(0.0, self.energy.max);
         }
+    }
 
-        self.tick += 1;
+    /// The schedules at the new time: a call raised this tick, lights moved. Returns the
+    /// latest call raised so far.
+    fn raise_calls_and_move_lights(&mut self, events: &mut Vec<WorldEvent>) -> u32 {
+        let tick_dt = 1.0 / self.control_hz;
         let now = self.time();
-        let mut events = Vec::new();
         let raised_before = self.calls.raised_by(now - tick_dt);
         let raised = self.calls.raised_by(now);
         if raised > raised_before {
@@ -402,6 +421,11 @@ impl World {
                 });
             }
         }
+        raised
+    }
+
+    /// Rewards, drawn from `rng`, for the robots come home for a call raised by now.
+    fn reward_at_home(&mut self, raised: u32, rng: &mut impl Rng, events: &mut Vec<WorldEvent>) {
         let (home, p_reward, meal, max) = (
             Vector2::new(self.home.x, self.home.y),
             self.calls_reward_probability(),
@@ -423,7 +447,6 @@ impl World {
                 events.push(WorldEvent::HomeReward { index, call, fed });
             }
         }
-        events
     }
 
     fn calls_reward_probability(&self) -> f64 {
