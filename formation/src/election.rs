@@ -25,7 +25,7 @@ pub struct Challenge {
     pub since: f64,
 }
 
-/// Who leads, and who is challenging (MODEL section 6).
+/// Who leads, and who is challenging (docs/MODEL.md §6).
 ///
 /// A challenger takes the lead only after its light has exceeded the lead's by `lead_margin`
 /// for `lead_dwell` seconds without a break. The lead that is absent from the readings

@@ -1,4 +1,4 @@
-//! Pure group logic of a CIRBA swarm (MODEL sections 4 and 6).
+//! Pure group logic of a CIRBA swarm (docs/MODEL.md §4, §6).
 //!
 //! Who leads, in which order the gains travel, what the group decides and where each follower
 //! belongs. Nothing here touches IPC, a clock or the OS: time and measurements come in as

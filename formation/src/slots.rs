@@ -99,7 +99,7 @@ pub struct FollowerCommand {
     pub error: SlotError,
 }
 
-/// The follower's rule (MODEL section 6).
+/// The follower's rule (docs/MODEL.md §6).
 ///
 /// `theta_ref` is the lead's heading as sensed (the paper's rule), plus a correction, bounded by
 /// `max_slot_correction`, toward the velocity that carries the follower to its slot: the slot's

@@ -1,4 +1,4 @@
-//! The data of the paper's Figures 2, 3 and 4, drawn from the model with a seed (MODEL section 7).
+//! The data of the paper's Figures 2, 3 and 4, drawn from the model with a seed (docs/MODEL.md §7).
 //!
 //! Every number comes from the same pure functions the robots run: eq. 3 and 4 and the learning
 //! rules of `robot-proc`, eq. 9 of `robot-proc`, eq. 14 of `formation`'s relay fold, and eq. 8a
@@ -481,7 +481,7 @@ mod tests {
 
     #[test]
     fn fig2_over_200_seeds_matches_the_model_statement() {
-        // MODEL section 2: first 10 about 0.35, last 20 about 1.0, first 1 around call 38
+        // docs/MODEL.md §2: first 10 about 0.35, last 20 about 1.0, first 1 around call 38
         let c = config();
         let mut first10 = 0.0;
         let mut last20 = 0.0;

@@ -1,4 +1,4 @@
-//! One perception-action cycle of a robot (MODEL §1–3): a sensor reading in, an actuation out.
+//! One perception-action cycle of a robot (docs/MODEL.md §1–3): a sensor reading in, an actuation out.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use formation::Pose2;

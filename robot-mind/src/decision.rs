@@ -1,4 +1,4 @@
-//! Decisions (eq. 3, 4) and learning (MODEL section 2, eq. 9): pure functions of the memory
+//! Decisions (eq. 3, 4) and learning (docs/MODEL.md §2, eq. 9): pure functions of the memory
 //! layers and of random draws taken from a generator the caller owns.
 
 use rand::{Rng, RngExt};
@@ -196,7 +196,7 @@ mod tests {
 
     #[test]
     fn expected_gains_after_40_visits_are_the_papers() {
-        // E[kp] = 2.5 + 40 * 0.225 / 2 = 7, E[kd] = 0.5 + 40 * 0.2 / 2 = 4.5 (MODEL section 4)
+        // E[kp] = 2.5 + 40 * 0.225 / 2 = 7, E[kd] = 0.5 + 40 * 0.2 / 2 = 4.5 (docs/MODEL.md §4)
         let phy = phy();
         let place = Place { ix: 0, iy: 0 };
         let mut sum = (0.0, 0.0);

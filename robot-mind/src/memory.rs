@@ -1,4 +1,4 @@
-//! The memory layers of one robot (MODEL section 1).
+//! The memory layers of one robot (docs/MODEL.md §1).
 //!
 //! - [`Phyletic`]: innate, loaded from the configuration and read-only afterwards.
 //! - [`ConceptualMemory`]: learned from a void start; every change to it is a [`Learned`]

@@ -27,7 +27,7 @@ impl Arena {
         }
     }
 
-    /// Light at a point: `sum_j I_j / (1 + (d_j / d0_j)^2)` (MODEL section 5).
+    /// Light at a point: `sum_j I_j / (1 + (d_j / d0_j)^2)` (docs/MODEL.md §5).
     pub fn light_at(&self, p: Vector2<f64>) -> f64 {
         self.lights
             .iter()
