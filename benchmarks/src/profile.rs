@@ -480,74 +480,22 @@ fn observe_rounds(
     node: &iceoryx2::node::Node<ipc_types::Transport>,
     stats: &services::Receiver<RoundReport>,
 ) -> anyhow::Result<SwarmPhase> {
-    let full = options.robots;
-    let mut decided: Vec<(u64, u64, u64)> = Vec::new();
-    let mut steal = StealLog::default();
-    let mut tracker = RoundTracker::new();
-    let mut seen = 0;
-    let mut warm = 0u64;
-    let mut measured: Vec<(u16, u64, RoundLegs)> = Vec::new();
-    let mut kill: Option<(u16, u64, u64)> = None; // robot, at round, kill ns
-    let mut first_after: Option<u64> = None;
     let limit = Duration::from_secs_f64((options.warmup + options.rounds) as f64 / options.rate_hz)
         + Duration::from_secs(60);
     let end = Instant::now() + limit;
-    let mut last_first_follower = 1;
-    let mut raw: Vec<RoundReport> = Vec::new();
-    while (measured.len() as u64) < options.rounds {
+    let mut watch = RoundWatch::new(options);
+    while (watch.measured.len() as u64) < options.rounds {
         while let Ok(Some(r)) = stats.receive() {
-            if r.position == 0 {
-                last_first_follower = r.robot_id;
-            }
-            tracker.observe(&r);
-            if options.trace.is_some() && raw.len() < TRACE_ROUNDS * 3 * usize::from(full) {
-                raw.push(*r);
-            }
+            watch.report(&r);
         }
-        for t in &tracker.complete()[seen..] {
-            if warm >= options.warmup && (measured.len() as u64) < options.rounds {
-                decided.push((t.epoch, t.round, t.first_ns));
-            }
-            let Some(legs) = t.legs() else { continue };
-            let hops = t.hops;
-            let expected = if kill.is_some() { full - 1 } else { full };
-            if hops != expected {
-                continue;
-            }
-            if warm < options.warmup {
-                warm += 1;
-                continue;
-            }
-            if let Some((_, _, at)) = kill
-                && first_after.is_none()
-                && t.first_ns > at
-            {
-                first_after = Some(t.first_ns);
-            }
-            if (measured.len() as u64) < options.rounds {
-                measured.push((hops, t.first_ns, legs));
-            }
-            if let Some(k) = options.kill_at
-                && kill.is_none()
-                && measured.len() as u64 >= k
-            {
-                let robot = last_first_follower;
-                let at = ipc_types::process::monotonic_ns();
-                running.kill_robot(robot)?;
-                kill = Some((robot, measured.len() as u64, at));
-            }
-        }
-        seen = tracker.complete().len();
-        if warm >= options.warmup {
-            steal.sample(ipc_types::process::monotonic_ns(), read_steal_ms());
-        }
+        watch.take_complete(running)?;
         if running.world_exited().is_some() {
             bail!("the world ended before the rounds were measured");
         }
         if Instant::now() > end {
             bail!(
                 "only {} of {} rounds completed within {limit:?}",
-                measured.len(),
+                watch.measured.len(),
                 options.rounds
             );
         }
@@ -555,47 +503,165 @@ fn observe_rounds(
             bail!("interrupted");
         }
     }
-    let kill_report = kill.map(|(robot, at_round, at_ns)| {
-        let e2e = |hops: u16| {
-            let v: Vec<f64> = measured
-                .iter()
-                .filter(|(h, _, _)| *h == hops)
-                .map(|(_, _, l)| l.end_to_end() as f64 / 1e3)
-                .collect();
-            Percentiles::of(&v)
-        };
-        KillReport {
-            robot,
-            at_round,
-            gap_ms: first_after.map_or(f64::NAN, |f| f.saturating_sub(at_ns) as f64 / 1e6),
-            rounds_after: measured.iter().filter(|(h, _, _)| *h == full - 1).count(),
-            before: e2e(full),
-            after: e2e(full - 1),
+    watch.finish()
+}
+
+/// What the profile has seen of the swarm's rounds so far.
+struct RoundWatch<'a> {
+    options: &'a ProfileOptions,
+    /// Every decided round after the warm-up: epoch, round, first send.
+    decided: Vec<(u64, u64, u64)>,
+    steal: StealLog,
+    tracker: RoundTracker,
+    /// Complete rounds of the tracker already looked at.
+    seen: usize,
+    warm: u64,
+    /// Measured rounds: hops, first send, legs.
+    measured: Vec<(u16, u64, RoundLegs)>,
+    /// The robot killed, at which measured round, and when (ns).
+    kill: Option<(u16, u64, u64)>,
+    /// The first send of the first round after the kill.
+    first_after: Option<u64>,
+    last_first_follower: u16,
+    /// Reports kept for the trace.
+    raw: Vec<RoundReport>,
+}
+
+impl<'a> RoundWatch<'a> {
+    fn new(options: &'a ProfileOptions) -> Self {
+        Self {
+            options,
+            decided: Vec::new(),
+            steal: StealLog::default(),
+            tracker: RoundTracker::new(),
+            seen: 0,
+            warm: 0,
+            measured: Vec::new(),
+            kill: None,
+            first_after: None,
+            last_first_follower: 1,
+            raw: Vec::new(),
         }
-    });
-    if let Some(path) = &options.trace {
-        let first: std::collections::BTreeSet<u64> = measured
-            .iter()
-            .take(TRACE_ROUNDS)
-            .map(|(_, _, l)| l.round)
-            .collect();
-        raw.retain(|r| first.contains(&r.round));
-        write_trace(path, &raw)?;
     }
-    // the table holds the full roster's rounds; after a kill, the survivors' are reported apart
-    let rounds = measured
-        .into_iter()
-        .filter(|(h, _, _)| *h == full || kill.is_none())
-        .map(|(_, _, l)| l)
-        .collect();
-    let numbers: Vec<(u64, u64)> = decided.iter().map(|&(e, r, _)| (e, r)).collect();
-    Ok(SwarmPhase {
-        rounds,
-        kill: kill_report,
-        gaps: round_gaps(&numbers),
-        host_steal: steal.report(&missing_round_times(&decided)),
-        world_late_ticks: None,
-    })
+
+    fn report(&mut self, r: &RoundReport) {
+        if r.position == 0 {
+            self.last_first_follower = r.robot_id;
+        }
+        self.tracker.observe(r);
+        let full = usize::from(self.options.robots);
+        if self.options.trace.is_some() && self.raw.len() < TRACE_ROUNDS * 3 * full {
+            self.raw.push(*r);
+        }
+    }
+
+    /// Measures the rounds completed since the last look, and kills the first follower when
+    /// the profile asks for it.
+    fn take_complete(&mut self, running: &mut RunningSwarm) -> anyhow::Result<()> {
+        let options = self.options;
+        let full = options.robots;
+        let complete = self.tracker.complete();
+        for t in &complete[self.seen..] {
+            if self.warm >= options.warmup && (self.measured.len() as u64) < options.rounds {
+                self.decided.push((t.epoch, t.round, t.first_ns));
+            }
+            let Some(legs) = t.legs() else { continue };
+            let hops = t.hops;
+            let expected = if self.kill.is_some() { full - 1 } else { full };
+            if hops != expected {
+                continue;
+            }
+            if self.warm < options.warmup {
+                self.warm += 1;
+                continue;
+            }
+            if let Some((_, _, at)) = self.kill
+                && self.first_after.is_none()
+                && t.first_ns > at
+            {
+                self.first_after = Some(t.first_ns);
+            }
+            if (self.measured.len() as u64) < options.rounds {
+                self.measured.push((hops, t.first_ns, legs));
+            }
+            if let Some(k) = options.kill_at
+                && self.kill.is_none()
+                && self.measured.len() as u64 >= k
+            {
+                let robot = self.last_first_follower;
+                let at = ipc_types::process::monotonic_ns();
+                running.kill_robot(robot)?;
+                self.kill = Some((robot, self.measured.len() as u64, at));
+            }
+        }
+        self.seen = complete.len();
+        if self.warm >= options.warmup {
+            self.steal
+                .sample(ipc_types::process::monotonic_ns(), read_steal_ms());
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> anyhow::Result<SwarmPhase> {
+        let full = self.options.robots;
+        let kill_report = self.kill_report();
+        if let Some(path) = &self.options.trace {
+            let first: std::collections::BTreeSet<u64> = self
+                .measured
+                .iter()
+                .take(TRACE_ROUNDS)
+                .map(|(_, _, l)| l.round)
+                .collect();
+            self.raw.retain(|r| first.contains(&r.round));
+            write_trace(path, &self.raw)?;
+        }
+        // the table holds the full roster's rounds; after a kill, the survivors' are reported
+        // apart
+        let killed = self.kill.is_some();
+        let rounds = self
+            .measured
+            .into_iter()
+            .filter(|(h, _, _)| *h == full || !killed)
+            .map(|(_, _, l)| l)
+            .collect();
+        let numbers: Vec<(u64, u64)> = self.decided.iter().map(|&(e, r, _)| (e, r)).collect();
+        Ok(SwarmPhase {
+            rounds,
+            kill: kill_report,
+            gaps: round_gaps(&numbers),
+            host_steal: self.steal.report(&missing_round_times(&self.decided)),
+            world_late_ticks: None,
+        })
+    }
+
+    fn kill_report(&self) -> Option<KillReport> {
+        let full = self.options.robots;
+        self.kill.map(|(robot, at_round, at_ns)| {
+            let e2e = |hops: u16| {
+                let v: Vec<f64> = self
+                    .measured
+                    .iter()
+                    .filter(|(h, _, _)| *h == hops)
+                    .map(|(_, _, l)| l.end_to_end() as f64 / 1e3)
+                    .collect();
+                Percentiles::of(&v)
+            };
+            KillReport {
+                robot,
+                at_round,
+                gap_ms: self
+                    .first_after
+                    .map_or(f64::NAN, |f| f.saturating_sub(at_ns) as f64 / 1e6),
+                rounds_after: self
+                    .measured
+                    .iter()
+                    .filter(|(h, _, _)| *h == full - 1)
+                    .count(),
+                before: e2e(full),
+                after: e2e(full - 1),
+            }
+        })
+    }
 }
 
 /// Rounds a trace shows.
@@ -965,6 +1031,32 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
         r.message_bytes.0,
         r.message_bytes.1
     );
+    print_table(r);
+    print_ratios(r);
+    if let Some(k) = &r.kill {
+        supervisor::say!(
+            "killed robot-{} after {} rounds: the roster re-formed {:.1} ms later; end to end p50 {} before, {} after ({} rounds over the survivors)",
+            k.robot,
+            k.at_round,
+            k.gap_ms,
+            k.before
+                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
+            k.after
+                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
+            k.rounds_after
+        );
+    }
+    if !r.sweep.is_empty() {
+        print_sweep(&r.sweep);
+    }
+    supervisor::say!(
+        "written into {}: latency.csv, latency.json, latency.png, latency.svg",
+        out.display()
+    );
+}
+
+/// Each system's legs and its round end to end, as percentiles.
+fn print_table(r: &ProfileReport) {
     supervisor::say!(
         "{:14} {:12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "system",
@@ -991,6 +1083,10 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             supervisor::say!("{:14} {:12} {}", s.system, leg, p.columns());
         }
     }
+}
+
+/// The ratios between the systems, the rounds never decided and what the host did meanwhile.
+fn print_ratios(r: &ProfileReport) {
     if let Some((p50, p99)) = r.swarm_over_floor {
         supervisor::say!("swarm / iceoryx2 floor, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
     }
@@ -1023,48 +1119,33 @@ pub fn print_report(r: &ProfileReport, out: &Path) {
             "iceoryx2 with the semaphore event / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99"
         );
     }
-    if let Some(k) = &r.kill {
-        supervisor::say!(
-            "killed robot-{} after {} rounds: the roster re-formed {:.1} ms later; end to end p50 {} before, {} after ({} rounds over the survivors)",
-            k.robot,
-            k.at_round,
-            k.gap_ms,
-            k.before
-                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
-            k.after
-                .map_or("-".to_string(), |p| format!("{:.1} µs", p.p50)),
-            k.rounds_after
-        );
-    }
-    if !r.sweep.is_empty() {
-        supervisor::say!("payload sweep, bare relays, end to end p50 (µs):");
-        supervisor::say!(
-            "{:>9} {:>10} {:>15} {:>10}  fastest",
-            "bytes",
-            "iceoryx2",
-            "iceoryx2-futex",
-            "uds"
-        );
-        for p in &r.sweep {
-            let (best, at) = p.best_iceoryx2();
-            supervisor::say!(
-                "{:>9} {:>10.1} {:>15.1} {:>10.1}  {}",
-                p.bytes,
-                p.iceoryx2.p50,
-                p.iceoryx2_futex.p50,
-                p.uds.p50,
-                if at < p.uds.p50 { best } else { "uds" }
-            );
-        }
-        match iceoryx2_ahead_from(&r.sweep) {
-            Some(bytes) => supervisor::say!("iceoryx2 beats UDS from {bytes} B on"),
-            None => supervisor::say!("iceoryx2 did not stay ahead of UDS up to the largest size"),
-        }
-    }
+}
+
+/// The bare relays' p50 at each payload, and where iceoryx2 overtakes UDS.
+fn print_sweep(sweep: &[SweepPoint]) {
+    supervisor::say!("payload sweep, bare relays, end to end p50 (µs):");
     supervisor::say!(
-        "written into {}: latency.csv, latency.json, latency.png, latency.svg",
-        out.display()
+        "{:>9} {:>10} {:>15} {:>10}  fastest",
+        "bytes",
+        "iceoryx2",
+        "iceoryx2-futex",
+        "uds"
     );
+    for p in sweep {
+        let (best, at) = p.best_iceoryx2();
+        supervisor::say!(
+            "{:>9} {:>10.1} {:>15.1} {:>10.1}  {}",
+            p.bytes,
+            p.iceoryx2.p50,
+            p.iceoryx2_futex.p50,
+            p.uds.p50,
+            if at < p.uds.p50 { best } else { "uds" }
+        );
+    }
+    match iceoryx2_ahead_from(sweep) {
+        Some(bytes) => supervisor::say!("iceoryx2 beats UDS from {bytes} B on"),
+        None => supervisor::say!("iceoryx2 did not stay ahead of UDS up to the largest size"),
+    }
 }
 
 #[cfg(test)]

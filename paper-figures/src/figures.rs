@@ -249,6 +249,9 @@ type GainsByPlace = std::collections::BTreeMap<(i32, i32), GainsByVisit>;
 /// Fig. 3 from a run: the place, its points, and the visits every robot made there.
 pub type RunGains = ((i32, i32), Vec<GainPoint>, u32);
 
+/// Per robot, by id: the gains the recording shows after each visit, by place.
+type RecordedGains = std::collections::BTreeMap<u16, GainsByPlace>;
+
 /// Fig. 3 from a recording: each robot's own gains after each of its visits to the place all of
 /// them visited most, and the group's mean (eq. 14, formed by the same fold the pivot uses).
 ///
@@ -257,9 +260,18 @@ pub fn gains_from_run(
     config: &SwarmConfig,
     records: &[world_engine::recording::Record],
 ) -> Result<RunGains, FromRunError> {
-    use std::collections::BTreeMap;
-    // per robot, per place: the gains after visit n
-    let mut series: BTreeMap<u16, GainsByPlace> = BTreeMap::new();
+    let series = recorded_gains(records);
+    let Some((place, visits)) = most_shared_place(&series) else {
+        return Err(FromRunError::NoCommonPlace {
+            robots: series.len(),
+        });
+    };
+    let points = gain_points(config, &series, place, visits)?;
+    Ok((place, points, visits))
+}
+
+fn recorded_gains(records: &[world_engine::recording::Record]) -> RecordedGains {
+    let mut series = RecordedGains::new();
     for r in records {
         let world_engine::recording::Record::Tick(t) = r else {
             continue;
@@ -277,7 +289,12 @@ pub fn gains_from_run(
                 });
         }
     }
-    let robots = series.len();
+    series
+}
+
+/// The place every robot visited, the most times by the robot that visited it least (then by
+/// all visits there), and that least count.
+fn most_shared_place(series: &RecordedGains) -> Option<((i32, i32), u32)> {
     let visits_of = |robot: &GainsByPlace, place| {
         robot
             .get(&place)
@@ -286,7 +303,7 @@ pub fn gains_from_run(
     };
     let places: std::collections::BTreeSet<(i32, i32)> =
         series.values().flat_map(|p| p.keys().copied()).collect();
-    let best = places
+    places
         .into_iter()
         .map(|place| {
             let least = series
@@ -298,29 +315,34 @@ pub fn gains_from_run(
             (place, least, total)
         })
         .filter(|&(_, least, _)| least > 0)
-        .max_by_key(|&(place, least, total)| (least, total, std::cmp::Reverse(place)));
-    let Some((place, visits, _)) = best else {
-        return Err(FromRunError::NoCommonPlace { robots });
-    };
+        .max_by_key(|&(place, least, total)| (least, total, std::cmp::Reverse(place)))
+        .map(|(place, least, _)| (place, least))
+}
+
+/// Each robot's gains at `place` after visits 0 to `visits`, and the group's fold of them.
+fn gain_points(
+    config: &SwarmConfig,
+    series: &RecordedGains,
+    place: (i32, i32),
+    visits: u32,
+) -> Result<Vec<GainPoint>, FromRunError> {
     let g = &config.gains;
+    let innate = PlaceGains {
+        kp: g.kp0,
+        kd: g.kd0,
+    };
     let mut points = Vec::new();
     for visit in 0..=visits {
         let mut fold = RelayFold::new();
-        for (&robot, places) in &series {
+        for (&robot, places) in series {
             let gains = if visit == 0 {
-                PlaceGains {
-                    kp: g.kp0,
-                    kd: g.kd0,
-                }
+                innate
             } else {
                 // a visit the recording missed (its first tick) takes the gains it last knew
                 places
                     .get(&place)
                     .and_then(|v| v.range(..=visit).next_back().map(|(_, g)| *g))
-                    .unwrap_or(PlaceGains {
-                        kp: g.kp0,
-                        kd: g.kd0,
-                    })
+                    .unwrap_or(innate)
             };
             points.push(GainPoint {
                 visit,
@@ -341,7 +363,7 @@ pub fn gains_from_run(
             });
         }
     }
-    Ok((place, points, visits))
+    Ok(points)
 }
 
 /// The three figures' data for one seed.

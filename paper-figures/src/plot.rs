@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// DejaVu Sans (Bitstream Vera licence, see `assets/fonts/DejaVuSans-LICENSE.txt`).
@@ -188,6 +189,13 @@ fn circle_points(x: f64, y: f64, r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The arena's chart in the trajectory picture.
+type ArenaChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// What drawing on a bitmap can fail with.
+type BitmapError = DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>;
+
 /// Writes `path` (PNG): the arena of `config` with its obstacles, lights (and the ring inside
 /// which the light feeds), home, and each robot's path from start (circle) to end (cross).
 pub fn write_trajectory(
@@ -196,10 +204,6 @@ pub fn write_trajectory(
     paths: &[(u16, Vec<(f64, f64)>)],
 ) -> Result<(), PlotError> {
     register_font()?;
-    let fail = |message: String| PlotError::Draw {
-        path: path.to_path_buf(),
-        message,
-    };
     let (w, h) = (config.arena.width, config.arena.height);
     let side = 860u32;
     let size = (
@@ -207,7 +211,7 @@ pub fn write_trajectory(
         (f64::from(side) * (h / w)).round().clamp(300.0, 2000.0) as u32 + 40,
     );
     let root = BitMapBackend::new(path, size).into_drawing_area();
-    let draw = || -> Result<(), DrawingAreaErrorKind<_>> {
+    let draw = || -> Result<(), BitmapError> {
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
@@ -230,68 +234,10 @@ pub fn write_trajectory(
             .label_style((FAMILY, 14))
             .axis_desc_style((FAMILY, 16))
             .draw()?;
-        let grey = RGBColor(150, 150, 150);
-        for o in &config.obstacles {
-            let outline = match *o {
-                swarm_config::Obstacle::Circle { x, y, radius } => circle_points(x, y, radius),
-                swarm_config::Obstacle::Box {
-                    x,
-                    y,
-                    width,
-                    height,
-                } => {
-                    let (hx, hy) = (width / 2.0, height / 2.0);
-                    vec![
-                        (x - hx, y - hy),
-                        (x + hx, y - hy),
-                        (x + hx, y + hy),
-                        (x - hx, y + hy),
-                    ]
-                }
-            };
-            chart.draw_series(std::iter::once(Polygon::new(outline, grey.filled())))?;
-        }
-        let amber = RGBColor(230, 170, 0);
-        for l in &config.lights {
-            // the reading exceeds L_h inside d = d0 * sqrt(I / L_h - 1)
-            let ratio = l.intensity / config.senses.happiness_threshold - 1.0;
-            if ratio > 0.0 {
-                chart.draw_series(std::iter::once(Polygon::new(
-                    circle_points(l.x, l.y, l.d0 * ratio.sqrt()),
-                    amber.mix(0.25).filled(),
-                )))?;
-            }
-            chart.draw_series(std::iter::once(Circle::new((l.x, l.y), 9, amber.filled())))?;
-        }
-        let home = &config.home;
-        let green = RGBColor(20, 90, 40);
-        chart.draw_series(std::iter::once(Polygon::new(
-            circle_points(home.x, home.y, home.radius),
-            green.mix(0.12).filled(),
-        )))?;
-        chart.draw_series(std::iter::once(PathElement::new(
-            circle_points(home.x, home.y, home.radius),
-            BLACK.stroke_width(1),
-        )))?;
-        chart.draw_series(std::iter::once(Text::new(
-            "home",
-            (home.x + home.radius * 0.8, home.y + home.radius * 0.8),
-            (FAMILY, 14).into_font().color(&green),
-        )))?;
-        for (i, (id, points)) in paths.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().copied(),
-                    color.stroke_width(2),
-                ))?
-                .label(format!("robot {id}"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-            if let (Some(&start), Some(&end)) = (points.first(), points.last()) {
-                chart.draw_series(std::iter::once(Circle::new(start, 5, color.filled())))?;
-                chart.draw_series(std::iter::once(Cross::new(end, 7, color.stroke_width(3))))?;
-            }
-        }
+        draw_obstacles(&mut chart, &config.obstacles)?;
+        draw_lights(&mut chart, config)?;
+        draw_home(&mut chart, &config.home)?;
+        draw_paths(&mut chart, paths)?;
         chart
             .configure_series_labels()
             .label_font((FAMILY, 14))
@@ -302,5 +248,99 @@ pub fn write_trajectory(
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| fail(e.to_string()))
+    draw().map_err(|e| PlotError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+fn draw_obstacles(
+    chart: &mut ArenaChart<'_, '_>,
+    obstacles: &[swarm_config::Obstacle],
+) -> Result<(), BitmapError> {
+    let grey = RGBColor(150, 150, 150);
+    for o in obstacles {
+        let outline = match *o {
+            swarm_config::Obstacle::Circle { x, y, radius } => circle_points(x, y, radius),
+            swarm_config::Obstacle::Box {
+                x,
+                y,
+                width,
+                height,
+            } => {
+                let (hx, hy) = (width / 2.0, height / 2.0);
+                vec![
+                    (x - hx, y - hy),
+                    (x + hx, y - hy),
+                    (x + hx, y + hy),
+                    (x - hx, y + hy),
+                ]
+            }
+        };
+        chart.draw_series(std::iter::once(Polygon::new(outline, grey.filled())))?;
+    }
+    Ok(())
+}
+
+/// Each light, shaded where its reading exceeds `L_h` (where it feeds).
+fn draw_lights(
+    chart: &mut ArenaChart<'_, '_>,
+    config: &swarm_config::SwarmConfig,
+) -> Result<(), BitmapError> {
+    let amber = RGBColor(230, 170, 0);
+    for l in &config.lights {
+        // the reading exceeds L_h inside d = d0 * sqrt(I / L_h - 1)
+        let ratio = l.intensity / config.senses.happiness_threshold - 1.0;
+        if ratio > 0.0 {
+            chart.draw_series(std::iter::once(Polygon::new(
+                circle_points(l.x, l.y, l.d0 * ratio.sqrt()),
+                amber.mix(0.25).filled(),
+            )))?;
+        }
+        chart.draw_series(std::iter::once(Circle::new((l.x, l.y), 9, amber.filled())))?;
+    }
+    Ok(())
+}
+
+fn draw_home(
+    chart: &mut ArenaChart<'_, '_>,
+    home: &swarm_config::HomeBase,
+) -> Result<(), BitmapError> {
+    let green = RGBColor(20, 90, 40);
+    chart.draw_series(std::iter::once(Polygon::new(
+        circle_points(home.x, home.y, home.radius),
+        green.mix(0.12).filled(),
+    )))?;
+    chart.draw_series(std::iter::once(PathElement::new(
+        circle_points(home.x, home.y, home.radius),
+        BLACK.stroke_width(1),
+    )))?;
+    chart.draw_series(std::iter::once(Text::new(
+        "home",
+        (home.x + home.radius * 0.8, home.y + home.radius * 0.8),
+        (FAMILY, 14).into_font().color(&green),
+    )))?;
+    Ok(())
+}
+
+/// Each robot's path, from its start (a dot) to its end (a cross), with a legend entry.
+fn draw_paths(
+    chart: &mut ArenaChart<'_, '_>,
+    paths: &[(u16, Vec<(f64, f64)>)],
+) -> Result<(), BitmapError> {
+    for (i, (id, points)) in paths.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))?
+            .label(format!("robot {id}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        if let (Some(&start), Some(&end)) = (points.first(), points.last()) {
+            chart.draw_series(std::iter::once(Circle::new(start, 5, color.filled())))?;
+            chart.draw_series(std::iter::once(Cross::new(end, 7, color.stroke_width(3))))?;
+        }
+    }
+    Ok(())
 }

@@ -190,7 +190,7 @@ impl Injector {
     ) -> Vec<String> {
         let mut did = Vec::new();
         let now = Instant::now();
-        let note = |text: String, did: &mut Vec<String>| {
+        let mut note = |text: String| {
             if let Some(n) = notes {
                 let _ = n.send_copy(Note::new(&text, monotonic_ns()));
             }
@@ -201,7 +201,7 @@ impl Injector {
                 return true;
             }
             let _ = kill(Pid::from_raw(pid as i32), Signal::SIGCONT);
-            note(format!("fault: resume robot-{robot} (pid {pid})"), &mut did);
+            note(format!("fault: resume robot-{robot} (pid {pid})"));
             false
         });
         while let Some(f) = self.plan.get(self.next).copied() {
@@ -209,58 +209,56 @@ impl Injector {
                 break;
             }
             self.next += 1;
-            let robot = match f.target {
-                Target::Robot(id) => Some(id),
-                Target::Pivot => pivot,
-                Target::Random => Some(self.rng.random_range(1..=self.robots)),
-            };
-            let Some(robot) = robot else {
-                note(
-                    format!(
-                        "fault (line {}): no pivot to strike at {sim_time:.2} s",
-                        f.line
-                    ),
-                    &mut did,
-                );
-                continue;
-            };
-            let Some(pid) = pid_of(robot) else {
-                note(
-                    format!(
-                        "fault (line {}): robot-{robot} has no process to strike at {sim_time:.2} s",
-                        f.line
-                    ),
-                    &mut did,
-                );
-                continue;
-            };
-            let role = if pivot == Some(robot) {
-                ", the pivot"
-            } else {
-                ""
-            };
-            match f.action {
-                Action::Kill => {
-                    let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
-                    note(
-                        format!("fault: kill robot-{robot} (pid {pid}{role}) at {sim_time:.2} s"),
-                        &mut did,
-                    );
-                }
-                Action::Stop(d) => {
-                    let _ = kill(Pid::from_raw(pid as i32), Signal::SIGSTOP);
-                    self.stopped.push((robot, pid, now + d));
-                    note(
-                        format!(
-                            "fault: stop robot-{robot} (pid {pid}{role}) for {:.2} s at {sim_time:.2} s",
-                            d.as_secs_f64()
-                        ),
-                        &mut did,
-                    );
-                }
-            }
+            note(self.strike(f, sim_time, pivot, &pid_of, now));
         }
         did
+    }
+
+    /// Carries out one fault of the plan; what was done, or why it could not be.
+    fn strike(
+        &mut self,
+        f: Fault,
+        sim_time: f64,
+        pivot: Option<u16>,
+        pid_of: impl Fn(u16) -> Option<u32>,
+        now: Instant,
+    ) -> String {
+        let robot = match f.target {
+            Target::Robot(id) => Some(id),
+            Target::Pivot => pivot,
+            Target::Random => Some(self.rng.random_range(1..=self.robots)),
+        };
+        let Some(robot) = robot else {
+            return format!(
+                "fault (line {}): no pivot to strike at {sim_time:.2} s",
+                f.line
+            );
+        };
+        let Some(pid) = pid_of(robot) else {
+            return format!(
+                "fault (line {}): robot-{robot} has no process to strike at {sim_time:.2} s",
+                f.line
+            );
+        };
+        let role = if pivot == Some(robot) {
+            ", the pivot"
+        } else {
+            ""
+        };
+        match f.action {
+            Action::Kill => {
+                let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
+                format!("fault: kill robot-{robot} (pid {pid}{role}) at {sim_time:.2} s")
+            }
+            Action::Stop(d) => {
+                let _ = kill(Pid::from_raw(pid as i32), Signal::SIGSTOP);
+                self.stopped.push((robot, pid, now + d));
+                format!(
+                    "fault: stop robot-{robot} (pid {pid}{role}) for {:.2} s at {sim_time:.2} s",
+                    d.as_secs_f64()
+                )
+            }
+        }
     }
 
     /// Resumes every robot still stopped (at the end of a run).

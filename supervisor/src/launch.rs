@@ -625,6 +625,22 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         say!("{}", late_ticks_line(s.late_ticks));
     }
     print_robot_table(&s.per_robot);
+    print_rounds_and_faults(s);
+    print_process_table(&s.processes);
+    say!("\nwritten into {}:", out.display());
+    for f in [
+        "summary.json",
+        "recording.bin",
+        "trajectory.png",
+        "config.toml",
+        "logs/",
+    ] {
+        say!("  {f}");
+    }
+}
+
+/// The decision rounds, faults, leads and how the run ended.
+fn print_rounds_and_faults(s: &LaunchSummary) {
     let r = &s.rounds;
     match (&r.end_to_end_us, &r.relay_us) {
         (Some(e2e), Some(relay)) => say!(
@@ -655,8 +671,12 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         RunEnd::NoRounds => say!("no decision round was decided by the whole swarm"),
         end => say!("the run ended badly: {end} (exit code {})", end.exit_code()),
     }
+}
+
+/// Each process's peak memory and how it exited.
+fn print_process_table(processes: &[ProcessReport]) {
     say!("process     peak RSS   exit");
-    for p in &s.processes {
+    for p in processes {
         say!(
             "{:10}  {:>7}  {}",
             p.process,
@@ -668,16 +688,6 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
                 (None, false) => "signal".to_string(),
             }
         );
-    }
-    say!("\nwritten into {}:", out.display());
-    for f in [
-        "summary.json",
-        "recording.bin",
-        "trajectory.png",
-        "config.toml",
-        "logs/",
-    ] {
-        say!("  {f}");
     }
 }
 
