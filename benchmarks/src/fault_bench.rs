@@ -383,6 +383,20 @@ impl Watch {
     }
 }
 
+/// The progress bar's count and message, or a line every 20 faults without a terminal.
+fn show_progress(bar: Option<&indicatif::ProgressBar>, cycles: &[FaultCycle]) {
+    match bar {
+        Some(b) => {
+            b.inc(1);
+            b.set_message(progress_message(cycles));
+        }
+        None if cycles.len().is_multiple_of(20) => {
+            eprintln!("{} faults: {}", cycles.len(), progress_message(cycles));
+        }
+        None => {}
+    }
+}
+
 fn ms_between(from_ns: u64, to_ns: u64) -> f64 {
     to_ns.saturating_sub(from_ns) as f64 / 1e6
 }
@@ -396,30 +410,9 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
             options.robots
         );
     }
-    let mut config = SwarmConfig::load_or_default(options.config.as_deref())?;
-    config.swarm.robots = options.robots;
-    config.swarm.seed = options.seed;
-    config.swarm.duration = 0.0;
-    config.swarm.clock = ClockMode::Realtime;
-    config
-        .validate()
-        .context("the benchmark's settings break a rule")?;
+    let config = bench_config(options)?;
     let out = &options.out;
-    let logs = out.join("logs");
-    let state = out.join("state");
-    // the benchmark starts from void memories: it clears its own earlier state, never another's
-    if state.exists() && !out.join("fault-bench.json").exists() {
-        bail!(
-            "{} holds robot state that no fault benchmark wrote: give another --out",
-            out.display()
-        );
-    }
-    for dir in [&logs, &state] {
-        if dir.exists() {
-            std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
-        }
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
+    let (logs, state) = fresh_run_dir(out)?;
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
@@ -460,16 +453,7 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
         policy: RespawnPolicy::default(),
     };
     let outcome = bench.run(&mut running, &mut watch, &notes);
-    // the world may still be cleaning up after the last fault
-    let mut stale_end = 0;
-    let settle_end = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < settle_end {
-        stale_end = ns.stale_files().map(|f| f.len()).unwrap_or(0);
-        if stale_end == 0 {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let stale_end = stale_files_once_settled(&ns);
     running.shutdown(Duration::from_secs(3));
     drop(watch);
     drop(notes);
@@ -493,6 +477,55 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     write_outputs(out, &report, &cycles)?;
     print_report(&report, out);
     Ok(report)
+}
+
+/// The configuration the benchmark runs: the given one, real time, endless, with the
+/// benchmark's robots and seed.
+fn bench_config(options: &FaultBenchOptions) -> anyhow::Result<SwarmConfig> {
+    let mut config = SwarmConfig::load_or_default(options.config.as_deref())?;
+    config.swarm.robots = options.robots;
+    config.swarm.seed = options.seed;
+    config.swarm.duration = 0.0;
+    config.swarm.clock = ClockMode::Realtime;
+    config
+        .validate()
+        .context("the benchmark's settings break a rule")?;
+    Ok(config)
+}
+
+/// Empty `logs/` and `state/` in `out`. The benchmark starts from void memories: it clears its
+/// own earlier state, never another's.
+fn fresh_run_dir(out: &Path) -> anyhow::Result<(PathBuf, PathBuf)> {
+    let logs = out.join("logs");
+    let state = out.join("state");
+    if state.exists() && !out.join("fault-bench.json").exists() {
+        bail!(
+            "{} holds robot state that no fault benchmark wrote: give another --out",
+            out.display()
+        );
+    }
+    for dir in [&logs, &state] {
+        if dir.exists() {
+            std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    Ok((logs, state))
+}
+
+/// The files no living process owns, once the world has had up to 2 s to clean up after the
+/// last fault.
+fn stale_files_once_settled(ns: &Namespace) -> usize {
+    let mut stale = 0;
+    let settle_end = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < settle_end {
+        stale = ns.stale_files().map(|f| f.len()).unwrap_or(0);
+        if stale == 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    stale
 }
 
 /// What the cycles of a benchmark share.
@@ -530,43 +563,8 @@ impl Bench<'_> {
         .context("the swarm never formed with every robot")?;
 
         for (i, kind) in kinds.into_iter().enumerate() {
-            // the supervisor gives up on a robot after more than 3 deaths in 5 s: keep within
-            // that (with a margin), or the benchmark would measure giving up; when every robot
-            // has used its deaths, wait for the oldest to leave the window
-            let window = self.policy.window + self.policy.window / 10;
-            let in_window = |r: u16, now: Instant| -> Vec<Instant> {
-                kills_at.get(&r).map_or_else(Vec::new, |v| {
-                    v.iter()
-                        .copied()
-                        .filter(|t| now.duration_since(*t) < window)
-                        .collect()
-                })
-            };
+            let robot = self.next_target(running, watch, &kills_at, &mut rng)?;
             let now = Instant::now();
-            let ready = (1..=robots)
-                .map(|r| {
-                    let recent = in_window(r, now);
-                    match recent.len().checked_sub(self.policy.max_deaths) {
-                        None => now,
-                        Some(over) => recent[over] + window,
-                    }
-                })
-                .min()
-                .context("a swarm without robots")?;
-            if ready > now {
-                self.until(running, watch, ready - now + window, |_| {
-                    Instant::now() >= ready
-                })
-                .context("waiting for a robot the supervisor would not give up on")?;
-            }
-            let now = Instant::now();
-            let eligible: Vec<u16> = (1..=robots)
-                .filter(|&r| in_window(r, now).len() < self.policy.max_deaths)
-                .collect();
-            if eligible.is_empty() {
-                bail!("no robot may be killed without the supervisor giving up on it");
-            }
-            let robot = eligible[rng.random_range(0..eligible.len())];
             if kind == FaultKind::Kill {
                 kills_at.entry(robot).or_default().push(now);
             }
@@ -579,16 +577,7 @@ impl Bench<'_> {
                 }
             }
             cycles.push(cycle);
-            match &bar {
-                Some(b) => {
-                    b.inc(1);
-                    b.set_message(progress_message(&cycles));
-                }
-                None if (i + 1) % 20 == 0 => {
-                    eprintln!("{} faults: {}", i + 1, progress_message(&cycles));
-                }
-                None => {}
-            }
+            show_progress(bar.as_ref(), &cycles);
             if !pause(self.node, Duration::ZERO) {
                 eprintln!("interrupted: reporting the {} faults done", cycles.len());
                 break;
@@ -598,6 +587,54 @@ impl Bench<'_> {
             b.finish_and_clear();
         }
         Ok(cycles)
+    }
+
+    /// The robot to strike next, drawn from `rng` among those the supervisor would not give
+    /// up on: it gives up after more than 3 deaths in 5 s, so the benchmark keeps within that
+    /// (with a margin), or it would measure giving up. When every robot has used its deaths, it
+    /// waits for the oldest to leave the window.
+    fn next_target(
+        &self,
+        running: &mut RunningSwarm,
+        watch: &mut Watch,
+        kills_at: &HashMap<u16, Vec<Instant>>,
+        rng: &mut ChaCha8Rng,
+    ) -> anyhow::Result<u16> {
+        let robots = self.options.robots;
+        let window = self.policy.window + self.policy.window / 10;
+        let in_window = |r: u16, now: Instant| -> Vec<Instant> {
+            kills_at.get(&r).map_or_else(Vec::new, |v| {
+                v.iter()
+                    .copied()
+                    .filter(|t| now.duration_since(*t) < window)
+                    .collect()
+            })
+        };
+        let now = Instant::now();
+        let ready = (1..=robots)
+            .map(|r| {
+                let recent = in_window(r, now);
+                match recent.len().checked_sub(self.policy.max_deaths) {
+                    None => now,
+                    Some(over) => recent[over] + window,
+                }
+            })
+            .min()
+            .context("a swarm without robots")?;
+        if ready > now {
+            self.until(running, watch, ready - now + window, |_| {
+                Instant::now() >= ready
+            })
+            .context("waiting for a robot the supervisor would not give up on")?;
+        }
+        let now = Instant::now();
+        let eligible: Vec<u16> = (1..=robots)
+            .filter(|&r| in_window(r, now).len() < self.policy.max_deaths)
+            .collect();
+        if eligible.is_empty() {
+            bail!("no robot may be killed without the supervisor giving up on it");
+        }
+        Ok(eligible[rng.random_range(0..eligible.len())])
     }
 
     /// Pumps the watch and the supervisor until `done` holds; errs after `timeout`.
@@ -720,25 +757,7 @@ impl Bench<'_> {
         }
 
         let back_ns = match c.kind {
-            FaultKind::Kill => {
-                let died = |e: &SupervisorEvent| matches!(e, SupervisorEvent::Died { .. });
-                self.until(running, watch, timeout, |w| {
-                    w.event_of(robot, died).is_some()
-                })
-                .context("the supervisor never saw it die")?;
-                // dead and not yet restarted (the first backoff is 50 ms): the journal is
-                // still, and holds everything the robot will come back with
-                let restored = restore(self.state, robot).context("its journal")?;
-                c.journal_seq = restored.seq;
-                c.journal_digest = Some(memory_digest(&restored.memory));
-                let restarted =
-                    |e: &SupervisorEvent| matches!(e, SupervisorEvent::Restarted { .. });
-                self.until(running, watch, timeout, |w| {
-                    w.event_of(robot, restarted).is_some()
-                })
-                .context("never restarted")?;
-                watch.event_of(robot, restarted).unwrap_or(faulted_ns)
-            }
+            FaultKind::Kill => self.await_restart(c, faulted_ns, running, watch)?,
             FaultKind::Stop => {
                 // hung well past the deadline, then resumed: it must catch up and rejoin
                 let deadline = Duration::from_millis(self.config.liveness.deadline_ms);
@@ -772,6 +791,35 @@ impl Bench<'_> {
             c.learned_lost = learned_lost(c.heartbeat_seq, c.journal_seq, first.learned_seq);
         }
         Ok(())
+    }
+
+    /// A killed robot: waits for the supervisor to see it die, reads its journal while it is
+    /// dead, and waits for its restart; when it was restarted (ns).
+    fn await_restart(
+        &self,
+        c: &mut FaultCycle,
+        faulted_ns: u64,
+        running: &mut RunningSwarm,
+        watch: &mut Watch,
+    ) -> anyhow::Result<u64> {
+        let robot = c.robot;
+        let timeout = self.options.cycle_timeout;
+        let died = |e: &SupervisorEvent| matches!(e, SupervisorEvent::Died { .. });
+        self.until(running, watch, timeout, |w| {
+            w.event_of(robot, died).is_some()
+        })
+        .context("the supervisor never saw it die")?;
+        // dead and not yet restarted (the first backoff is 50 ms): the journal is still, and
+        // holds everything the robot will come back with
+        let restored = restore(self.state, robot).context("its journal")?;
+        c.journal_seq = restored.seq;
+        c.journal_digest = Some(memory_digest(&restored.memory));
+        let restarted = |e: &SupervisorEvent| matches!(e, SupervisorEvent::Restarted { .. });
+        self.until(running, watch, timeout, |w| {
+            w.event_of(robot, restarted).is_some()
+        })
+        .context("never restarted")?;
+        Ok(watch.event_of(robot, restarted).unwrap_or(faulted_ns))
     }
 }
 

@@ -123,81 +123,16 @@ pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Stamps: `(round, CLOCK_MONOTONIC ns)`.
+type Stamps = Vec<(u64, u64)>;
+
 /// The member's part of every round: `(round, sent_ns, received_ns)`.
 fn relay_loop(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<Vec<(u64, u64, u64)>> {
-    let pivot = m.index == m.members - 1;
-    let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
-    let give_up = Instant::now() + period * (m.rounds as u32 + 10) + Duration::from_secs(20);
-    let mut sent: Vec<(u64, u64)> = Vec::new();
-    let mut received: Vec<(u64, u64)> = Vec::new();
-    let wait = |links: &mut dyn Links, until: Option<Instant>| -> anyhow::Result<()> {
-        match m.mode {
-            WaitMode::Event => {
-                let t = until.map_or(SLICE, |u| u.saturating_duration_since(Instant::now()));
-                links.wait(t.min(SLICE))
-            }
-            WaitMode::Spin => {
-                std::thread::yield_now();
-                Ok(())
-            }
-        }
-    };
-    if m.index == 0 {
-        // a moment for the links to connect, then rounds at the rate
-        let start = Instant::now() + Duration::from_millis(50);
-        for round in 0..=m.rounds {
-            let due = start + period * round as u32;
-            // rounds never overlap: the next starts when due and once the last is back (or
-            // lost); two large rounds in flight at once would deadlock full socket buffers
-            let last_back = |received: &[(u64, u64)]| {
-                round == 0 || received.last().is_some_and(|(r, _)| *r == round - 1)
-            };
-            let lost_after = Instant::now() + Duration::from_millis(100);
-            loop {
-                drain_broadcasts(links, &mut received)?;
-                let now = Instant::now();
-                if now >= due && (last_back(&received) || now >= lost_after) {
-                    break;
-                }
-                wait(links, Some(if now < due { due } else { lost_after }))?;
-            }
-            let r = if round == m.rounds { END } else { round };
-            let at = monotonic_ns();
-            links.relay(r)?;
-            sent.push((r, at));
-        }
-        // the last broadcasts
-        let end = Instant::now() + Duration::from_secs(2);
-        while Instant::now() < end && !received.iter().any(|(r, _)| *r == END) {
-            drain_broadcasts(links, &mut received)?;
-            wait(links, None)?;
-        }
+    let (sent, received) = if m.index == 0 {
+        start_rounds(m, links)?
     } else {
-        let mut done = false;
-        while !done && Instant::now() < give_up {
-            while let Some(r) = links.take_relay()? {
-                if pivot {
-                    let at = monotonic_ns();
-                    links.broadcast(r)?;
-                    sent.push((r, at));
-                    received.push((r, at));
-                    done |= r == END;
-                } else {
-                    let at = monotonic_ns();
-                    links.relay(r)?;
-                    sent.push((r, at));
-                }
-            }
-            if !pivot {
-                let before = received.len();
-                drain_broadcasts(links, &mut received)?;
-                done |= received[before..].iter().any(|(r, _)| *r == END);
-            }
-            if !done {
-                wait(links, None)?;
-            }
-        }
-    }
+        pass_rounds_on(m, links)?
+    };
     let mut out = Vec::new();
     for (round, at) in sent.into_iter().filter(|(r, _)| *r != END) {
         if let Some((_, got)) = received.iter().find(|(r, _)| *r == round) {
@@ -205,6 +140,93 @@ fn relay_loop(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<Vec<(u64
         }
     }
     Ok(out)
+}
+
+/// Waits for the member's wake, or yields when it spins, until `until` at the latest.
+fn floor_wait(
+    m: &FloorMember,
+    links: &mut dyn Links,
+    until: Option<Instant>,
+) -> anyhow::Result<()> {
+    match m.mode {
+        WaitMode::Event => {
+            let t = until.map_or(SLICE, |u| u.saturating_duration_since(Instant::now()));
+            links.wait(t.min(SLICE))
+        }
+        WaitMode::Spin => {
+            std::thread::yield_now();
+            Ok(())
+        }
+    }
+}
+
+/// The first member: starts a round at the rate, each once the last is back (or lost).
+fn start_rounds(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamps, Stamps)> {
+    let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
+    let mut sent = Stamps::new();
+    let mut received = Stamps::new();
+    // a moment for the links to connect, then rounds at the rate
+    let start = Instant::now() + Duration::from_millis(50);
+    for round in 0..=m.rounds {
+        let due = start + period * round as u32;
+        // rounds never overlap: the next starts when due and once the last is back (or
+        // lost); two large rounds in flight at once would deadlock full socket buffers
+        let last_back = |received: &[(u64, u64)]| {
+            round == 0 || received.last().is_some_and(|(r, _)| *r == round - 1)
+        };
+        let lost_after = Instant::now() + Duration::from_millis(100);
+        loop {
+            drain_broadcasts(links, &mut received)?;
+            let now = Instant::now();
+            if now >= due && (last_back(&received) || now >= lost_after) {
+                break;
+            }
+            floor_wait(m, links, Some(if now < due { due } else { lost_after }))?;
+        }
+        let r = if round == m.rounds { END } else { round };
+        let at = monotonic_ns();
+        links.relay(r)?;
+        sent.push((r, at));
+    }
+    // the last broadcasts
+    let end = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < end && !received.iter().any(|(r, _)| *r == END) {
+        drain_broadcasts(links, &mut received)?;
+        floor_wait(m, links, None)?;
+    }
+    Ok((sent, received))
+}
+
+/// Every other member: passes each relay on (the pivot broadcasts it) until the last round.
+fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamps, Stamps)> {
+    let pivot = m.index == m.members - 1;
+    let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
+    let give_up = Instant::now() + period * (m.rounds as u32 + 10) + Duration::from_secs(20);
+    let mut sent = Stamps::new();
+    let mut received = Stamps::new();
+    let mut done = false;
+    while !done && Instant::now() < give_up {
+        while let Some(r) = links.take_relay()? {
+            let at = monotonic_ns();
+            if pivot {
+                links.broadcast(r)?;
+                received.push((r, at));
+                done |= r == END;
+            } else {
+                links.relay(r)?;
+            }
+            sent.push((r, at));
+        }
+        if !pivot {
+            let before = received.len();
+            drain_broadcasts(links, &mut received)?;
+            done |= received[before..].iter().any(|(r, _)| *r == END);
+        }
+        if !done {
+            floor_wait(m, links, None)?;
+        }
+    }
+    Ok((sent, received))
 }
 
 fn drain_broadcasts(links: &mut dyn Links, received: &mut Vec<(u64, u64)>) -> anyhow::Result<()> {
@@ -243,69 +265,94 @@ struct IoxLinks<S: Service> {
     owed: u64,
 }
 
+/// A publish-subscribe service of the floor's relay, for `members` members.
+type FloorPubSub<S> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>;
+
+fn floor_pubsub<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    members: usize,
+) -> anyhow::Result<FloorPubSub<S>> {
+    node.service_builder(&ServiceName::new(name)?)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(2)
+        .max_subscribers(members + 1)
+        .max_nodes(members + 2)
+        .subscriber_max_buffer_size(16)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+}
+
+/// Member `i`'s wake event.
+fn floor_event<S: Service>(
+    node: &Node<S>,
+    i: usize,
+    members: usize,
+) -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
+    let name = format!("floor/wake/{i}");
+    node.service_builder(&ServiceName::new(&name)?)
+        .event()
+        .max_notifiers(members + 1)
+        .max_listeners(2)
+        .max_nodes(members + 2)
+        // fewer ids, fewer counters to drain on every wake
+        .event_id_max_value(1)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
+}
+
+fn floor_publisher<S: Service>(
+    svc: &FloorPubSub<S>,
+    bytes: usize,
+) -> anyhow::Result<Publisher<S, [u8], ()>> {
+    svc.publisher_builder()
+        .initial_max_slice_len(bytes)
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))
+}
+
+fn floor_subscriber<S: Service>(svc: &FloorPubSub<S>) -> anyhow::Result<Subscriber<S, [u8], ()>> {
+    svc.subscriber_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))
+}
+
+fn floor_notifier<S: Service>(
+    node: &Node<S>,
+    i: usize,
+    members: usize,
+) -> anyhow::Result<Notifier<S>> {
+    floor_event(node, i, members)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))
+}
+
 impl<S: Service> IoxLinks<S> {
     fn open(m: &FloorMember, blocking: bool) -> anyhow::Result<Self> {
         let ns = Namespace::new(&m.swarm)?;
         let node = ns.create_node_of::<S>(&format!("floor-{}", m.index))?;
         let members = m.members;
-        let pubsub = |name: &str| -> anyhow::Result<_> {
-            node.service_builder(&ServiceName::new(name)?)
-                .publish_subscribe::<[u8]>()
-                .max_publishers(2)
-                .max_subscribers(members + 1)
-                .max_nodes(members + 2)
-                .subscriber_max_buffer_size(16)
-                .enable_safe_overflow(true)
-                .open_or_create()
-                .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
-        };
-        let event = |i: usize| -> anyhow::Result<_> {
-            let name = format!("floor/wake/{i}");
-            node.service_builder(&ServiceName::new(&name)?)
-                .event()
-                .max_notifiers(members + 1)
-                .max_listeners(2)
-                .max_nodes(members + 2)
-                // fewer ids, fewer counters to drain on every wake
-                .event_id_max_value(1)
-                .open_or_create()
-                .map_err(|e| anyhow::anyhow!("service {name}: {e:?}"))
-        };
         let pivot = m.index == members - 1;
-        let publisher =
-            |svc: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
-             bytes: usize|
-             -> anyhow::Result<_> {
-                svc.publisher_builder()
-                    .initial_max_slice_len(bytes)
-                    .backpressure_strategy(BackpressureStrategy::DiscardData)
-                    .create()
-                    .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))
-            };
-        let listener = event(m.index)?
+        let listener = floor_event(&node, m.index, members)?
             .listener_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("listener: {e:?}"))?;
-        let relay_in = if m.index > 0 {
-            Some(
-                pubsub(&format!("floor/relay/{}", m.index))?
-                    .subscriber_builder()
-                    .create()
-                    .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?,
-            )
-        } else {
-            None
+        let relay_in = match m.index {
+            0 => None,
+            i => Some(floor_subscriber(&floor_pubsub(
+                &node,
+                &format!("floor/relay/{i}"),
+                members,
+            )?)?),
         };
-        let broadcast = pubsub("floor/broadcast")?;
+        let broadcast = floor_pubsub(&node, "floor/broadcast", members)?;
         let broadcast_in = if pivot {
             None
         } else {
-            Some(
-                broadcast
-                    .subscriber_builder()
-                    .create()
-                    .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?,
-            )
+            Some(floor_subscriber(&broadcast)?)
         };
         // the subscribers exist before anyone publishes
         barrier(m, "ready")?;
@@ -316,30 +363,22 @@ impl<S: Service> IoxLinks<S> {
             (None, None)
         } else {
             let next = m.index + 1;
-            let svc = pubsub(&format!("floor/relay/{next}"))?;
-            let notifier = event(next)?
-                .notifier_builder()
-                .create()
-                .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?;
+            let svc = floor_pubsub(&node, &format!("floor/relay/{next}"), members)?;
+            let notifier = floor_notifier(&node, next, members)?;
             (
-                Some(publisher(&svc, m.relay_bytes)?),
+                Some(floor_publisher(&svc, m.relay_bytes)?),
                 wakes.then_some(notifier),
             )
         };
         let (broadcast_out, wake_all) = if pivot {
             let mut all = Vec::new();
             for i in 0..members - 1 {
-                all.push(
-                    event(i)?
-                        .notifier_builder()
-                        .create()
-                        .map_err(|e| anyhow::anyhow!("notifier: {e:?}"))?,
-                );
+                all.push(floor_notifier(&node, i, members)?);
             }
             if !wakes {
                 all.clear();
             }
-            (Some(publisher(&broadcast, m.broadcast_bytes)?), all)
+            (Some(floor_publisher(&broadcast, m.broadcast_bytes)?), all)
         } else {
             (None, Vec::new())
         };

@@ -301,27 +301,11 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         all.push((name_of(transport).to_string(), rounds));
         tick(&bar);
     }
-    let mut sweep = Vec::new();
-    if options.sweep {
-        for &size in SWEEP {
-            let rounds = options.rounds.min(1000);
-            let mut p50s = Vec::new();
-            for transport in FLOORS {
-                say(&format!("sweep: {size} B over {}", name_of(transport)));
-                let r = floor_rounds(options, transport, (size, size), rounds)?;
-                tick(&bar);
-                p50s.push(summarize(name_of(transport), &r).map(|p| p.end_to_end));
-            }
-            if let [Some(iceoryx2), Some(iceoryx2_futex), Some(uds)] = p50s[..] {
-                sweep.push(SweepPoint {
-                    bytes: size,
-                    iceoryx2,
-                    iceoryx2_futex,
-                    uds,
-                });
-            }
-        }
-    }
+    let sweep = if options.sweep {
+        payload_sweep(options, &bar, &say)?
+    } else {
+        Vec::new()
+    };
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -350,21 +334,55 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     write_outputs(&options.out, &report, &all)?;
     print_report(&report, &options.out);
     if let Some(budget) = options.budget_p99 {
-        let swarm = find_system(&report, "swarm").context("the swarm completed no round")?;
-        let p99 = Duration::from_secs_f64(swarm.end_to_end.p99 / 1e6);
-        if p99 > budget {
-            bail!(
-                "budget exceeded: the swarm's end-to-end p99 is {:.1} µs, over p99={:?}",
-                swarm.end_to_end.p99,
-                budget
-            );
-        }
-        supervisor::say!(
-            "within budget: end-to-end p99 {:.1} µs ≤ {budget:?}",
-            swarm.end_to_end.p99
-        );
+        check_budget(&report, budget)?;
     }
     Ok(report)
+}
+
+/// The bare relays at every payload size of the sweep.
+fn payload_sweep(
+    options: &ProfileOptions,
+    bar: &Option<indicatif::ProgressBar>,
+    say: &dyn Fn(&str),
+) -> anyhow::Result<Vec<SweepPoint>> {
+    let mut sweep = Vec::new();
+    for &size in SWEEP {
+        let rounds = options.rounds.min(1000);
+        let mut p50s = Vec::new();
+        for transport in FLOORS {
+            say(&format!("sweep: {size} B over {}", name_of(transport)));
+            let r = floor_rounds(options, transport, (size, size), rounds)?;
+            tick(bar);
+            p50s.push(summarize(name_of(transport), &r).map(|p| p.end_to_end));
+        }
+        if let [Some(iceoryx2), Some(iceoryx2_futex), Some(uds)] = p50s[..] {
+            sweep.push(SweepPoint {
+                bytes: size,
+                iceoryx2,
+                iceoryx2_futex,
+                uds,
+            });
+        }
+    }
+    Ok(sweep)
+}
+
+/// Fails when the swarm's end-to-end p99 exceeds `budget` (`--budget p99=...`).
+fn check_budget(report: &ProfileReport, budget: Duration) -> anyhow::Result<()> {
+    let swarm = find_system(report, "swarm").context("the swarm completed no round")?;
+    let p99 = Duration::from_secs_f64(swarm.end_to_end.p99 / 1e6);
+    if p99 > budget {
+        bail!(
+            "budget exceeded: the swarm's end-to-end p99 is {:.1} µs, over p99={:?}",
+            swarm.end_to_end.p99,
+            budget
+        );
+    }
+    supervisor::say!(
+        "within budget: end-to-end p99 {:.1} µs ≤ {budget:?}",
+        swarm.end_to_end.p99
+    );
+    Ok(())
 }
 
 fn find_system<'a>(r: &'a ProfileReport, name: &str) -> Option<&'a SystemProfile> {
@@ -741,71 +759,17 @@ fn floor_rounds(
     }
     std::fs::create_dir_all(&dir)?;
     let id = supervisor::launch::fresh_swarm_id();
-    let me = std::env::current_exe().context("finding this program")?;
     let total = options.warmup + rounds;
     // a node of its own, for pauses that Ctrl-C and SIGTERM end
     let pause_ns = ipc_types::Namespace::new(&supervisor::launch::fresh_swarm_id())?;
     let pause = pause_ns.create_node("profile-pause")?;
     let mut children: Vec<Child> = Vec::new();
-    let spawned: anyhow::Result<()> = (|| {
-        for index in 0..members {
-            let child = Command::new(&me)
-                .arg("relay-node")
-                .args(["--transport", name_of(transport)])
-                .args(["--mode", mode_name(options.mode)])
-                .args(["--index", &index.to_string()])
-                .args(["--members", &members.to_string()])
-                .args(["--relay-bytes", &bytes.0.to_string()])
-                .args(["--broadcast-bytes", &bytes.1.to_string()])
-                .args(["--rounds", &total.to_string()])
-                .args(["--rate", &options.rate_hz.to_string()])
-                .arg("--dir")
-                .arg(&dir)
-                .args(["--swarm", &id])
-                .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(std::fs::File::create(
-                    dir.join(format!("member-{index}.log")),
-                )?)
-                .spawn()
-                .context("starting a relay member")?;
-            if let Some(cpus) = &options.pin {
-                pin(child.id(), cpus)?;
-            }
-            children.push(child);
-        }
-        Ok(())
-    })();
+    let spawned = spawn_floor_members(options, transport, bytes, total, &dir, &id, &mut children);
     let limit = Duration::from_secs_f64(total as f64 / options.rate_hz) + Duration::from_secs(60);
-    let end = Instant::now() + limit;
-    let mut failed = spawned.err();
-    for c in &mut children {
-        while failed.is_none() {
-            match c.try_wait() {
-                Ok(Some(status)) if !status.success() && failed.is_none() => {
-                    failed = Some(anyhow::anyhow!(
-                        "a relay member ended with {status}: see {}",
-                        dir.display()
-                    ));
-                    break;
-                }
-                Ok(Some(_)) => break,
-                _ if Instant::now() > end => {
-                    let _ = c.kill();
-                    let _ = c.wait();
-                    failed.get_or_insert(anyhow::anyhow!(
-                        "the bare relay did not end within {limit:?}"
-                    ));
-                    break;
-                }
-                _ => {
-                    if !ipc_types::process::pause(&pause, Duration::from_millis(5)) {
-                        failed = Some(anyhow::anyhow!("interrupted"));
-                    }
-                }
-            }
-        }
-    }
+    let failed = match spawned {
+        Err(e) => Some(e),
+        Ok(()) => wait_for_members(&mut children, &pause, &dir, limit),
+    };
     drop(pause);
     let _ = pause_ns.remove_files();
     let _ = ipc_types::Namespace::new(&id).and_then(|ns| ns.remove_files());
@@ -824,6 +788,87 @@ fn floor_rounds(
         members_csv.push(parse_member_csv(&text));
     }
     Ok(floor_legs(&members_csv, options.warmup, rounds))
+}
+
+/// Starts every member of a bare relay (`swarm relay-node`), pinned as the profile asks, into
+/// `children`.
+fn spawn_floor_members(
+    options: &ProfileOptions,
+    transport: FloorTransport,
+    bytes: (usize, usize),
+    total: u64,
+    dir: &Path,
+    id: &str,
+    children: &mut Vec<Child>,
+) -> anyhow::Result<()> {
+    let me = std::env::current_exe().context("finding this program")?;
+    let members = usize::from(options.robots);
+    for index in 0..members {
+        let child = Command::new(&me)
+            .arg("relay-node")
+            .args(["--transport", name_of(transport)])
+            .args(["--mode", mode_name(options.mode)])
+            .args(["--index", &index.to_string()])
+            .args(["--members", &members.to_string()])
+            .args(["--relay-bytes", &bytes.0.to_string()])
+            .args(["--broadcast-bytes", &bytes.1.to_string()])
+            .args(["--rounds", &total.to_string()])
+            .args(["--rate", &options.rate_hz.to_string()])
+            .arg("--dir")
+            .arg(dir)
+            .args(["--swarm", id])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(
+                dir.join(format!("member-{index}.log")),
+            )?)
+            .spawn()
+            .context("starting a relay member")?;
+        if let Some(cpus) = &options.pin {
+            pin(child.id(), cpus)?;
+        }
+        children.push(child);
+    }
+    Ok(())
+}
+
+/// Waits for every member to end, within `limit`; what went wrong, if anything did.
+fn wait_for_members(
+    children: &mut [Child],
+    pause: &iceoryx2::node::Node<ipc_types::Transport>,
+    dir: &Path,
+    limit: Duration,
+) -> Option<anyhow::Error> {
+    let end = Instant::now() + limit;
+    let mut failed = None;
+    for c in children.iter_mut() {
+        while failed.is_none() {
+            match c.try_wait() {
+                Ok(Some(status)) if !status.success() => {
+                    failed = Some(anyhow::anyhow!(
+                        "a relay member ended with {status}: see {}",
+                        dir.display()
+                    ));
+                    break;
+                }
+                Ok(Some(_)) => break,
+                _ if Instant::now() > end => {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    failed = Some(anyhow::anyhow!(
+                        "the bare relay did not end within {limit:?}"
+                    ));
+                    break;
+                }
+                _ => {
+                    if !ipc_types::process::pause(pause, Duration::from_millis(5)) {
+                        failed = Some(anyhow::anyhow!("interrupted"));
+                    }
+                }
+            }
+        }
+    }
+    failed
 }
 
 fn scheduling_name(s: RobotScheduling) -> &'static str {
@@ -941,16 +986,7 @@ fn plot(
         }
         let mut us: Vec<f64> = rounds.iter().map(|r| r.end_to_end() as f64 / 1e3).collect();
         us.sort_by(f64::total_cmp);
-        let mut counts = [0usize; BINS];
-        for v in &us {
-            let b = ((v / width) as usize).min(BINS - 1);
-            counts[b] += 1;
-        }
-        let share: Vec<(f64, f64)> = counts
-            .iter()
-            .enumerate()
-            .map(|(b, &c)| ((b as f64 + 0.5) * width, 100.0 * c as f64 / us.len() as f64))
-            .collect();
+        let share = histogram_shares(&us, width, BINS);
         peak = share.iter().map(|p| p.1).fold(peak, f64::max);
         let color = PALETTE[i % PALETTE.len()];
         let stroke = if system == "swarm" {
@@ -964,15 +1000,9 @@ fn plot(
             color,
             stroke,
         });
-        let cdf: Vec<(f64, f64)> = us
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| k % (us.len() / 400).max(1) == 0)
-            .map(|(k, &v)| (v.min(top), 100.0 * (k + 1) as f64 / us.len() as f64))
-            .collect();
         distribution.push(Series {
             label: system.clone(),
-            points: cdf,
+            points: distribution_points(&us, top),
             color,
             stroke,
         });
@@ -1007,6 +1037,37 @@ fn plot(
     ];
     write_figure(&out.join("latency"), &title, &panels, (1400, 560))?;
     Ok(())
+}
+
+/// The share of `sorted` (µs) in each of `bins` bins of `width`, as (bin centre, %); the last
+/// bin holds everything beyond.
+fn histogram_shares(sorted: &[f64], width: f64, bins: usize) -> Vec<(f64, f64)> {
+    let mut counts = vec![0usize; bins];
+    for v in sorted {
+        let b = ((v / width) as usize).min(bins - 1);
+        counts[b] += 1;
+    }
+    counts
+        .iter()
+        .enumerate()
+        .map(|(b, &c)| {
+            (
+                (b as f64 + 0.5) * width,
+                100.0 * c as f64 / sorted.len() as f64,
+            )
+        })
+        .collect()
+}
+
+/// At most about 400 points of the distribution of `sorted` (µs), cut at `top`: (value, % at
+/// or under).
+fn distribution_points(sorted: &[f64], top: f64) -> Vec<(f64, f64)> {
+    sorted
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| k % (sorted.len() / 400).max(1) == 0)
+        .map(|(k, &v)| (v.min(top), 100.0 * (k + 1) as f64 / sorted.len() as f64))
+        .collect()
 }
 
 /// The size from which the faster iceoryx2 path beats UDS at p50 at every larger size of the
