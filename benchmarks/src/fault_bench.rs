@@ -8,6 +8,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use supervisor::run_dir::RunDir;
 use supervisor::say;
 
 use anyhow::{Context, bail};
@@ -27,7 +28,7 @@ use supervisor::rounds::rounds_missing;
 use swarm_config::{ClockMode, SwarmConfig};
 
 use supervisor::rounds::Percentiles;
-use supervisor::supervise::{Programs, RespawnPolicy, RunningSwarm, SupervisorEvent, SwarmSpec};
+use supervisor::supervise::{Programs, RespawnPolicy, RunningSwarm, SupervisorEvent};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -413,22 +414,11 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     let config = bench_config(options)?;
     let out = &options.out;
     let (logs, state) = fresh_run_dir(out)?;
-    let config_path = out.join("config.toml");
-    std::fs::write(&config_path, config.to_toml())
-        .with_context(|| format!("writing {}", config_path.display()))?;
+    let run = RunDir::at(out);
+    run.prepare(&config)?;
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let swarm_id = supervisor::launch::fresh_swarm_id();
-    let spec = SwarmSpec {
-        swarm: swarm_id.clone(),
-        config: config_path,
-        robots: options.robots,
-        record: Some(out.join("recording.bin")),
-        report: Some(out.join("world-report.json")),
-        logs: Some(logs.clone()),
-        startup_timeout: 30.0,
-        env: Vec::new(),
-        state: Some(state.clone()),
-    };
+    let spec = run.spec(&swarm_id, options.robots, Some(state.clone()));
     let ns = Namespace::new(&swarm_id)?;
     let node = ns.create_node("observer-fault-bench")?;
     let limits = ServiceLimits::for_swarm(options.robots);
@@ -496,8 +486,8 @@ fn bench_config(options: &FaultBenchOptions) -> anyhow::Result<SwarmConfig> {
 /// Empty `logs/` and `state/` in `out`. The benchmark starts from void memories: it clears its
 /// own earlier state, never another's.
 fn fresh_run_dir(out: &Path) -> anyhow::Result<(PathBuf, PathBuf)> {
-    let logs = out.join("logs");
-    let state = out.join("state");
+    let run = RunDir::at(out);
+    let (logs, state) = (run.logs(), run.state());
     if state.exists() && !out.join("fault-bench.json").exists() {
         bail!(
             "{} holds robot state that no fault benchmark wrote: give another --out",

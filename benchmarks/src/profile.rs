@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use supervisor::run_dir::RunDir;
 
 use anyhow::{Context, bail};
 use indicatif::ProgressBar;
@@ -449,27 +450,17 @@ struct SwarmPhase {
 
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
 fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Result<SwarmPhase> {
-    let dir = options.out.join("swarm");
-    let logs = dir.join("logs");
-    std::fs::create_dir_all(&logs)?;
-    let config_path = dir.join("config.toml");
-    std::fs::write(&config_path, config.to_toml())?;
-    let world_report = dir.join("world-report.json");
+    let dir = RunDir::at(options.out.join("swarm"));
+    dir.prepare(config)?;
     let id = supervisor::launch::fresh_swarm_id();
     let ns = ipc_types::Namespace::new(&id)?;
     let node = ns.create_node("observer-profile")?;
     let limits = ServiceLimits::for_swarm(options.robots);
     let stats = services::receiver(&services::stats(&node, &limits)?)?;
+    // no recording: the profile measures the rounds, not what the robots did
     let spec = SwarmSpec {
-        swarm: id,
-        config: config_path,
-        robots: options.robots,
         record: None,
-        report: Some(world_report.clone()),
-        logs: Some(logs),
-        startup_timeout: 30.0,
-        env: Vec::new(),
-        state: None,
+        ..dir.spec(&id, options.robots, None)
     };
     let mut running = RunningSwarm::launch(Programs::beside_this_program()?, spec)?;
     if let Some(cpus) = &options.pin {
@@ -485,7 +476,8 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(node);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
-    let late_ticks = world_engine::stats::WorldReport::read(&world_report).map(|r| r.late_ticks);
+    let late_ticks =
+        world_engine::stats::WorldReport::read(&dir.world_report()).map(|r| r.late_ticks);
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,
         ..phase

@@ -1,6 +1,7 @@
 //! `swarm launch`: runs a swarm of real processes in a fresh namespace, shows its progress,
 //! ends it cleanly, and writes what it did into a run directory.
 
+use crate::run_dir::RunDir;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -276,27 +277,14 @@ fn run_dir(options: &LaunchOptions, swarm: &str) -> PathBuf {
 
 /// Makes the run directory and what the processes need in it; returns what to start.
 fn prepare(
-    out: &Path,
+    out: &RunDir,
     config: &SwarmConfig,
     swarm: &str,
     options: &LaunchOptions,
 ) -> anyhow::Result<SwarmSpec> {
-    let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let config_path = out.join("config.toml");
-    std::fs::write(&config_path, config.to_toml())
-        .with_context(|| format!("writing {}", config_path.display()))?;
-    Ok(SwarmSpec {
-        swarm: swarm.to_string(),
-        config: config_path,
-        robots: config.swarm.robots,
-        record: Some(out.join("recording.bin")),
-        report: Some(out.join("world-report.json")),
-        logs: Some(logs),
-        startup_timeout: 30.0,
-        env: Vec::new(),
-        state: Some(options.state.clone().unwrap_or_else(|| out.join("state"))),
-    })
+    out.prepare(config)?;
+    let state = options.state.clone().unwrap_or_else(|| out.state());
+    Ok(out.spec(swarm, config.swarm.robots, Some(state)))
 }
 
 /// Runs a swarm to its end (or to Ctrl-C) and writes the run directory. Every argument is
@@ -309,13 +297,13 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let ns = ipc_types::Namespace::new(&swarm).context("--swarm")?;
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let cleared = ns.clear_if_abandoned()?;
-    let out = run_dir(options, &swarm);
+    let out = RunDir::at(run_dir(options, &swarm));
     let spec = prepare(&out, &config, &swarm, options)?;
     let watched = watch(&ns, &config, options, plan, programs, spec)?;
     let summary = summarize(&out, &config, swarm, cleared, watched)?;
     let json = serde_json::to_string_pretty(&summary)?;
-    std::fs::write(out.join("summary.json"), json)?;
-    Ok((out, summary))
+    std::fs::write(out.summary(), json)?;
+    Ok((out.path().to_path_buf(), summary))
 }
 
 /// Starts the swarm, carries out the plan, restarts the dead when asked, and watches until the
@@ -487,14 +475,14 @@ fn world_death(status: std::process::ExitStatus, tick: u64) -> Option<String> {
 /// Puts together what the launch did, from the world's report and recording (read up to any
 /// damage: a world killed while it wrote leaves a torn end), and draws the trajectory.
 fn summarize(
-    out: &Path,
+    out: &RunDir,
     config: &SwarmConfig,
     swarm: String,
     cleared: usize,
     w: Watched,
 ) -> anyhow::Result<LaunchSummary> {
-    let recording = out.join("recording.bin");
-    let world_report = WorldReport::read(&out.join("world-report.json"));
+    let recording = out.recording();
+    let world_report = WorldReport::read(&out.world_report());
     let world_died = w.world_exit.and_then(|s| world_death(s, w.last_tick));
     let (records, damage) = match read_recording_until_damage(&recording) {
         Ok(read) => read,
@@ -525,7 +513,7 @@ fn summarize(
         w.interrupted,
     );
     if !records.is_empty() {
-        write_trajectory(&out.join("trajectory.png"), config, &paths_of(&records))?;
+        write_trajectory(&out.trajectory(), config, &paths_of(&records))?;
     }
     Ok(LaunchSummary {
         swarm,

@@ -13,6 +13,7 @@ use ipc_types::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, RelayFrame, SensorFrame, WorldStatus,
 };
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
+use supervisor::run_dir::RunDir;
 use supervisor::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::SwarmConfig;
 use world_engine::recording::{Record, read_recording};
@@ -121,21 +122,12 @@ impl TestSwarm {
     ) -> anyhow::Result<Self> {
         let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
         let dir = Scratch::new(tag)?;
-        let state = state.unwrap_or_else(|| dir.path().join("state"));
-        let config_path = dir.path().join("config.toml");
-        std::fs::write(&config_path, config.to_toml())?;
-        let logs = dir.path().join("logs");
-        std::fs::create_dir_all(&logs)?;
+        let run = RunDir::at(dir.path());
+        run.prepare(&config)?;
+        let state = state.unwrap_or_else(|| run.state());
         let spec = SwarmSpec {
-            swarm: unique_swarm_id(tag),
-            config: config_path,
-            robots: config.swarm.robots,
-            record: Some(dir.path().join("recording.bin")),
-            report: Some(dir.path().join("report.json")),
-            logs: Some(logs),
-            startup_timeout: 30.0,
             env: vec![("RUST_LOG".to_string(), "info".to_string())],
-            state: Some(state),
+            ..run.spec(&unique_swarm_id(tag), config.swarm.robots, Some(state))
         };
         let programs = Programs::in_dir(&bin_dir()?)?;
         let running = if robots {
@@ -176,12 +168,12 @@ impl TestSwarm {
             .spec()
             .state
             .clone()
-            .unwrap_or_else(|| self.dir.path().join("state"))
+            .unwrap_or_else(|| RunDir::at(self.dir.path()).state())
     }
 
     /// The log of `process` (`world`, `robot-2`), for failure messages.
     pub fn log(&self, process: &str) -> String {
-        std::fs::read_to_string(self.dir.path().join("logs").join(format!("{process}.log")))
+        std::fs::read_to_string(RunDir::at(self.dir.path()).log_of(process))
             .unwrap_or_else(|e| format!("(no log: {e})"))
     }
 
@@ -216,12 +208,12 @@ impl TestSwarm {
 
     /// The recording, once the world has ended.
     pub fn recording(&self) -> anyhow::Result<Vec<Record>> {
-        Ok(read_recording(&self.dir.path().join("recording.bin"))?)
+        Ok(read_recording(&RunDir::at(self.dir.path()).recording())?)
     }
 
     /// The recording's bytes.
     pub fn recording_bytes(&self) -> anyhow::Result<Vec<u8>> {
-        Ok(std::fs::read(self.dir.path().join("recording.bin"))?)
+        Ok(std::fs::read(RunDir::at(self.dir.path()).recording())?)
     }
 
     /// Ends every process (SIGTERM, SIGKILL after `grace`) and removes the namespace's files.

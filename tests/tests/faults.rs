@@ -4,6 +4,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::{Duration, Instant};
+use supervisor::run_dir::RunDir;
+use world_engine::stats::WorldReport;
 
 use anyhow::{Context, bail};
 use formation::Epoch;
@@ -163,13 +165,13 @@ fn a_killed_follower_is_found_and_the_two_left_go_on() -> anyhow::Result<()> {
             _ => None,
         })
         .context("frames of the follower")?;
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(swarm.dir().join("report.json"))?)?;
-    let pose = &report["robots"][usize::from(follower - 1)]["final_pose"];
-    let (x, y) = (
-        pose[0].as_f64().context("x")?,
-        pose[1].as_f64().context("y")?,
-    );
+    let report =
+        WorldReport::read(&RunDir::at(swarm.dir()).world_report()).context("the world's report")?;
+    let (x, y, _) = report
+        .robots
+        .get(usize::from(follower - 1))
+        .context("the follower's summary")?
+        .final_pose;
     let moved = (x - last_seen.x).hypot(y - last_seen.y);
     assert!(
         moved < 0.05,

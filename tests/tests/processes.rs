@@ -2,6 +2,8 @@
 //! namespace, every process and shared-memory file gone at the end.
 
 use std::time::Duration;
+use supervisor::run_dir::RunDir;
+use world_engine::stats::WorldReport;
 
 use anyhow::Context;
 use nix::sys::signal::Signal;
@@ -398,9 +400,9 @@ fn robots_run_under_the_scheduling_policy_the_configuration_names() -> anyhow::R
 fn real_time_paces_ticks_to_the_wall_clock() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("rt", "[swarm]\nduration = 2.0\nclock = \"realtime\"\n")?;
     swarm.wait_world(Duration::from_secs(60))?;
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(swarm.dir().join("report.json"))?)?;
-    let wall = report["wall_s"].as_f64().context("wall_s")?;
+    let report =
+        WorldReport::read(&RunDir::at(swarm.dir()).world_report()).context("the world's report")?;
+    let wall = report.wall_s;
     // a real-time world can run late on a loaded machine, never early
     assert!(wall >= 1.98, "2 simulated s took only {wall} wall s");
     let records = swarm.recording()?;

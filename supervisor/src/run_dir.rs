@@ -1,0 +1,114 @@
+//! The directory a run writes into, spelled once: what each file is called, and the swarm
+//! that a run directory describes.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use swarm_config::SwarmConfig;
+
+use crate::supervise::SwarmSpec;
+
+/// A run's directory: `config.toml`, `recording.bin`, `world-report.json`, `summary.json`,
+/// `trajectory.png`, `logs/` and `state/`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// The run directory at `root` (made by [`RunDir::prepare`]).
+    pub fn at(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+
+    /// The directory itself.
+    pub fn path(&self) -> &Path {
+        &self.root
+    }
+
+    /// The configuration every process of the run loads.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+
+    /// The world's recording.
+    pub fn recording(&self) -> PathBuf {
+        self.root.join("recording.bin")
+    }
+
+    /// The world's closing report.
+    pub fn world_report(&self) -> PathBuf {
+        self.root.join("world-report.json")
+    }
+
+    /// What the launch made of the run.
+    pub fn summary(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+
+    /// The picture of the robots' paths.
+    pub fn trajectory(&self) -> PathBuf {
+        self.root.join("trajectory.png")
+    }
+
+    /// The directory of the processes' logs.
+    pub fn logs(&self) -> PathBuf {
+        self.root.join("logs")
+    }
+
+    /// One process's log (`world`, `robot-2`).
+    pub fn log_of(&self, process: &str) -> PathBuf {
+        self.logs().join(format!("{process}.log"))
+    }
+
+    /// Where the robots keep what they learn, unless the run is given another place.
+    pub fn state(&self) -> PathBuf {
+        self.root.join("state")
+    }
+
+    /// Makes the directory and its `logs/`, and writes `config` into it.
+    pub fn prepare(&self, config: &SwarmConfig) -> anyhow::Result<()> {
+        let logs = self.logs();
+        std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+        let path = self.config();
+        std::fs::write(&path, config.to_toml())
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// The swarm `swarm` of `robots` robots running into this directory: its configuration,
+    /// recording, report and logs here, its robots' memory in `state`.
+    pub fn spec(&self, swarm: &str, robots: u16, state: Option<PathBuf>) -> SwarmSpec {
+        SwarmSpec {
+            swarm: swarm.to_string(),
+            config: self.config(),
+            robots,
+            record: Some(self.recording()),
+            report: Some(self.world_report()),
+            logs: Some(self.logs()),
+            startup_timeout: 30.0,
+            env: Vec::new(),
+            state,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_directory_holds_what_the_swarm_writes() {
+        let dir = std::env::temp_dir().join(format!("cirba-run-dir-{}", std::process::id()));
+        let run = RunDir::at(&dir);
+        run.prepare(&SwarmConfig::default()).expect("prepared");
+        let spec = run.spec("s1", 3, Some(run.state()));
+        assert_eq!(spec.config, dir.join("config.toml"));
+        assert!(spec.config.is_file() && run.logs().is_dir());
+        assert_eq!(spec.record, Some(dir.join("recording.bin")));
+        assert_eq!(spec.report, Some(dir.join("world-report.json")));
+        assert_eq!(spec.logs, Some(dir.join("logs")));
+        assert_eq!(spec.state, Some(dir.join("state")));
+        assert_eq!(run.log_of("robot-2"), dir.join("logs/robot-2.log"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
