@@ -1,93 +1,112 @@
-//! One group round of three robots, in one process, through the wire layouts the processes
-//! exchange: what each member's brain costs between taking a message and handing on the next.
-//! The pivot's part (relay in, broadcast out) lies on every round's critical path.
+//! One group round of three robots, in one process, through the members the robot processes
+//! run and the wire layouts they exchange: what each member costs between taking a message and
+//! having the next one ready to publish. The pivot's part (relay in, broadcast out) lies on
+//! every round's critical path.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use formation::{Pose2, RobotId};
-use robot_mind::brain::{Brain, Output, Start, brain_for};
-use robot_mind::mind::{RobotState, Sensation};
-use robot_mind::wire::{broadcast_frame, broadcast_msg, relay_frame, relay_msg};
+use formation::RobotId;
+use ipc_types::Origin;
+use ipc_types::messages::{GroupBroadcast, PROTOCOL_VERSION, RelayFrame, SensorFrame};
+use robot_mind::brain::{Start, brain_for};
+use robot_mind::member::{Incarnation, Member, Transmit};
+use robot_mind::mind::RobotState;
+use robot_mind::persist::MemStore;
 use swarm_config::SwarmConfig;
 
 const ROBOTS: u16 = 3;
 
-fn sensation(robot: u16, tick: u64) -> Sensation {
-    Sensation {
-        time: tick as f64 * 0.01,
-        pose: Pose2 {
-            x: 2.0 + f64::from(robot) * 0.3,
-            y: 2.0,
-            theta: 0.1,
-        },
+fn frame(robot: u16, tick: u64) -> SensorFrame {
+    SensorFrame {
+        protocol: PROTOCOL_VERSION,
+        robot_id: robot,
+        tick,
+        sim_time: tick as f64 * 0.01,
+        x: 2.0 + f64::from(robot) * 0.3,
+        y: 2.0,
+        theta: 0.1,
         energy: 0.6,
         light_left: 0.2 + f64::from(robot) * 0.05,
         light_right: 0.2,
-        ..Sensation::default()
+        ..SensorFrame::default()
     }
 }
 
-fn relay_out(outputs: Vec<Output>) -> ipc_types::messages::RelayFrame {
-    outputs
-        .into_iter()
-        .find_map(|o| match o {
-            Output::Relay(m) => Some(relay_frame(&m)),
-            _ => None,
-        })
-        .expect("the member relays the fold on")
+/// The next frame `member` publishes that `pick` wants.
+fn next<T>(member: &mut Member<MemStore>, now: u64, pick: impl Fn(Transmit) -> Option<T>) -> T {
+    while let Ok(Some(t)) = member.poll_transmit(now) {
+        if let Some(found) = pick(t) {
+            return found;
+        }
+    }
+    panic!("the member published nothing of the kind")
 }
 
-/// The three brains of a fresh swarm (Robot1 -> Robot2 -> Robot3, the pivot), and the ticks
+fn relay(t: Transmit) -> Option<Box<RelayFrame>> {
+    match t {
+        Transmit::Relay { frame, .. } => Some(frame),
+        _ => None,
+    }
+}
+
+fn broadcast(t: Transmit) -> Option<Box<GroupBroadcast>> {
+    match t {
+        Transmit::Broadcast { frame, .. } => Some(frame),
+        _ => None,
+    }
+}
+
+/// The three members of a fresh swarm (Robot1 -> Robot2 -> Robot3, the pivot), and the ticks
 /// from one round to the next.
-fn swarm() -> (Vec<Brain>, u64) {
+fn swarm() -> (Vec<Member<MemStore>>, u64) {
     let mut config = SwarmConfig::default();
     config.swarm.robots = ROBOTS;
-    let brains = RobotId::all(ROBOTS)
-        .map(|id| brain_for(&config, id, RobotState::newborn(), Start::Fresh))
+    let members = RobotId::all(ROBOTS)
+        .map(|id| {
+            let brain = brain_for(&config, id, RobotState::newborn(), Start::Fresh);
+            let me = Incarnation {
+                pid: u32::from(id.get()),
+                started_ns: 1,
+            };
+            Member::new(brain, None, ROBOTS, me, u64::MAX)
+        })
         .collect();
-    (brains, u64::from(config.formation.round_ticks))
+    (members, u64::from(config.formation.round_ticks))
 }
 
-/// Runs round `tick` and returns how long the pivot took from its relay to its broadcast's
-/// layout, and how long a follower took from the broadcast to its answer.
-fn round(brains: &mut [Brain], tick: u64) -> (Duration, Duration) {
+/// Runs round `tick` and returns how long the pivot took from its relay to its broadcast, and
+/// how long a follower took from the broadcast to its answer.
+fn round(members: &mut [Member<MemStore>], tick: u64) -> (Duration, Duration) {
     let now = tick * 1_000_000;
-    for (i, b) in brains.iter_mut().enumerate().skip(1) {
-        let _ = b.on_frame(tick, sensation(i as u16 + 1, tick), now);
+    for (i, m) in members.iter_mut().enumerate().skip(1) {
+        let _ = m.handle_frame(&frame(i as u16 + 1, tick), Origin::World, now);
+        while let Ok(Some(_)) = m.poll_transmit(now) {}
     }
-    let to_2 = relay_out(
-        brains[0]
-            .on_frame(tick, sensation(1, tick), now)
-            .expect("a new tick"),
-    );
-    let to_3 = relay_out(
-        brains[1]
-            .on_relay(relay_msg(&to_2, ROBOTS).expect("a valid relay"), now)
-            .expect("robot 2 takes robot 1's relay"),
-    );
+    let _ = members[0].handle_frame(&frame(1, tick), Origin::World, now);
+    let to_2 = next(&mut members[0], now, relay);
+    let _ = members[1].handle_relay(&to_2, Origin::Robot(1), now);
+    let to_3 = next(&mut members[1], now, relay);
     let start = Instant::now();
-    let relay = relay_msg(black_box(&to_3), ROBOTS).expect("a valid relay");
-    let outputs = brains[2].on_relay(relay, now).expect("the pivot closes");
-    let broadcast = outputs
-        .iter()
-        .find_map(|o| match o {
-            Output::Broadcast(m) => Some(broadcast_frame(m)),
-            _ => None,
-        })
-        .expect("the pivot broadcasts");
+    let _ = members[2].handle_relay(black_box(&to_3), Origin::Robot(2), now);
+    let sent = next(&mut members[2], now, broadcast);
     let pivot = start.elapsed();
-    black_box(outputs);
     // the pivot's own step, once its broadcast is out: off the members' path
-    black_box(brains[2].settle_own_round());
+    while let Ok(Some(t)) = members[2].poll_transmit(now) {
+        black_box(t);
+    }
     let start = Instant::now();
-    let msg = broadcast_msg(black_box(&broadcast), ROBOTS).expect("a valid broadcast");
-    let applied = brains[0].on_broadcast(msg, now).expect("robot 1 applies");
+    let _ = members[0].handle_broadcast(black_box(&sent), Origin::Robot(3), now);
+    let answer = next(&mut members[0], now, |t| match t {
+        Transmit::Actuation(a) => Some(a),
+        _ => None,
+    });
     let follower = start.elapsed();
-    black_box(applied);
-    let msg = broadcast_msg(&broadcast, ROBOTS).expect("a valid broadcast");
-    let _ = brains[1].on_broadcast(msg, now);
+    black_box(answer);
+    while let Ok(Some(_)) = members[0].poll_transmit(now) {}
+    let _ = members[1].handle_broadcast(&sent, Origin::Robot(3), now);
+    while let Ok(Some(_)) = members[1].poll_transmit(now) {}
     (pivot, follower)
 }
 
@@ -95,7 +114,7 @@ fn round(brains: &mut [Brain], tick: u64) -> (Duration, Duration) {
 type PartOf = fn((Duration, Duration)) -> Duration;
 
 fn group_round(c: &mut Criterion) {
-    let (mut brains, round_ticks) = swarm();
+    let (mut members, round_ticks) = swarm();
     let mut tick = 0;
     let parts: [(&str, PartOf); 2] = [
         (
@@ -111,8 +130,11 @@ fn group_round(c: &mut Criterion) {
             b.iter_custom(|iters| {
                 (0..iters)
                     .map(|_| {
+                        // the swarm's first tick is 0: a robot that first hears of a later
+                        // one takes it that the swarm began without it
+                        let this = tick;
                         tick += round_ticks;
-                        part(round(&mut brains, tick))
+                        part(round(&mut members, this))
                     })
                     .sum()
             })

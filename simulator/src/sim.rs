@@ -9,34 +9,42 @@ use std::path::Path;
 use supervisor::say;
 
 use formation::RobotId;
-use ipc_types::messages::{GroupBroadcast, RelayFrame, SensorFrame};
+use ipc_types::Origin;
+use ipc_types::messages::{GroupBroadcast, Heartbeat, RelayFrame, SensorFrame};
 use robot_mind::brain::brain_for;
-use robot_mind::brain::{Brain, Output, PeerBeat, Start};
+use robot_mind::brain::{Brain, Start};
+use robot_mind::member::{Incarnation, Member, Transmit};
 use robot_mind::mind::RobotState;
-use robot_mind::wire::{
-    actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, sensation_of,
-};
+use robot_mind::persist::MemStore;
 use swarm_config::SwarmConfig;
 use world_engine::recording::{Record, Recorder, RecordingError, TickRecord};
 use world_engine::runner::WorldRunner;
+
+/// The simulator's clock: one tick is 10 ms (stamps do not enter the recording).
+const TICK_NS: u64 = 10_000_000;
 
 /// A message on its way to a robot.
 enum Delivery {
     Frame(Box<SensorFrame>),
     Relay(Box<RelayFrame>),
     Broadcast(Box<GroupBroadcast>),
+    Heartbeat(Box<Heartbeat>),
 }
+
+/// A robot of the simulation: the member a robot process runs, keeping no journal.
+type SimMember = Member<MemStore>;
 
 /// A swarm simulated in one process.
 pub struct Simulation {
     runner: WorldRunner,
     /// `None`: killed.
-    brains: Vec<Option<Brain>>,
+    members: Vec<Option<SimMember>>,
     /// Stopped (SIGSTOP): alive, but it hears nothing and says nothing.
     stopped: Vec<bool>,
-    /// Each robot's process start, as its heartbeats tell it: counts its restarts.
+    /// Each robot's starts: tells its incarnations apart.
     incarnations: Vec<u64>,
     robots: u16,
+    heartbeat_ns: u64,
     dropped: u64,
     last_broadcast: Option<Box<GroupBroadcast>>,
 }
@@ -45,27 +53,38 @@ impl Simulation {
     /// Every robot newborn, present from tick 0.
     pub fn new(config: &SwarmConfig) -> Self {
         let robots = config.swarm.robots;
-        let mut runner = WorldRunner::new(config);
-        let brains = RobotId::all(robots)
-            .map(|id| {
-                runner.set_present(id.get(), true);
-                Some(brain_for(config, id, RobotState::newborn(), Start::Fresh))
-            })
-            .collect();
-        Self {
-            runner,
-            brains,
+        let mut sim = Self {
+            runner: WorldRunner::new(config),
+            members: (0..robots).map(|_| None).collect(),
             stopped: vec![false; usize::from(robots)],
             incarnations: vec![0; usize::from(robots)],
             robots,
+            heartbeat_ns: config.liveness.heartbeat_ms * 1_000_000,
             dropped: 0,
             last_broadcast: None,
+        };
+        for id in RobotId::all(robots) {
+            sim.start(config, id, RobotState::newborn(), Start::Fresh);
         }
+        sim
+    }
+
+    fn start(&mut self, config: &SwarmConfig, id: RobotId, state: RobotState, start: Start) {
+        let brain = brain_for(config, id, state, start);
+        self.incarnations[id.index()] += 1;
+        let me = Incarnation {
+            pid: u32::from(id.get()),
+            started_ns: self.incarnations[id.index()],
+        };
+        self.members[id.index()] =
+            Some(Member::new(brain, None, self.robots, me, self.heartbeat_ns));
+        self.stopped[id.index()] = false;
+        self.runner.set_present(id.get(), true);
     }
 
     /// Kills robot `id` (SIGKILL): its body holds still; its brain is gone.
     pub fn kill(&mut self, id: u16) {
-        if let Some(slot) = self.brains.get_mut(usize::from(id).wrapping_sub(1)) {
+        if let Some(slot) = self.members.get_mut(usize::from(id).wrapping_sub(1)) {
             *slot = None;
             self.runner.set_present(id, false);
         }
@@ -81,34 +100,29 @@ impl Simulation {
 
     /// Resumes robot `id` (SIGCONT): it finds the newest broadcast in its buffer.
     pub fn resume(&mut self, id: u16) {
-        if let Some(s) = self.stopped.get_mut(usize::from(id).wrapping_sub(1)) {
+        let index = usize::from(id).wrapping_sub(1);
+        if let Some(s) = self.stopped.get_mut(index) {
             *s = false;
             self.runner.set_present(id, true);
-            if let (Some(b), Some(Some(brain))) = (
-                self.last_broadcast.clone(),
-                self.brains.get_mut(usize::from(id).wrapping_sub(1)),
-            ) && let Ok(m) = broadcast_msg(&b, self.robots)
+            if let (Some(b), Some(Some(member))) =
+                (self.last_broadcast.clone(), self.members.get_mut(index))
             {
-                let _ = brain.on_broadcast(m, 0);
+                let _ = member.handle_broadcast(&b, Origin::Robot(b.pivot), 0);
             }
         }
     }
 
     /// Starts robot `id` again with `state` (its restored memory).
     pub fn respawn(&mut self, config: &SwarmConfig, id: u16, state: RobotState) {
-        let Ok(robot) = RobotId::new(id) else {
-            return;
-        };
-        if let Some(slot) = self.brains.get_mut(robot.index()) {
-            *slot = Some(brain_for(config, robot, state, Start::Rejoin));
-            self.incarnations[robot.index()] += 1;
-            self.stopped[robot.index()] = false;
-            self.runner.set_present(id, true);
+        if let Ok(robot) = RobotId::new(id)
+            && robot.get() <= self.robots
+        {
+            self.start(config, robot, state, Start::Rejoin);
         }
     }
 
     fn live(&self, index: usize) -> bool {
-        self.brains[index].is_some() && !self.stopped[index]
+        self.members[index].is_some() && !self.stopped[index]
     }
 
     /// The world's runner.
@@ -116,11 +130,12 @@ impl Simulation {
         &self.runner
     }
 
-    /// Robot `id`'s brain (`None` when killed).
+    /// Robot `id`'s brain, if it lives.
     pub fn brain(&self, id: u16) -> Option<&Brain> {
-        self.brains
+        self.members
             .get(usize::from(id).wrapping_sub(1))
             .and_then(Option::as_ref)
+            .map(Member::brain)
     }
 
     /// Group messages dropped so far (none in a healthy run).
@@ -130,124 +145,93 @@ impl Simulation {
 
     /// One lockstep tick: every frame, relay and broadcast delivered, every answer taken.
     pub fn tick(&mut self) -> TickRecord {
-        // a fake clock: stamps do not enter the recording
-        let now_ns = self.runner.world().tick() * 10_000_000;
-        let mut queue: VecDeque<(u16, Delivery)> = self
+        let now_ns = self.runner.world().tick() * TICK_NS;
+        let mut queue: VecDeque<(u16, Delivery, Origin)> = self
             .runner
             .frames()
             .into_iter()
-            .map(|f| (f.robot_id, Delivery::Frame(Box::new(f))))
+            .map(|f| (f.robot_id, Delivery::Frame(Box::new(f)), Origin::World))
             .collect();
-        let mut pending_outputs = self.housekeeping(now_ns);
-        loop {
-            let (to, outputs) = if let Some(p) = pending_outputs.pop_front() {
-                p
-            } else if let Some((to, delivery)) = queue.pop_front() {
-                match self.deliver(to, delivery, now_ns) {
-                    Some(outputs) => (to, outputs),
-                    None => continue,
-                }
-            } else {
-                break;
-            };
-            self.dispatch(to, outputs, &mut queue, &mut pending_outputs);
+        self.housekeeping(now_ns, &mut queue);
+        while let Some((to, delivery, from)) = queue.pop_front() {
+            if self.deliver(to, delivery, from, now_ns) {
+                self.dispatch(to, now_ns, &mut queue);
+            }
         }
         self.runner.advance()
     }
 
-    /// Every living robot heartbeats, lists the nodes and looks for the gone; what each
-    /// answers, by robot.
-    fn housekeeping(&mut self, now_ns: u64) -> VecDeque<(u16, Vec<Output>)> {
+    /// Every living robot lists the nodes, looks for the gone and heartbeats when due.
+    fn housekeeping(&mut self, now_ns: u64, queue: &mut VecDeque<(u16, Delivery, Origin)>) {
         let alive: formation::MemberSet = RobotId::all(self.robots)
-            .filter(|id| self.brains[id.index()].is_some())
+            .filter(|id| self.members[id.index()].is_some())
             .collect();
-        let beats: Vec<PeerBeat> = RobotId::all(self.robots)
-            .filter(|id| self.live(id.index()))
-            .filter_map(|id| {
-                self.brains[id.index()].as_ref().map(|b| PeerBeat {
-                    robot: id,
-                    joining: b.joining(),
-                    incarnation: self.incarnations[id.index()],
-                    seq: now_ns,
-                    epoch: (!b.joining()).then(|| b.group().roster.epoch()),
-                })
-            })
-            .collect();
-        let mut polled = VecDeque::new();
         for id in RobotId::all(self.robots) {
             if !self.live(id.index()) {
                 continue;
             }
-            let Some(brain) = self.brains[id.index()].as_mut() else {
-                continue;
-            };
-            for beat in beats.iter().filter(|b| b.robot != id) {
-                brain.on_heartbeat(*beat, now_ns);
+            if let Some(member) = self.members[id.index()].as_mut() {
+                let _ = member.handle_listing(alive, now_ns);
+                let _ = member.handle_timeout(now_ns);
             }
-            brain.on_liveness(alive, now_ns);
-            polled.push_back((id.get(), brain.on_poll(now_ns)));
+            self.dispatch(id.get(), now_ns, queue);
         }
-        polled
     }
 
-    /// Hands `delivery` to robot `to`'s brain; `None` when nobody lives there to take it or
-    /// the brain dropped it (counted).
-    fn deliver(&mut self, to: u16, delivery: Delivery, now_ns: u64) -> Option<Vec<Output>> {
+    /// Hands `delivery`, published by `from`, to robot `to`; whether a living robot took it
+    /// (one that dropped it counts).
+    fn deliver(&mut self, to: u16, delivery: Delivery, from: Origin, now_ns: u64) -> bool {
         let index = usize::from(to).wrapping_sub(1);
-        if index >= self.brains.len() || !self.live(index) {
-            return None;
+        if index >= self.members.len() || !self.live(index) {
+            return false;
         }
-        let brain = self.brains[index].as_mut()?;
-        let outputs = match delivery {
-            Delivery::Frame(f) => brain.on_frame(f.tick, sensation_of(&f), now_ns),
-            Delivery::Relay(r) => {
-                relay_msg(&r, self.robots).and_then(|m| brain.on_relay(m, now_ns))
-            }
-            Delivery::Broadcast(b) => {
-                broadcast_msg(&b, self.robots).and_then(|m| brain.on_broadcast(m, now_ns))
-            }
+        let Some(member) = self.members[index].as_mut() else {
+            return false;
         };
-        match outputs {
-            Ok(o) => Some(o),
-            Err(_) => {
-                self.dropped += 1;
-                None
-            }
+        let dropped = match delivery {
+            Delivery::Frame(f) => member.handle_frame(&f, from, now_ns).ok().flatten(),
+            Delivery::Relay(r) => member.handle_relay(&r, from, now_ns).ok().flatten(),
+            Delivery::Broadcast(b) => member.handle_broadcast(&b, from, now_ns).ok().flatten(),
+            Delivery::Heartbeat(h) => member.handle_heartbeat(&h, from, now_ns),
+        };
+        if dropped.is_some() {
+            self.dropped += 1;
         }
+        true
     }
 
-    /// Carries out what robot `to` answered: messages onto the queue, answers to the world.
-    fn dispatch(
-        &mut self,
-        to: u16,
-        outputs: Vec<Output>,
-        queue: &mut VecDeque<(u16, Delivery)>,
-        pending_outputs: &mut VecDeque<(u16, Vec<Output>)>,
-    ) {
-        for output in outputs {
-            match output {
-                Output::Relay(m) => {
-                    queue.push_back((m.to.get(), Delivery::Relay(Box::new(relay_frame(&m)))))
+    /// Carries out what robot `to` has to publish: messages onto the queue, answers to the
+    /// world.
+    fn dispatch(&mut self, to: u16, now_ns: u64, queue: &mut VecDeque<(u16, Delivery, Origin)>) {
+        let from = Origin::Robot(to);
+        loop {
+            let Some(Some(member)) = self.members.get_mut(usize::from(to).wrapping_sub(1)) else {
+                return;
+            };
+            let Ok(Some(transmit)) = member.poll_transmit(now_ns) else {
+                return;
+            };
+            match transmit {
+                Transmit::Relay {
+                    to: next, frame, ..
+                } => {
+                    queue.push_back((next.get(), Delivery::Relay(frame), from));
                 }
-                Output::Broadcast(m) => {
-                    let frame = Box::new(broadcast_frame(&m));
+                Transmit::Broadcast { frame, .. } => {
                     self.last_broadcast = Some(frame.clone());
-                    for id in 1..=self.robots {
-                        if id != to {
-                            queue.push_back((id, Delivery::Broadcast(frame.clone())));
-                        }
+                    for id in (1..=self.robots).filter(|&id| id != to) {
+                        queue.push_back((id, Delivery::Broadcast(frame.clone()), from));
                     }
                 }
-                Output::Applied(..) => {}
-                Output::Answer(a) => {
-                    let _ = self.runner.answer(&actuation_frame(to, &a), true);
-                }
-                Output::SettleOwnRound => {
-                    if let Some(Some(brain)) = self.brains.get_mut(usize::from(to).wrapping_sub(1))
-                    {
-                        pending_outputs.push_front((to, brain.settle_own_round()));
+                Transmit::Heartbeat(hb) => {
+                    for id in (1..=self.robots).filter(|&id| id != to) {
+                        queue.push_back((id, Delivery::Heartbeat(hb.clone()), from));
                     }
                 }
+                Transmit::Actuation(frame) => {
+                    let _ = self.runner.answer(&frame, true);
+                }
+                Transmit::Report(_) => {}
             }
         }
     }
