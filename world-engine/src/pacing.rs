@@ -47,6 +47,50 @@ impl TickPacer {
     }
 }
 
+/// How the world advances time: in lockstep with the robots' answers, or on a real-time
+/// schedule.
+#[derive(Debug, Clone)]
+pub enum TickClock {
+    /// Tick `t+1` starts once every present robot answered tick `t`; with no robot present,
+    /// time stands still.
+    Lockstep,
+    /// Ticks follow the wall clock; a robot's late answer leaves its last command in force.
+    RealTime(TickPacer),
+}
+
+impl TickClock {
+    /// The clock a configuration asks for, with ticks `period` apart in real time.
+    pub fn new(lockstep: bool, period: Duration) -> Self {
+        if lockstep {
+            TickClock::Lockstep
+        } else {
+            TickClock::RealTime(TickPacer::new(period))
+        }
+    }
+
+    /// Whether ticks wait for every present robot's answer.
+    pub fn waits_for_answers(&self) -> bool {
+        matches!(self, TickClock::Lockstep)
+    }
+
+    /// The tick now starting began `started` after the world's start: when the next is due
+    /// (after the start), or `None` when the answers decide it.
+    pub fn next_due(&mut self, started: Duration) -> Option<Duration> {
+        match self {
+            TickClock::Lockstep => None,
+            TickClock::RealTime(pacer) => Some(pacer.next_due(started)),
+        }
+    }
+
+    /// Real-time ticks that started more than half a period late (always 0 in lockstep).
+    pub fn late_ticks(&self) -> u64 {
+        match self {
+            TickClock::Lockstep => 0,
+            TickClock::RealTime(pacer) => pacer.slips(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,5 +130,19 @@ mod tests {
         }
         assert_eq!(p.slips(), 0);
         assert!(started <= 1000 * MS + 300 * US, "{started:?}");
+    }
+
+    #[test]
+    fn a_lockstep_clock_keeps_no_schedule_and_a_real_time_one_does() {
+        let mut lockstep = TickClock::new(true, MS);
+        assert!(lockstep.waits_for_answers());
+        assert_eq!(lockstep.next_due(5 * MS), None);
+        assert_eq!(lockstep.late_ticks(), 0);
+        let mut real = TickClock::new(false, MS);
+        assert!(!real.waits_for_answers());
+        assert_eq!(real.next_due(Duration::ZERO), Some(MS));
+        // held up for 3 ms: the schedule moves on from the late start
+        assert_eq!(real.next_due(4 * MS), Some(5 * MS));
+        assert_eq!(real.late_ticks(), 1);
     }
 }

@@ -30,7 +30,7 @@ use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
 use world_engine::attendance::{Attendance, Held};
-use world_engine::pacing::TickPacer;
+use world_engine::pacing::TickClock;
 use world_engine::recording::{Record, Recorder, RecordingError};
 use world_engine::runner::WorldRunner;
 use world_engine::stats::{RunSummary, WorldReport};
@@ -200,8 +200,7 @@ struct World<'a> {
     runner: WorldRunner,
     attendance: Attendance,
     recorder: Option<Recorder>,
-    pacer: TickPacer,
-    lockstep: bool,
+    clock: TickClock,
     stopped_by_signal: bool,
     /// The tick's answers were waited for on the listener, which saw any signal.
     waited: bool,
@@ -247,8 +246,10 @@ pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
         runner: WorldRunner::new(config),
         attendance: Attendance::new(robots, ms(config.liveness.deadline_ms)),
         recorder,
-        pacer: TickPacer::new(Duration::from_secs_f64(config.control_dt())),
-        lockstep: config.swarm.clock == ClockMode::Lockstep,
+        clock: TickClock::new(
+            config.swarm.clock == ClockMode::Lockstep,
+            Duration::from_secs_f64(config.control_dt()),
+        ),
         stopped_by_signal: false,
         waited: false,
         last_status: Instant::now(),
@@ -341,7 +342,7 @@ impl World<'_> {
         }
         self.hold_the_dead();
         let robots = self.config.swarm.robots;
-        if self.lockstep && (1..=robots).all(|r| !self.runner.present(r)) {
+        if self.clock.waits_for_answers() && (1..=robots).all(|r| !self.runner.present(r)) {
             return self.idle();
         }
         // SIGINT and SIGTERM are read in the waits: a tick whose answers were all in before
@@ -352,7 +353,7 @@ impl World<'_> {
         }
         self.waited = false;
         // lockstep ticks follow the answers; only real-time ones keep a schedule
-        let due = (!self.lockstep).then(|| start + self.pacer.next_due(start.elapsed()));
+        let due = self.clock.next_due(start.elapsed()).map(|d| start + d);
         let wake = self.config.swarm.wait == WaitMode::Event;
         let mut pending = self.ports.send_frames(&mut self.runner, wake);
         match due {
@@ -473,7 +474,7 @@ impl World<'_> {
             ticks = world.tick(),
             sim_time = world.time(),
             wall_s = wall.as_secs_f64(),
-            late_ticks = self.pacer.slips(),
+            late_ticks = self.clock.late_ticks(),
             unverified = self.ports.inbox.unverified,
             "world stopped"
         );
@@ -481,7 +482,7 @@ impl World<'_> {
             summary: self.runner.stats().summary(),
             wall,
             stopped_by_signal: self.stopped_by_signal,
-            late_ticks: self.pacer.slips(),
+            late_ticks: self.clock.late_ticks(),
         })
     }
 }
