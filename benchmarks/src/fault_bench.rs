@@ -8,15 +8,15 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use supervisor::observer::{Observer, from_its_pivot, from_its_robot};
 use supervisor::run_dir::RunDir;
 use supervisor::say;
 
 use anyhow::{Context, bail};
-use iceoryx2::node::Node;
+use ipc_types::Namespace;
 use ipc_types::messages::{GroupBroadcast, Heartbeat, Note};
 use ipc_types::process::{monotonic_ns, pause};
-use ipc_types::services::{self, Receiver, ServiceLimits};
-use ipc_types::{Namespace, Transport};
+use ipc_types::services::{self, Receiver};
 
 use nix::sys::signal::Signal;
 use rand::rngs::ChaCha8Rng;
@@ -335,17 +335,15 @@ struct Watch {
 }
 
 impl Watch {
-    fn pump(&mut self, running: &mut RunningSwarm, policy: &RespawnPolicy) {
-        while let Ok(Some(sample)) = self.broadcasts.receive() {
-            let b = *sample;
+    fn pump(&mut self, observer: &Observer, running: &mut RunningSwarm, policy: &RespawnPolicy) {
+        for b in observer.take(&self.broadcasts, from_its_pivot) {
             if b.kind == 0 {
                 self.rounds.insert(b.round);
             }
             self.recent.push(b);
             self.last = Some(b);
         }
-        while let Ok(Some(sample)) = self.heartbeats.receive() {
-            let h = *sample;
+        for h in observer.take(&self.heartbeats, from_its_robot) {
             self.beats.insert(h.robot_id, h);
             self.recent_beats.push(h);
         }
@@ -420,11 +418,10 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     let swarm_id = supervisor::launch::fresh_swarm_id();
     let spec = run.spec(&swarm_id, options.robots, Some(state.clone()));
     let ns = Namespace::new(&swarm_id)?;
-    let node = ns.create_node("observer-fault-bench")?;
-    let limits = ServiceLimits::for_swarm(options.robots);
+    let observer = Observer::attach(&ns, "observer-fault-bench", options.robots)?;
     let mut watch = Watch {
-        broadcasts: services::receiver(&services::broadcast(&node, &limits)?)?,
-        heartbeats: services::receiver(&services::heartbeat(&node, &limits)?)?,
+        broadcasts: observer.broadcasts()?,
+        heartbeats: observer.heartbeats()?,
         recent: Vec::new(),
         rounds: BTreeSet::new(),
         last: None,
@@ -432,12 +429,12 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
         recent_beats: Vec::new(),
         events: Vec::new(),
     };
-    let notes = services::sender(&services::notes(&node, &limits)?)?;
+    let notes = observer.notes()?;
     let mut running = RunningSwarm::launch(programs, spec)?;
     let bench = Bench {
         config: &config,
         options,
-        node: &node,
+        observer: &observer,
         ns: &ns,
         state: &state,
         policy: RespawnPolicy::default(),
@@ -447,7 +444,7 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     running.shutdown(Duration::from_secs(3));
     drop(watch);
     drop(notes);
-    drop(node);
+    drop(observer);
     running.namespace().remove_files()?;
     drop(running);
     let cycles = outcome?;
@@ -522,7 +519,7 @@ fn stale_files_once_settled(ns: &Namespace) -> usize {
 struct Bench<'a> {
     config: &'a SwarmConfig,
     options: &'a FaultBenchOptions,
-    node: &'a Node<Transport>,
+    observer: &'a Observer,
     ns: &'a Namespace,
     state: &'a Path,
     policy: RespawnPolicy,
@@ -568,7 +565,7 @@ impl Bench<'_> {
             }
             cycles.push(cycle);
             show_progress(bar.as_ref(), &cycles);
-            if !pause(self.node, Duration::ZERO) {
+            if !pause(self.observer.node(), Duration::ZERO) {
                 eprintln!("interrupted: reporting the {} faults done", cycles.len());
                 break;
             }
@@ -637,7 +634,7 @@ impl Bench<'_> {
     ) -> anyhow::Result<()> {
         let end = Instant::now() + timeout;
         loop {
-            watch.pump(running, &self.policy);
+            watch.pump(self.observer, running, &self.policy);
             if done(watch) {
                 return Ok(());
             }
@@ -648,7 +645,7 @@ impl Bench<'_> {
                 bail!("not within {timeout:?}");
             }
             // a signal-aware pause: Ctrl-C ends the benchmark
-            if !pause(self.node, Duration::from_micros(500)) {
+            if !pause(self.observer.node(), Duration::from_micros(500)) {
                 bail!("interrupted");
             }
         }
@@ -665,7 +662,7 @@ impl Bench<'_> {
         watch: &mut Watch,
         notes: &services::Sender<Note>,
     ) -> anyhow::Result<FaultCycle> {
-        watch.pump(running, &self.policy);
+        watch.pump(self.observer, running, &self.policy);
         let before = watch.last.context("no broadcast yet")?;
         let was_pivot = before.lead == robot;
         let mut c = FaultCycle::new(n, kind, robot, was_pivot);

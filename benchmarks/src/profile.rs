@@ -13,12 +13,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use supervisor::observer::{Observer, from_its_member};
 use supervisor::run_dir::RunDir;
 
 use anyhow::{Context, bail};
 use indicatif::ProgressBar;
 use ipc_types::messages::{GroupBroadcast, RelayFrame, RoundReport};
-use ipc_types::services::{self, ServiceLimits};
+use ipc_types::services;
 use nix::sched::{CpuSet, sched_setaffinity};
 use nix::unistd::Pid;
 use serde::Serialize;
@@ -454,9 +455,8 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     dir.prepare(config)?;
     let id = supervisor::launch::fresh_swarm_id();
     let ns = ipc_types::Namespace::new(&id)?;
-    let node = ns.create_node("observer-profile")?;
-    let limits = ServiceLimits::for_swarm(options.robots);
-    let stats = services::receiver(&services::stats(&node, &limits)?)?;
+    let observer = Observer::attach(&ns, "observer-profile", options.robots)?;
+    let stats = observer.round_reports()?;
     // no recording: the profile measures the rounds, not what the robots did
     let spec = SwarmSpec {
         record: None,
@@ -470,10 +470,10 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
             }
         }
     }
-    let outcome = observe_rounds(options, &mut running, &node, &stats);
+    let outcome = observe_rounds(options, &mut running, &observer, &stats);
     running.shutdown(Duration::from_secs(3));
     drop(stats);
-    drop(node);
+    drop(observer);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
     let late_ticks =
@@ -487,7 +487,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
 fn observe_rounds(
     options: &ProfileOptions,
     running: &mut RunningSwarm,
-    node: &iceoryx2::node::Node<ipc_types::Transport>,
+    observer: &Observer,
     stats: &services::Receiver<RoundReport>,
 ) -> anyhow::Result<SwarmPhase> {
     let limit = Duration::from_secs_f64((options.warmup + options.rounds) as f64 / options.rate_hz)
@@ -495,7 +495,7 @@ fn observe_rounds(
     let end = Instant::now() + limit;
     let mut watch = RoundWatch::new(options);
     while (watch.measured.len() as u64) < options.rounds {
-        while let Ok(Some(r)) = stats.receive() {
+        for r in observer.take(stats, from_its_member) {
             watch.report(&r);
         }
         watch.take_complete(running)?;
@@ -509,7 +509,7 @@ fn observe_rounds(
                 options.rounds
             );
         }
-        if !ipc_types::process::pause(node, Duration::from_millis(2)) {
+        if !ipc_types::process::pause(observer.node(), Duration::from_millis(2)) {
             bail!("interrupted");
         }
     }

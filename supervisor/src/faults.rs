@@ -14,13 +14,13 @@
 //! is found by the heartbeat deadline). `random` draws from a generator seeded by the plan's
 //! seed; `pivot` is whoever leads when the fault is due.
 
+use crate::observer::{Observer, from_its_pivot, from_its_robot, from_the_world};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ipc_types::Namespace;
-use ipc_types::services::{self, ServiceLimits};
 
 use ipc_types::messages::Note;
 use ipc_types::process::{monotonic_ns, pause};
@@ -277,12 +277,17 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
         .with_context(|| format!("reading the fault plan {}", plan_path.display()))?;
     let plan = parse_plan(&text, robots).with_context(|| format!("in {}", plan_path.display()))?;
     let namespace = Namespace::new(swarm)?;
-    let node = namespace.create_node(&format!("injector-{}", std::process::id()))?;
-    let limits = ServiceLimits::for_swarm(robots);
-    let status = services::receiver(&services::world_status(&node, &limits)?)?;
-    let broadcasts = services::receiver(&services::broadcast(&node, &limits)?)?;
-    let heartbeats = services::receiver(&services::heartbeat(&node, &limits)?)?;
-    let notes = services::sender(&services::notes(&node, &limits)?)?;
+    // a pid comes from a heartbeat only if the robot it names sent it: a forged one would
+    // have the plan kill a process of the stranger's choosing
+    let observer = Observer::attach(
+        &namespace,
+        &format!("injector-{}", std::process::id()),
+        robots,
+    )?;
+    let status = observer.world_status()?;
+    let broadcasts = observer.broadcasts()?;
+    let heartbeats = observer.heartbeats()?;
+    let notes = observer.notes()?;
     let mut injector = Injector::new(plan, robots, seed);
     let mut pids: BTreeMap<u16, u32> = BTreeMap::new();
     let mut sim_time: Option<f64> = None;
@@ -290,14 +295,14 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
     let started = Instant::now();
     let outcome = loop {
         let mut world_stopped = false;
-        while let Ok(Some(s)) = status.receive() {
+        for s in observer.take(&status, from_the_world) {
             sim_time = Some(s.sim_time);
             world_stopped |= !ipc_types::messages::is_set(s.running);
         }
-        while let Ok(Some(b)) = broadcasts.receive() {
+        for b in observer.take(&broadcasts, from_its_pivot) {
             pivot = Some(b.lead);
         }
-        while let Ok(Some(h)) = heartbeats.receive() {
+        for h in observer.take(&heartbeats, from_its_robot) {
             pids.insert(h.robot_id, h.pid);
         }
         if let Some(t) = sim_time {
@@ -317,7 +322,7 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
                 "the world stopped before the plan was done"
             ));
         }
-        if !pause(&node, Duration::from_millis(5)) {
+        if !pause(observer.node(), Duration::from_millis(5)) {
             break Err(anyhow::anyhow!("interrupted before the plan was done"));
         }
     };

@@ -1,6 +1,7 @@
 //! `swarm launch`: runs a swarm of real processes in a fresh namespace, shows its progress,
 //! ends it cleanly, and writes what it did into a run directory.
 
+use crate::observer::{Observer, from_its_member, from_its_pivot, from_the_world};
 use crate::run_dir::RunDir;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -9,8 +10,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use ipc_types::messages::{GroupBroadcast, RoundReport, WorldStatus};
-use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
-use ipc_types::{Holders, Origin};
+use ipc_types::services::{Receiver, Sender};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
 use world_engine::recording::{Record, read_recording_until_damage};
@@ -317,7 +317,7 @@ fn watch(
     spec: SwarmSpec,
 ) -> anyhow::Result<Watched> {
     let robots = config.swarm.robots;
-    let mut observer = Observer::open(ns, robots)?;
+    let mut observer = LaunchView::open(ns, robots)?;
     let mut injector = Injector::new(plan, robots, options.fault_seed);
     let policy = RespawnPolicy::default();
     let mut running = RunningSwarm::launch(programs, spec)?;
@@ -374,7 +374,7 @@ fn watch(
             break;
         }
         // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
-        if !pause(&observer.node, Duration::from_millis(20)) {
+        if !pause(observer.observer.node(), Duration::from_millis(20)) {
             w.interrupted = true;
             break;
         }
@@ -404,30 +404,27 @@ fn record_peaks(peaks: &mut [(String, Option<u32>, Option<u64>)], running: &Runn
 
 /// The launcher's view of a running swarm: the world's progress, the round reports and the
 /// lead, each sample taken only from the identity it claims; and a sender of notes.
-struct Observer {
+struct LaunchView {
     // the ports go before their node
     status: Receiver<WorldStatus>,
     stats: Receiver<RoundReport>,
     broadcasts: Receiver<GroupBroadcast>,
     notes: Sender<Note>,
-    holders: Holders,
-    node: iceoryx2::node::Node<ipc_types::Transport>,
+    observer: Observer,
     sim_time: f64,
     tick: u64,
     lead: Option<u16>,
 }
 
-impl Observer {
+impl LaunchView {
     fn open(ns: &ipc_types::Namespace, robots: u16) -> anyhow::Result<Self> {
-        let node = ns.create_node("observer-launch")?;
-        let limits = ServiceLimits::for_swarm(robots);
+        let observer = Observer::attach(ns, "observer-launch", robots)?;
         Ok(Self {
-            status: services::receiver(&services::world_status(&node, &limits)?)?,
-            stats: services::receiver(&services::stats(&node, &limits)?)?,
-            broadcasts: services::receiver(&services::broadcast(&node, &limits)?)?,
-            notes: services::sender(&services::notes(&node, &limits)?)?,
-            holders: Holders::new(ns, robots),
-            node,
+            status: observer.world_status()?,
+            stats: observer.round_reports()?,
+            broadcasts: observer.broadcasts()?,
+            notes: observer.notes()?,
+            observer,
             sim_time: 0.0,
             tick: 0,
             lead: None,
@@ -435,24 +432,16 @@ impl Observer {
     }
 
     fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {
-        while let Ok(Some(s)) = self.status.receive() {
-            if self.holders.origin_of(s.origin(), Origin::World) == Origin::World {
-                self.sim_time = s.sim_time;
-                self.tick = s.tick;
-                progress.show(s.sim_time, s.robots_present);
-            }
+        for s in self.observer.take(&self.status, from_the_world) {
+            self.sim_time = s.sim_time;
+            self.tick = s.tick;
+            progress.show(s.sim_time, s.robots_present);
         }
-        while let Ok(Some(r)) = self.stats.receive() {
-            let claimed = Origin::Robot(r.robot_id);
-            if self.holders.origin_of(r.origin(), claimed) == claimed {
-                tracker.observe(&r);
-            }
+        for r in self.observer.take(&self.stats, from_its_member) {
+            tracker.observe(&r);
         }
-        while let Ok(Some(b)) = self.broadcasts.receive() {
-            let claimed = Origin::Robot(b.pivot);
-            if self.holders.origin_of(b.origin(), claimed) == claimed {
-                self.lead = Some(b.lead);
-            }
+        if let Some(b) = self.observer.take(&self.broadcasts, from_its_pivot).last() {
+            self.lead = Some(b.lead);
         }
     }
 }

@@ -4,6 +4,7 @@
 //!   ending them and removing what they leave behind;
 //! - [`launch`]: `swarm launch`, a whole run with its progress, summary and run directory;
 //! - [`faults`]: plans of kills and stops carried out against a running swarm;
+//! - [`observer`]: watching a swarm from outside, taking each sample only from its sender;
 //! - [`run_dir`]: the files of a run's directory, named once;
 //! - [`rounds`] and [`analysis`]: decision rounds as their members report them, and what a
 //!   recording says about the formation.
@@ -21,6 +22,7 @@ macro_rules! say {
 pub mod analysis;
 pub mod faults;
 pub mod launch;
+pub mod observer;
 pub mod rounds;
 pub mod run_dir;
 pub mod supervise;

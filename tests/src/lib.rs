@@ -12,7 +12,7 @@ use ipc_types::Namespace;
 use ipc_types::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, RelayFrame, SensorFrame, WorldStatus,
 };
-use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
+use ipc_types::services::{self, Receiver, Sender};
 use supervisor::run_dir::RunDir;
 use supervisor::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::SwarmConfig;
@@ -239,10 +239,8 @@ pub struct Observer {
     heartbeat_out: Option<Sender<Heartbeat>>,
     frame_out: std::collections::HashMap<u16, Sender<SensorFrame>>,
     actuation_out: std::collections::HashMap<u16, Sender<ActuationFrame>>,
-    holders: ipc_types::Holders,
-    limits: ServiceLimits,
-    node: iceoryx2::node::Node<ipc_types::Transport>,
     last: Option<WorldStatus>,
+    tap: supervisor::observer::Observer,
 }
 
 impl Observer {
@@ -253,41 +251,33 @@ impl Observer {
 
     fn new(ns: &Namespace, robots: u16) -> anyhow::Result<Self> {
         let name = format!("observer-test-{}", COUNTER.fetch_add(1, Ordering::Relaxed));
-        let node = ns.create_node(&name)?;
-        let limits = ServiceLimits::for_swarm(robots);
+        let tap = supervisor::observer::Observer::attach(ns, &name, robots)?;
         Ok(Self {
-            status: services::receiver(&services::world_status(&node, &limits)?)?,
-            broadcasts: services::receiver(&services::broadcast(&node, &limits)?)?,
-            heartbeats: services::receiver(&services::heartbeat(&node, &limits)?)?,
+            status: tap.world_status()?,
+            broadcasts: tap.broadcasts()?,
+            heartbeats: tap.heartbeats()?,
             relay_out: std::collections::HashMap::new(),
             broadcast_out: None,
             heartbeat_out: None,
             frame_out: std::collections::HashMap::new(),
             actuation_out: std::collections::HashMap::new(),
-            holders: ipc_types::Holders::new(ns, robots),
-            limits,
-            node,
             last: None,
+            tap,
         })
     }
 
     /// The broadcasts that arrived since the last call (a subscriber keeps only the newest
     /// few) from the robot each names as its pivot: not those a foreign process forged.
     pub fn broadcasts(&mut self) -> Vec<GroupBroadcast> {
-        let mut out = Vec::new();
-        while let Ok(Some(b)) = self.broadcasts.receive() {
-            let claimed = ipc_types::Origin::Robot(b.pivot);
-            if self.holders.origin_of(b.origin(), claimed) == claimed {
-                out.push(*b);
-            }
-        }
-        out
+        self.tap
+            .take(&self.broadcasts, supervisor::observer::from_its_pivot)
     }
 
     /// Publishes `hb` on the heartbeat service, as a foreign process would.
     pub fn send_heartbeat(&mut self, hb: Heartbeat) -> anyhow::Result<()> {
         if self.heartbeat_out.is_none() {
-            let sender = services::sender(&services::heartbeat(&self.node, &self.limits)?)?;
+            let sender =
+                services::sender(&services::heartbeat(self.tap.node(), self.tap.limits())?)?;
             self.heartbeat_out = Some(sender);
         }
         if let Some(sender) = &self.heartbeat_out {
@@ -299,7 +289,8 @@ impl Observer {
     /// Publishes `frame` on robot `to`'s sensor service and wakes it, as the world would.
     pub fn send_frame(&mut self, to: u16, frame: SensorFrame) -> anyhow::Result<()> {
         if !self.frame_out.contains_key(&to) {
-            let sender = services::sender(&services::sensors(&self.node, &self.limits, to)?)?;
+            let sender =
+                services::sender(&services::sensors(self.tap.node(), self.tap.limits(), to)?)?;
             self.frame_out.insert(to, sender);
         }
         if let Some(sender) = self.frame_out.get(&to) {
@@ -311,7 +302,11 @@ impl Observer {
     /// Publishes `answer` on robot `robot`'s actuation service, as that robot would.
     pub fn send_actuation(&mut self, robot: u16, answer: ActuationFrame) -> anyhow::Result<()> {
         if !self.actuation_out.contains_key(&robot) {
-            let sender = services::sender(&services::actuation(&self.node, &self.limits, robot)?)?;
+            let sender = services::sender(&services::actuation(
+                self.tap.node(),
+                self.tap.limits(),
+                robot,
+            )?)?;
             self.actuation_out.insert(robot, sender);
         }
         if let Some(sender) = self.actuation_out.get(&robot) {
@@ -322,20 +317,15 @@ impl Observer {
 
     /// The heartbeats that arrived since the last call, from the robots they name.
     pub fn heartbeats(&mut self) -> Vec<Heartbeat> {
-        let mut out = Vec::new();
-        while let Ok(Some(h)) = self.heartbeats.receive() {
-            let claimed = ipc_types::Origin::Robot(h.robot_id);
-            if self.holders.origin_of(h.origin(), claimed) == claimed {
-                out.push(*h);
-            }
-        }
-        out
+        self.tap
+            .take(&self.heartbeats, supervisor::observer::from_its_robot)
     }
 
     /// Sends `frame` on robot `to`'s relay service and wakes it, as its predecessor would.
     pub fn send_relay(&mut self, to: u16, frame: RelayFrame) -> anyhow::Result<()> {
         if !self.relay_out.contains_key(&to) {
-            let sender = services::sender(&services::relay(&self.node, &self.limits, to)?)?;
+            let sender =
+                services::sender(&services::relay(self.tap.node(), self.tap.limits(), to)?)?;
             self.relay_out.insert(to, sender);
         }
         if let Some(sender) = self.relay_out.get(&to) {
@@ -347,7 +337,8 @@ impl Observer {
     /// Broadcasts `frame` to the group and wakes every robot, as a pivot would.
     pub fn send_broadcast(&mut self, frame: GroupBroadcast, robots: u16) -> anyhow::Result<()> {
         if self.broadcast_out.is_none() {
-            let sender = services::sender(&services::broadcast(&self.node, &self.limits)?)?;
+            let sender =
+                services::sender(&services::broadcast(self.tap.node(), self.tap.limits())?)?;
             self.broadcast_out = Some(sender);
         }
         if let Some(sender) = &self.broadcast_out {
@@ -360,14 +351,21 @@ impl Observer {
     }
 
     fn wake(&self, robot: u16) -> anyhow::Result<()> {
-        let service = services::wake(&self.node, &self.limits, &ipc_types::robot_process(robot))?;
+        let service = services::wake(
+            self.tap.node(),
+            self.tap.limits(),
+            &ipc_types::robot_process(robot),
+        )?;
         let _ = services::notifier(&service)?.notify();
         Ok(())
     }
 
     /// The newest status seen.
     pub fn latest(&mut self) -> Option<WorldStatus> {
-        while let Ok(Some(s)) = self.status.receive() {
+        let seen = self
+            .tap
+            .take(&self.status, supervisor::observer::from_the_world);
+        if let Some(s) = seen.last() {
             self.last = Some(*s);
         }
         self.last

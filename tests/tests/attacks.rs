@@ -12,7 +12,7 @@ use ipc_types::messages::{
     SensorFrame, Status,
 };
 use simulator::sim::simulate_to_file;
-use swarm_tests::{Observer, TestSwarm};
+use swarm_tests::{Observer, TestSwarm, program};
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
 const PATIENT: &str = "answer_deadline_ms = 30000\n";
@@ -267,4 +267,81 @@ fn a_published_sample_read_raw_holds_nothing_its_sender_did_not_write() -> anyho
     let reserved = std::mem::offset_of!(Heartbeat, _reserved);
     assert_eq!(&raw[reserved..reserved + 3], &[0, 0, 0]);
     Ok(())
+}
+
+#[test]
+fn a_fault_plan_strikes_the_robot_it_names_not_the_process_a_stranger_names() -> anyhow::Result<()>
+{
+    let mut swarm = TestSwarm::start(
+        "inject",
+        &format!("[swarm]\nduration = 0.0\nclock = \"realtime\"\n{PATIENT}{PATIENT_RELAY}"),
+    )?;
+    let mut observer = swarm.observer()?;
+    let at = observer
+        .wait_for_tick(100, Duration::from_secs(60))?
+        .sim_time;
+    let real = swarm.running().robot_pid(2).context("robot 2's process")?;
+    // a process the stranger would have the plan kill
+    let bystander = KilledOnDrop(
+        std::process::Command::new("sleep")
+            .arg("60")
+            .spawn()
+            .context("starting a bystander")?,
+    );
+    let plan = swarm.dir().join("plan.txt");
+    std::fs::write(&plan, format!("kill robot-2 at {:.2} s\n", at + 1.0))?;
+    let inject = program("swarm")?
+        .args([
+            "inject",
+            "--swarm",
+            swarm.namespace().id(),
+            "--robots",
+            "3",
+            "--plan",
+        ])
+        .arg(&plan)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting swarm inject")?;
+    // heartbeats in robot 2's name, with the bystander's pid, until the plan is done
+    let until = Instant::now() + Duration::from_secs(30);
+    let mut inject = KilledOnDrop(inject);
+    let mut seq = 0;
+    while inject.0.try_wait()?.is_none() && Instant::now() < until {
+        seq += 1;
+        observer.send_heartbeat(Heartbeat {
+            protocol: PROTOCOL_VERSION,
+            robot_id: 2,
+            status: Status::Member as u8,
+            pid: bystander.0.id(),
+            seq,
+            sent_ns: ipc_types::process::monotonic_ns(),
+            ..Heartbeat::default()
+        })?;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let output = std::mem::replace(&mut inject.0, std::process::Command::new("true").spawn()?)
+        .wait_with_output()?;
+    let said = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "swarm inject: {said}");
+    assert!(
+        said.contains(&format!("kill robot-2 (pid {real}")),
+        "the plan struck another process: {said}"
+    );
+    assert!(
+        swarm_tests::process_exists(bystander.0.id()),
+        "the bystander was killed"
+    );
+    swarm.finish(Duration::from_secs(5))?;
+    Ok(())
+}
+
+/// A child process killed when the test ends, however it ends.
+struct KilledOnDrop(std::process::Child);
+
+impl Drop for KilledOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
 }
