@@ -13,6 +13,7 @@ use supervisor::run_dir::RunDir;
 use supervisor::say;
 
 use anyhow::{Context, bail};
+use formation::RobotId;
 use ipc_types::Namespace;
 use ipc_types::messages::{GroupBroadcast, Heartbeat, Note};
 use ipc_types::process::{monotonic_ns, pause};
@@ -798,7 +799,7 @@ impl Bench<'_> {
         .context("the supervisor never saw it die")?;
         // dead and not yet restarted (the first backoff is 50 ms): the journal is still, and
         // holds everything the robot will come back with
-        let restored = restore(self.state, robot).context("its journal")?;
+        let restored = restore(self.state, RobotId::new(robot)?).context("its journal")?;
         c.journal_seq = restored.seq;
         c.journal_digest = Some(memory_digest(&restored.memory));
         let restarted = |e: &SupervisorEvent| matches!(e, SupervisorEvent::Restarted { .. });

@@ -418,7 +418,7 @@ impl<S: Store> Member<S> {
     /// Turns the brain's outputs into frames to publish. What an answer learned is journaled
     /// before the answer is queued: a robot never acts on a change it has not written down.
     fn take(&mut self, outputs: Vec<Output>, now_ns: u64) -> Result<(), PersistError> {
-        let me = self.me();
+        let me = self.brain.id();
         for output in outputs {
             let transmit = match output {
                 Output::SettleOwnRound => {

@@ -61,11 +61,11 @@ pub fn role_code(role: MemberRole) -> Role {
 }
 
 /// The actuation frame of robot `id`'s answer.
-pub fn actuation_frame(id: u16, a: &Answer) -> ActuationFrame {
+pub fn actuation_frame(id: RobotId, a: &Answer) -> ActuationFrame {
     let r = &a.report;
     ActuationFrame {
         protocol: PROTOCOL_VERSION,
-        robot_id: id,
+        robot_id: id.get(),
         activity: r.activity as u8,
         role: role_code(a.role) as u8,
         hungry: flag(r.hungry),
@@ -329,10 +329,10 @@ pub fn broadcast_msg(f: &GroupBroadcast, robots: u16) -> WireResult<BroadcastMsg
 /// Stamps the sender's own hop in `frame` with the moment of its send, `sent_ns`: the brain
 /// stamped it when it began the round. The sender's contribution is the last one; a frame
 /// whose last contribution is another robot's is left as it is.
-pub fn stamp_own_hop(frame: &mut RelayFrame, sender: u16, sent_ns: u64) {
+pub fn stamp_own_hop(frame: &mut RelayFrame, sender: RobotId, sent_ns: u64) {
     let last = usize::from(frame.count).checked_sub(1);
     if let Some(c) = last.and_then(|i| frame.contributions.get_mut(i))
-        && c.robot_id == sender
+        && c.robot_id == sender.get()
     {
         c.stamp_ns = sent_ns;
     }
@@ -340,17 +340,17 @@ pub fn stamp_own_hop(frame: &mut RelayFrame, sender: u16, sent_ns: u64) {
 
 /// Member `id`'s report of a round it applied at `received_ns`, in a roster of `members`.
 pub fn round_report(
-    id: u16,
+    id: RobotId,
     role: MemberRole,
     m: &BroadcastMsg,
     received_ns: u64,
     members: u16,
 ) -> RoundReport {
     let contributions = m.fold.contributions();
-    let own = contributions.iter().position(|c| c.robot.get() == id);
+    let own = contributions.iter().position(|c| c.robot == id);
     RoundReport {
         protocol: PROTOCOL_VERSION,
-        robot_id: id,
+        robot_id: id.get(),
         role: role_code(role) as u8,
         hops: m.fold.len() as u16,
         members,
@@ -502,12 +502,12 @@ mod tests {
     #[test]
     fn only_the_senders_own_hop_is_restamped() {
         let mut f = relay_frame(&relay());
-        stamp_own_hop(&mut f, 2, 7777);
+        stamp_own_hop(&mut f, RobotId::new(2).unwrap(), 7777);
         assert_eq!(
             (f.contributions[0].stamp_ns, f.contributions[1].stamp_ns),
             (1001, 7777)
         );
-        stamp_own_hop(&mut f, 1, 8888);
+        stamp_own_hop(&mut f, RobotId::new(1).unwrap(), 8888);
         assert_eq!(
             f.contributions[0].stamp_ns, 1001,
             "robot 1's hop is not the last"
@@ -518,15 +518,15 @@ mod tests {
     #[test]
     fn a_report_spans_first_send_to_receipt() {
         let b = broadcast();
-        let r = round_report(1, MemberRole::Follower, &b, 9000, 3);
+        let r = round_report(RobotId::new(1).unwrap(), MemberRole::Follower, &b, 9000, 3);
         assert_eq!(
             (r.first_ns, r.broadcast_ns, r.received_ns, r.hops),
             (1001, 5000, 9000, 3)
         );
         assert_eq!((r.position, r.sent_ns), (0, 1001));
-        let second = round_report(2, MemberRole::Follower, &b, 9100, 3);
+        let second = round_report(RobotId::new(2).unwrap(), MemberRole::Follower, &b, 9100, 3);
         assert_eq!((second.position, second.sent_ns), (1, 1002));
-        let stranger = round_report(9, MemberRole::Follower, &b, 9100, 3);
+        let stranger = round_report(RobotId::new(9).unwrap(), MemberRole::Follower, &b, 9100, 3);
         assert_eq!(stranger.position, u16::MAX, "not in the fold");
     }
 }

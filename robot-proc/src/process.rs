@@ -145,7 +145,7 @@ impl Spinner {
 /// The robot's ports; those toward other robots open when first needed.
 struct Ports<'n> {
     node: &'n Node<Transport>,
-    me: u16,
+    me: RobotId,
     limits: ServiceLimits,
     sensors: Receiver<SensorFrame>,
     actuation: Sender<ActuationFrame>,
@@ -174,33 +174,34 @@ impl<'n> Ports<'n> {
         node: &'n Node<Transport>,
         ns: &Namespace,
         config: &SwarmConfig,
-        me: u16,
+        me: RobotId,
     ) -> Result<Self, IpcError> {
         let robots = config.swarm.robots;
+        let id = me.get();
         let limits = ServiceLimits::for_swarm(robots);
         let mut ports = Ports {
             node,
             me,
             limits,
-            sensors: services::receiver(&services::sensors(node, &limits, me)?)?,
-            actuation: services::sender(&services::actuation(node, &limits, me)?)?,
+            sensors: services::receiver(&services::sensors(node, &limits, id)?)?,
+            actuation: services::sender(&services::actuation(node, &limits, id)?)?,
             world: services::notifier(&services::wake(node, &limits, WORLD_PROCESS)?)?,
             heartbeat: services::sender(&services::heartbeat(node, &limits)?)?,
             heartbeat_in: services::receiver(&services::heartbeat(node, &limits)?)?,
-            relay_in: services::receiver(&services::relay(node, &limits, me)?)?,
+            relay_in: services::receiver(&services::relay(node, &limits, id)?)?,
             broadcast_in: services::receiver(&services::broadcast(node, &limits)?)?,
             stats: services::sender(&services::stats(node, &limits)?)?,
             relay_out: HashMap::new(),
             broadcast_out: None,
             wake_robot: HashMap::new(),
-            listener: services::listener(&services::wake(node, &limits, &robot_process(me))?)?,
+            listener: services::listener(&services::wake(node, &limits, &robot_process(id))?)?,
             holders: Holders::new(ns, robots),
             wait: config.swarm.wait,
             world_waits: config.swarm.clock == ClockMode::Lockstep,
             batch: config.swarm.scheduling == RobotScheduling::Batch,
         };
         // a notifier to every other robot's wake: if this robot dies, everyone is told
-        for other in (1..=robots).filter(|&r| r != me) {
+        for other in (1..=robots).filter(|&r| r != id) {
             ports.hold_wake_notifier(other)?;
         }
         Ok(ports)
@@ -348,7 +349,7 @@ impl<'n> Ports<'n> {
                 .holders
                 .origin_of(sample.origin(), Origin::Robot(sample.pivot));
             // the pivot's own broadcast comes back to it through the service: nobody waits
-            if sample.pivot != self.me {
+            if sample.pivot != self.me.get() {
                 self.let_the_others_take_it();
             }
             let dropped = member.handle_broadcast(&sample, from, received_ns)?;
@@ -429,7 +430,7 @@ fn restore(
         return Ok((None, RobotState::newborn()));
     };
     let every = options.config.memory.compact_every as usize;
-    let (journal, restored) = Journal::open(dir, id.get(), every)?;
+    let (journal, restored) = Journal::open(dir, id, every)?;
     for d in &restored.damage {
         warn!("{d}");
     }
@@ -467,7 +468,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
         );
     }
     let node = ns.create_node(&name)?;
-    let mut ports = Ports::open(&node, &ns, config, id.get())?;
+    let mut ports = Ports::open(&node, &ns, config, id)?;
     let brain = brain_for(config, id, state, options.start);
     let me = Incarnation {
         pid: std::process::id(),

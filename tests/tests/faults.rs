@@ -8,7 +8,7 @@ use supervisor::run_dir::RunDir;
 use world_engine::stats::WorldReport;
 
 use anyhow::{Context, bail};
-use formation::Epoch;
+use formation::{Epoch, RobotId};
 use ipc_types::messages::{GroupBroadcast, Heartbeat};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
@@ -318,7 +318,7 @@ fn a_robot_killed_and_restarted_twenty_times_comes_back_with_all_it_had_learned(
             h.sent_ns > quiet
         })?;
         swarm.running().kill_robot(robot)?;
-        let on_disk = restore(&state, robot)?;
+        let on_disk = restore(&state, RobotId::new(robot)?)?;
         assert_eq!(
             memory_digest(&on_disk.memory),
             held.memory_digest,
@@ -436,7 +436,7 @@ fn journaled_state(tag: &str) -> anyhow::Result<(TestSwarm, std::path::PathBuf)>
 
 /// Where record `index` (from 0) of robot `robot`'s journal lies in the file.
 fn record_span(state: &Path, robot: u16, index: usize) -> anyhow::Result<std::ops::Range<usize>> {
-    let bytes = std::fs::read(robot_dir(state, robot).join("journal.bin"))?;
+    let bytes = std::fs::read(robot_dir(state, RobotId::new(robot)?).join("journal.bin"))?;
     let (records, _) = journal_records(&bytes);
     records
         .get(index)
@@ -447,15 +447,15 @@ fn record_span(state: &Path, robot: u16, index: usize) -> anyhow::Result<std::op
 #[test]
 fn a_byte_flipped_in_the_middle_of_a_journal_costs_that_record_alone() -> anyhow::Result<()> {
     let (first, state) = journaled_state("flipped")?;
-    let whole = restore(&state, 1)?;
+    let whole = restore(&state, RobotId::new(1)?)?;
     assert!(whole.replayed >= 5, "too little journaled: {whole:?}");
-    let journal = robot_dir(&state, 1).join("journal.bin");
+    let journal = robot_dir(&state, RobotId::new(1)?).join("journal.bin");
     let mut bytes = std::fs::read(&journal)?;
     let middle = record_span(&state, 1, whole.replayed / 2)?;
     let at = middle.start + middle.len() / 2;
     bytes[at] ^= 0x40;
     std::fs::write(&journal, &bytes)?;
-    let damaged = restore(&state, 1)?;
+    let damaged = restore(&state, RobotId::new(1)?)?;
     assert_eq!(
         damaged.replayed,
         whole.replayed - 1,
@@ -475,7 +475,8 @@ fn a_byte_flipped_in_the_middle_of_a_journal_costs_that_record_alone() -> anyhow
     );
     assert!(log.contains(&warning), "no warning naming where:\n{log}");
     assert!(log.contains("intact records after them are kept"), "{log}");
-    let aside = robot_dir(&state, 1).join(format!("journal.damaged-{}.bin", middle.start));
+    let aside =
+        robot_dir(&state, RobotId::new(1)?).join(format!("journal.damaged-{}.bin", middle.start));
     assert_eq!(
         std::fs::read(&aside)?.len(),
         middle.len(),
@@ -483,7 +484,7 @@ fn a_byte_flipped_in_the_middle_of_a_journal_costs_that_record_alone() -> anyhow
     );
     assert!(h.learned_seq >= whole.seq, "{h:?}");
     // what it learned next is numbered above everything it ever used
-    let after = restore(&state, 1)?;
+    let after = restore(&state, RobotId::new(1)?)?;
     assert!(after.damage.is_empty(), "{:?}", after.damage);
     assert!(
         after.next_seq > whole.next_seq.max(whole.seq + 1),
@@ -502,9 +503,9 @@ fn an_empty_journal_beside_a_good_snapshot_starts_from_the_snapshot() -> anyhow:
     // a clean end compacts: the snapshot holds everything
     swarm.finish(Duration::from_secs(2))?;
     let state = swarm.state_dir();
-    let kept = restore(&state, 2)?;
+    let kept = restore(&state, RobotId::new(2)?)?;
     assert!(!kept.memory.is_void() && kept.snapshot_seq > 0, "{kept:?}");
-    std::fs::write(robot_dir(&state, 2).join("journal.bin"), b"")?;
+    std::fs::write(robot_dir(&state, RobotId::new(2)?).join("journal.bin"), b"")?;
     let mut again = TestSwarm::start_in_state("empty-again", LOCKSTEP, &state)?;
     let mut observer = again.observer()?;
     let h = heartbeat_of(&mut observer, 2, Duration::from_secs(30), |_| true)?;
@@ -566,7 +567,10 @@ fn a_lockstep_run_from_kept_memory_gives_the_same_recording_twice() -> anyhow::R
     let copy = |to: &str| -> anyhow::Result<std::path::PathBuf> {
         let dir = first.dir().join(to);
         for r in 1..=3 {
-            let (from, into) = (robot_dir(&first.state_dir(), r), robot_dir(&dir, r));
+            let (from, into) = (
+                robot_dir(&first.state_dir(), RobotId::new(r)?),
+                robot_dir(&dir, RobotId::new(r)?),
+            );
             std::fs::create_dir_all(&into)?;
             for f in std::fs::read_dir(&from)? {
                 let f = f?;
@@ -584,7 +588,7 @@ fn a_lockstep_run_from_kept_memory_gives_the_same_recording_twice() -> anyhow::R
         swarm.finish(Duration::from_secs(2))?;
     }
     assert!(
-        !restore(&a, 1)?.memory.is_void(),
+        !restore(&a, RobotId::new(1)?)?.memory.is_void(),
         "the runs started from kept memory"
     );
     assert!(
@@ -625,12 +629,14 @@ fn bad_state_is_refused_clearly_and_left_as_it_was() -> anyhow::Result<()> {
 
     // another robot's journal, and one of another version
     let state = scratch.path().join("state");
-    let (mut j, _) = Journal::open(&state, 2, 1000)?;
+    let (mut j, _) = Journal::open(&state, RobotId::new(2)?, 1000)?;
     j.append(&[robot_mind::memory::Learned::LightExperience { p_exp_light: 0.5 }])?;
     drop(j);
-    std::fs::create_dir_all(robot_mind::persist::robot_dir(&state, 1))?;
-    let foreign = robot_mind::persist::robot_dir(&state, 1).join("journal.bin");
-    let original = std::fs::read(robot_mind::persist::robot_dir(&state, 2).join("journal.bin"))?;
+    std::fs::create_dir_all(robot_mind::persist::robot_dir(&state, RobotId::new(1)?))?;
+    let foreign = robot_mind::persist::robot_dir(&state, RobotId::new(1)?).join("journal.bin");
+    let original = std::fs::read(
+        robot_mind::persist::robot_dir(&state, RobotId::new(2)?).join("journal.bin"),
+    )?;
     std::fs::write(&foreign, &original)?;
     let err = one_line(&robot_with_state(&swarm, &state)?);
     assert!(err.contains("belongs to robot 2, not to robot 1"), "{err}");

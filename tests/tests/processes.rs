@@ -1,6 +1,7 @@
 //! The swarm as real processes: a world and robots over iceoryx2, each test in its own
 //! namespace, every process and shared-memory file gone at the end.
 
+use formation::RobotId;
 use std::time::Duration;
 use supervisor::run_dir::RunDir;
 use world_engine::stats::WorldReport;
@@ -277,7 +278,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let first = swarm.running().robot_pid(2).context("robot 2 runs")?;
     let config = swarm.dir().join("config.toml");
     let state = swarm.state_dir();
-    let learned = robot_mind::persist::restore(&state, 2)?.seq;
+    let learned = robot_mind::persist::restore(&state, RobotId::new(2)?)?.seq;
     let out = program("robot-proc")?
         .args(["--swarm", swarm.namespace().id(), "--id", "2", "--config"])
         .arg(&config)
@@ -296,7 +297,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let after = observer.wait_for_tick(before.tick + 200, Duration::from_secs(60))?;
     assert_eq!(after.robots_present, 3, "the swarm lost a robot");
     // the refused one never touched the live robot's journal
-    let kept = robot_mind::persist::restore(&state, 2)?;
+    let kept = robot_mind::persist::restore(&state, RobotId::new(2)?)?;
     assert!(kept.seq >= learned && kept.damage.is_empty(), "{kept:?}");
     assert!(
         swarm.running().robot_exited(2).is_none(),

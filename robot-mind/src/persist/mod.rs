@@ -31,6 +31,7 @@ mod store;
 
 use std::path::{Path, PathBuf};
 
+use formation::RobotId;
 use serde::{Deserialize, Serialize};
 
 use crate::memory::{ConceptualMemory, Learned};
@@ -196,8 +197,8 @@ pub fn memory_digest(memory: &ConceptualMemory) -> u64 {
 }
 
 /// The directory of robot `robot`'s files under the state directory `state`.
-pub fn robot_dir(state: &Path, robot: u16) -> PathBuf {
-    state.join(format!("robot-{robot}"))
+pub fn robot_dir(state: &Path, robot: RobotId) -> PathBuf {
+    state.join(format!("robot-{}", robot.get()))
 }
 
 /// A snapshot as read: intact, or damaged with the reason.
@@ -492,13 +493,13 @@ pub fn snapshot_contents(bytes: &[u8]) -> Option<(u64, ConceptualMemory)> {
 }
 
 /// What robot `robot` would restore from `store`, read without changing anything.
-pub fn restore_from(store: &impl Store, robot: u16) -> Result<Restored, PersistError> {
-    Ok(read_all(store, robot)?.restored())
+pub fn restore_from(store: &impl Store, robot: RobotId) -> Result<Restored, PersistError> {
+    Ok(read_all(store, robot.get())?.restored())
 }
 
 /// What robot `robot` would restore from the state directory `state`, read without changing
 /// anything (a void memory when it has kept nothing yet).
-pub fn restore(state: &Path, robot: u16) -> Result<Restored, PersistError> {
+pub fn restore(state: &Path, robot: RobotId) -> Result<Restored, PersistError> {
     restore_from(&DirStore::at(&robot_dir(state, robot)), robot)
 }
 
@@ -547,7 +548,7 @@ impl Journal<DirStore> {
     /// restores its memory; `compact_every` records, it is compacted into a snapshot.
     pub fn open(
         state: &Path,
-        robot: u16,
+        robot: RobotId,
         compact_every: usize,
     ) -> Result<(Self, Restored), PersistError> {
         let dir = robot_dir(state, robot);
@@ -562,9 +563,10 @@ impl<S: Store> Journal<S> {
     /// aside and the journal written again without them before anything is appended.
     pub fn open_in(
         mut store: S,
-        robot: u16,
+        robot: RobotId,
         compact_every: usize,
     ) -> Result<(Self, Restored), PersistError> {
+        let robot = robot.get();
         let reading = read_all(&store, robot)?;
         let mut restored = reading.restored();
         let base = restored.snapshot_seq;

@@ -57,7 +57,8 @@ impl Sim {
         };
         let before = store.clone();
         let every = self.config.memory.compact_every as usize;
-        let (journal, restored) = match Journal::open_in(store, id, every) {
+        let robot = formation::RobotId::new(id).expect("a robot of the swarm");
+        let (journal, restored) = match Journal::open_in(store, robot, every) {
             Ok(opened) => opened,
             Err(e) => {
                 self.check
