@@ -476,8 +476,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(observer);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
-    let late_ticks =
-        world_engine::stats::WorldReport::read(&dir.world_report()).map(|r| r.late_ticks);
+    let late_ticks = dir.read_world_report().map(|r| r.late_ticks);
     outcome.map(|phase| SwarmPhase {
         world_late_ticks: late_ticks,
         ..phase

@@ -14,7 +14,7 @@ use ipc_types::services::{Receiver, Sender};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
 use world_engine::recording::{Record, read_recording_until_damage};
-use world_engine::stats::{RobotSummary, RunStats, WorldReport};
+use world_engine::stats::{RobotSummary, RunStats};
 
 use crate::faults::Injector;
 use crate::rounds::{Percentiles, RoundTracker};
@@ -471,7 +471,7 @@ fn summarize(
     w: Watched,
 ) -> anyhow::Result<LaunchSummary> {
     let recording = out.recording();
-    let world_report = WorldReport::read(&out.world_report());
+    let world_report = out.read_world_report();
     let world_died = w.world_exit.and_then(|s| world_death(s, w.last_tick));
     let (records, damage) = match read_recording_until_damage(&recording) {
         Ok(read) => read,

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use swarm_config::SwarmConfig;
+use world_engine::stats::WorldReport;
 
 use crate::supervise::SwarmSpec;
 
@@ -39,6 +40,13 @@ impl RunDir {
     /// The world's closing report.
     pub fn world_report(&self) -> PathBuf {
         self.root.join("world-report.json")
+    }
+
+    /// The world's closing report, or `None` when it wrote none or it does not parse (a world
+    /// that died writes none).
+    pub fn read_world_report(&self) -> Option<WorldReport> {
+        let text = std::fs::read_to_string(self.world_report()).ok()?;
+        serde_json::from_str(&text).ok()
     }
 
     /// What the launch made of the run.

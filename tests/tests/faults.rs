@@ -5,7 +5,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::{Duration, Instant};
 use supervisor::run_dir::RunDir;
-use world_engine::stats::WorldReport;
 
 use anyhow::{Context, bail};
 use formation::{Epoch, RobotId};
@@ -165,8 +164,9 @@ fn a_killed_follower_is_found_and_the_two_left_go_on() -> anyhow::Result<()> {
             _ => None,
         })
         .context("frames of the follower")?;
-    let report =
-        WorldReport::read(&RunDir::at(swarm.dir()).world_report()).context("the world's report")?;
+    let report = RunDir::at(swarm.dir())
+        .read_world_report()
+        .context("the world's report")?;
     let (x, y, _) = report
         .robots
         .get(usize::from(follower - 1))

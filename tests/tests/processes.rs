@@ -4,7 +4,6 @@
 use formation::RobotId;
 use std::time::Duration;
 use supervisor::run_dir::RunDir;
-use world_engine::stats::WorldReport;
 
 use anyhow::Context;
 use nix::sys::signal::Signal;
@@ -401,8 +400,9 @@ fn robots_run_under_the_scheduling_policy_the_configuration_names() -> anyhow::R
 fn real_time_paces_ticks_to_the_wall_clock() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("rt", "[swarm]\nduration = 2.0\nclock = \"realtime\"\n")?;
     swarm.wait_world(Duration::from_secs(60))?;
-    let report =
-        WorldReport::read(&RunDir::at(swarm.dir()).world_report()).context("the world's report")?;
+    let report = RunDir::at(swarm.dir())
+        .read_world_report()
+        .context("the world's report")?;
     let wall = report.wall_s;
     // a real-time world can run late on a loaded machine, never early
     assert!(wall >= 1.98, "2 simulated s took only {wall} wall s");

@@ -1,7 +1,7 @@
 //! The latency profiler against real processes: its numbers must be real.
 
 use std::collections::BTreeMap;
-use world_engine::stats::WorldReport;
+use supervisor::run_dir::RunDir;
 
 use anyhow::Context;
 use swarm_tests::{Scratch, program};
@@ -121,8 +121,9 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let late = report["world_late_ticks"]
         .as_u64()
         .context("the world's late ticks")?;
-    let world =
-        WorldReport::read(&out.join("swarm/world-report.json")).context("the world's report")?;
+    let world = RunDir::at(out.join("swarm"))
+        .read_world_report()
+        .context("the world's report")?;
     assert_eq!(world.late_ticks, late);
     let ticks = world.ticks;
     assert!(late <= ticks, "{late} late of {ticks} ticks");

@@ -72,13 +72,6 @@ impl WorldReport {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }
-
-    /// The report in `path`, or `None` when the world wrote none or it does not parse (a world
-    /// that died writes none).
-    pub fn read(path: &std::path::Path) -> Option<Self> {
-        let text = std::fs::read_to_string(path).ok()?;
-        serde_json::from_str(&text).ok()
-    }
 }
 
 /// What is known of one place a robot visited.

@@ -8,7 +8,8 @@ use anyhow::Context;
 use clap::Parser;
 use ipc_types::process::{LogFormat, exit_with_parent_if_asked, init_logging};
 use swarm_config::SwarmConfig;
-use world_proc::process::{WorldOptions, WorldRun, run};
+use world_engine::stats::WorldReport;
+use world_proc::process::{WorldOptions, run};
 
 /// The world of a CIRBA swarm: bodies, physics, light, home calls and feeding, and the clock.
 /// Sends every robot its sensor frames and applies their actuations over iceoryx2 shared memory.
@@ -51,7 +52,7 @@ fn main() -> ExitCode {
                 startup_timeout: Duration::from_secs_f64(cli.startup_timeout.max(0.0)),
             })?;
             if let Some(path) = report {
-                std::fs::write(&path, run.report().to_json())
+                std::fs::write(&path, run.to_json())
                     .with_context(|| format!("writing the report {}", path.display()))?;
             }
             Ok(run)
@@ -68,14 +69,13 @@ fn main() -> ExitCode {
     }
 }
 
-fn print_summary(run: &WorldRun) {
-    let s = &run.summary;
+fn print_summary(run: &WorldReport) {
     println!(
         "{} ticks, {:.2} simulated s in {:.2} wall s: real-time factor {:.1}{}",
-        s.ticks,
-        s.sim_time,
-        run.wall.as_secs_f64(),
-        run.real_time_factor(),
+        run.ticks,
+        run.sim_time_s,
+        run.wall_s,
+        run.real_time_factor,
         if run.stopped_by_signal {
             " (stopped by signal)"
         } else {
@@ -89,7 +89,7 @@ fn print_summary(run: &WorldRun) {
         );
     }
     println!("robot  fed  calls  P_exp_light  P_exp_call  final pose");
-    for r in &s.robots {
+    for r in &run.robots {
         println!(
             "{:5}  {:3}  {:5}  {:11.1}  {:10.1}  ({:.2}, {:.2}, {:.2})",
             r.robot,

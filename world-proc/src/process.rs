@@ -33,7 +33,7 @@ use world_engine::attendance::{Attendance, Held};
 use world_engine::pacing::TickClock;
 use world_engine::recording::{Record, Recorder, RecordingError};
 use world_engine::runner::WorldRunner;
-use world_engine::stats::{RunSummary, WorldReport};
+use world_engine::stats::WorldReport;
 
 /// How long the liveness thread sleeps on the robots' process handles before it looks for
 /// newly announced robots.
@@ -63,40 +63,6 @@ pub struct WorldOptions {
     pub record: Option<PathBuf>,
     /// How long to wait for every robot before tick 0; the run starts with those present.
     pub startup_timeout: Duration,
-}
-
-/// How a run went.
-#[derive(Debug, Clone)]
-pub struct WorldRun {
-    /// What the robots did.
-    pub summary: RunSummary,
-    /// Wall time from tick 0 to the end.
-    pub wall: Duration,
-    /// Whether SIGINT or SIGTERM ended it (rather than the configured duration).
-    pub stopped_by_signal: bool,
-    /// Real-time ticks that started more than half a period late and moved the schedule on
-    /// (always 0 in lockstep): how often this machine held the world back.
-    pub late_ticks: u64,
-}
-
-impl WorldRun {
-    /// Simulated seconds per wall second.
-    pub fn real_time_factor(&self) -> f64 {
-        self.summary.sim_time / self.wall.as_secs_f64().max(1e-9)
-    }
-
-    /// The closing report.
-    pub fn report(&self) -> WorldReport {
-        WorldReport {
-            ticks: self.summary.ticks,
-            sim_time_s: self.summary.sim_time,
-            wall_s: self.wall.as_secs_f64(),
-            real_time_factor: self.real_time_factor(),
-            stopped_by_signal: self.stopped_by_signal,
-            late_ticks: self.late_ticks,
-            robots: self.summary.robots.clone(),
-        }
-    }
 }
 
 /// Why the world could not run.
@@ -208,7 +174,7 @@ struct World<'a> {
 }
 
 /// Runs the world until the configured duration has passed or SIGINT/SIGTERM arrives.
-pub fn run(options: WorldOptions) -> Result<WorldRun, WorldError> {
+pub fn run(options: WorldOptions) -> Result<WorldReport, WorldError> {
     let config = &options.config;
     let robots = config.swarm.robots;
     let ns = Namespace::new(&options.swarm)?;
@@ -459,7 +425,7 @@ impl World<'_> {
         Ok(())
     }
 
-    fn finish(mut self, wall: Duration) -> Result<WorldRun, WorldError> {
+    fn finish(mut self, wall: Duration) -> Result<WorldReport, WorldError> {
         self.ports
             .publish_status(&self.runner, self.config.swarm.duration, false);
         let world = self.runner.world();
@@ -478,11 +444,15 @@ impl World<'_> {
             unverified = self.ports.inbox.unverified,
             "world stopped"
         );
-        Ok(WorldRun {
-            summary: self.runner.stats().summary(),
-            wall,
+        let summary = self.runner.stats().summary();
+        Ok(WorldReport {
+            ticks: summary.ticks,
+            sim_time_s: summary.sim_time,
+            wall_s: wall.as_secs_f64(),
+            real_time_factor: summary.sim_time / wall.as_secs_f64().max(1e-9),
             stopped_by_signal: self.stopped_by_signal,
             late_ticks: self.clock.late_ticks(),
+            robots: summary.robots,
         })
     }
 }
