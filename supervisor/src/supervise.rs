@@ -492,11 +492,7 @@ impl RunningSwarm {
         let now_ns = u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
         for i in 0..self.robots.len() {
             let robot = i as u16 + 1;
-            let ended = self.robots[i]
-                .as_mut()
-                .and_then(|c| c.try_wait().ok().flatten());
-            if let Some(status) = ended {
-                self.robots[i] = None;
+            if let Some(status) = self.reap(i) {
                 events.push(SupervisorEvent::Died {
                     robot,
                     how: status.to_string(),
@@ -550,20 +546,21 @@ impl RunningSwarm {
 
     /// Reaps robots that died, without restarting them; returns what happened.
     pub fn reap_robots(&mut self) -> Vec<SupervisorEvent> {
-        let mut events = Vec::new();
-        for i in 0..self.robots.len() {
-            let ended = self.robots[i]
-                .as_mut()
-                .and_then(|c| c.try_wait().ok().flatten());
-            if let Some(status) = ended {
-                self.robots[i] = None;
-                events.push(SupervisorEvent::Died {
+        (0..self.robots.len())
+            .filter_map(|i| {
+                self.reap(i).map(|status| SupervisorEvent::Died {
                     robot: i as u16 + 1,
                     how: status.to_string(),
-                });
-            }
-        }
-        events
+                })
+            })
+            .collect()
+    }
+
+    /// The exit status of robot slot `i`'s process if it has ended, which empties the slot.
+    fn reap(&mut self, i: usize) -> Option<std::process::ExitStatus> {
+        let status = self.robots[i].as_mut()?.try_wait().ok().flatten()?;
+        self.robots[i] = None;
+        Some(status)
     }
 
     /// Whether every robot has ended and none is waiting to be restarted.

@@ -12,7 +12,7 @@ use ipc_types::messages::{
     SensorFrame, Status,
 };
 use simulator::sim::simulate_to_file;
-use swarm_tests::{Observer, TestSwarm, program};
+use swarm_tests::{KilledOnDrop, Observer, TestSwarm, program};
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
 const PATIENT: &str = "answer_deadline_ms = 30000\n";
@@ -320,10 +320,14 @@ fn a_fault_plan_strikes_the_robot_it_names_not_the_process_a_stranger_names() ->
         })?;
         std::thread::sleep(Duration::from_millis(1));
     }
-    let output = std::mem::replace(&mut inject.0, std::process::Command::new("true").spawn()?)
-        .wait_with_output()?;
-    let said = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "swarm inject: {said}");
+    // a few lines: the pipe cannot fill and hold swarm inject up before it is read
+    let status = inject.0.wait()?;
+    let mut said = String::new();
+    std::io::Read::read_to_string(
+        &mut inject.0.stdout.take().context("swarm inject's output")?,
+        &mut said,
+    )?;
+    assert!(status.success(), "swarm inject: {said}");
     assert!(
         said.contains(&format!("kill robot-2 (pid {real}")),
         "the plan struck another process: {said}"
@@ -334,14 +338,4 @@ fn a_fault_plan_strikes_the_robot_it_names_not_the_process_a_stranger_names() ->
     );
     swarm.finish(Duration::from_secs(5))?;
     Ok(())
-}
-
-/// A child process killed when the test ends, however it ends.
-struct KilledOnDrop(std::process::Child);
-
-impl Drop for KilledOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }

@@ -14,8 +14,12 @@ use swarm_tests::{
     KilledOnDrop, Observer, Scratch, lock_holder, process_exists, program, unique_swarm_id,
 };
 
-/// `swarm launch` in the background, its output discarded.
-fn background_launch(swarm: &str, out: &std::path::Path) -> anyhow::Result<KilledOnDrop> {
+/// `swarm launch` of a long run in the background, its output sent to `output()`.
+fn background_launch(
+    swarm: &str,
+    out: &std::path::Path,
+    output: fn() -> Stdio,
+) -> anyhow::Result<KilledOnDrop> {
     let child = program("swarm")?
         .args([
             "launch",
@@ -27,8 +31,8 @@ fn background_launch(swarm: &str, out: &std::path::Path) -> anyhow::Result<Kille
             "--out",
         ])
         .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stdout(output())
+        .stderr(output())
         .spawn()?;
     Ok(KilledOnDrop(child))
 }
@@ -67,7 +71,7 @@ fn a_killed_launcher_leaves_nothing_in_the_way_of_the_next_launch_of_its_swarm()
     let scratch = Scratch::new("killed-launcher")?;
     let swarm = unique_swarm_id("klnch");
     let ns = RemovedOnDrop(Namespace::new(&swarm)?);
-    let mut launcher = background_launch(&swarm, &scratch.path().join("first"))?;
+    let mut launcher = background_launch(&swarm, &scratch.path().join("first"), Stdio::null)?;
     let world = running_world(&ns.0, 50)?;
     launcher.0.kill()?;
     launcher.0.wait()?;
@@ -112,21 +116,7 @@ fn a_dead_world_is_named_the_summary_written_and_the_launch_fails_with_its_code(
     let swarm = unique_swarm_id("dworld");
     let ns = RemovedOnDrop(Namespace::new(&swarm)?);
     let run = scratch.path().join("run");
-    let child = program("swarm")?
-        .args([
-            "launch",
-            "--quiet",
-            "--duration",
-            "600",
-            "--swarm",
-            &swarm,
-            "--out",
-        ])
-        .arg(&run)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()?;
-    let mut launcher = KilledOnDrop(child);
+    let mut launcher = background_launch(&swarm, &run, Stdio::piped)?;
     let world = running_world(&ns.0, 100)?;
     kill(Pid::from_raw(world as i32), Signal::SIGKILL)?;
     let end = Instant::now() + Duration::from_secs(30);
