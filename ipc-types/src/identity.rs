@@ -93,7 +93,13 @@ impl Holders {
 
     /// Whether process `pid` holds the identity `claimed`: `claimed` if so, else `Unknown`.
     pub fn origin_of_pid(&mut self, pid: u32, claimed: Origin) -> Origin {
-        let Some(h) = self.holders.iter_mut().find(|h| h.identity == claimed) else {
+        // the world is holder 0 and robot n holder n: no search on every sample
+        let index = match claimed {
+            Origin::World => 0,
+            Origin::Robot(n) if n > 0 => usize::from(n),
+            _ => return Origin::Unknown,
+        };
+        let Some(h) = self.holders.get_mut(index) else {
             return Origin::Unknown;
         };
         if h.is(pid) {
