@@ -229,6 +229,14 @@ fn garbage_actuation(rng: &mut ChaCha8Rng, robot: u16) -> ActuationFrame {
     }
 }
 
+/// What a forgery starts from: the genuine message when it mutates one it has, else garbage.
+fn base<T: Copy>(genuine: Option<&T>, mutated: bool, garbage: impl FnOnce() -> T) -> T {
+    match (genuine, mutated) {
+        (Some(g), true) => *g,
+        _ => garbage(),
+    }
+}
+
 /// A forged message of `forgery` on `channel`, about robot `robot` of a swarm of `robots`.
 /// `claim`: the identity the message names as its sender, when it must name one (an
 /// impostor's); else the forgery picks.
@@ -244,10 +252,9 @@ pub fn forge(
     let mutated = forgery == Forgery::Mutated;
     match channel {
         Channel::Broadcast => {
-            let mut b = match (&genuine.broadcast, mutated) {
-                (Some(g), true) => *g,
-                _ => garbage_broadcast(rng),
-            };
+            let mut b = base(genuine.broadcast.as_ref(), mutated, || {
+                garbage_broadcast(rng)
+            });
             if mutated {
                 mutate_broadcast(rng, &mut b, robots);
             }
@@ -257,10 +264,7 @@ pub fn forge(
             Msg::Broadcast(Box::new(b))
         }
         Channel::Relay => {
-            let mut r = match (&genuine.relay, mutated) {
-                (Some(g), true) => *g,
-                _ => garbage_relay(rng),
-            };
+            let mut r = base(genuine.relay.as_ref(), mutated, || garbage_relay(rng));
             if mutated {
                 mutate_relay(rng, &mut r, robots);
             }
@@ -275,10 +279,9 @@ pub fn forge(
             Msg::Relay(Box::new(r))
         }
         Channel::Heartbeat => {
-            let mut h = match (&genuine.heartbeat, mutated) {
-                (Some(g), true) => *g,
-                _ => garbage_heartbeat(rng),
-            };
+            let mut h = base(genuine.heartbeat.as_ref(), mutated, || {
+                garbage_heartbeat(rng)
+            });
             if mutated {
                 mutate_heartbeat(rng, &mut h, robots);
             }
@@ -288,10 +291,9 @@ pub fn forge(
             Msg::Heartbeat(Box::new(h))
         }
         Channel::Frame => {
-            let mut f = match (&genuine.frame, mutated) {
-                (Some(g), true) => *g,
-                _ => garbage_frame(rng, robot),
-            };
+            let mut f = base(genuine.frame.as_ref(), mutated, || {
+                garbage_frame(rng, robot)
+            });
             if mutated {
                 f.tick = f.tick.wrapping_add(rng.random_range(0..1000));
                 f.x = absurd(rng);
@@ -300,10 +302,9 @@ pub fn forge(
             Msg::Frame(Box::new(f))
         }
         Channel::Actuation => {
-            let mut a = match (&genuine.actuation, mutated) {
-                (Some(g), true) => *g,
-                _ => garbage_actuation(rng, robot),
-            };
+            let mut a = base(genuine.actuation.as_ref(), mutated, || {
+                garbage_actuation(rng, robot)
+            });
             if mutated {
                 a.torque = absurd(rng);
             }
