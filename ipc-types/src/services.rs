@@ -10,6 +10,10 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::messages::{
@@ -80,24 +84,60 @@ struct PubSubShape {
     history: usize,
 }
 
+/// How long opening a service waits for a half-made one, left by a process killed while it
+/// created it, to be removed: the world removes a dead node's resources as soon as it is told
+/// of the death.
+const HALF_MADE_PATIENCE: Duration = Duration::from_secs(2);
+
+/// Runs `open` again while it fails because a service is half-made (`half_made`), up to
+/// [`HALF_MADE_PATIENCE`]; then returns what it last gave.
+fn until_not_half_made<R, E>(
+    mut open: impl FnMut() -> Result<R, E>,
+    half_made: impl Fn(&E) -> bool,
+) -> Result<R, E> {
+    let give_up = std::time::Instant::now() + HALF_MADE_PATIENCE;
+    loop {
+        match open() {
+            Err(e) if half_made(&e) && std::time::Instant::now() < give_up => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            other => return other,
+        }
+    }
+}
+
 fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<Transport>,
     limits: &ServiceLimits,
     name: &str,
     shape: PubSubShape,
 ) -> Result<PubSub<T>, IpcError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(shape.publishers)
-        .max_subscribers(shape.subscribers)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(shape.buffer)
-        .history_size(shape.history)
-        .subscriber_max_borrowed_samples(2)
-        // a full buffer drops the oldest sample: a sender never blocks on a slow or dead peer
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| IpcError::port("open service", name, e))
+    let service = service_name(name)?;
+    until_not_half_made(
+        || {
+            node.service_builder(&service)
+                .publish_subscribe::<T>()
+                .max_publishers(shape.publishers)
+                .max_subscribers(shape.subscribers)
+                .max_nodes(limits.nodes())
+                .subscriber_max_buffer_size(shape.buffer)
+                .history_size(shape.history)
+                .subscriber_max_borrowed_samples(2)
+                // a full buffer drops the oldest sample: a sender never blocks on a slow or
+                // dead peer
+                .enable_safe_overflow(true)
+                .open_or_create()
+        },
+        |e| {
+            matches!(
+                e,
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::HangsInCreation
+                )
+            )
+        },
+    )
+    .map_err(|e| IpcError::port("open service", name, e))
 }
 
 /// `world/sensors/<robot>`: the world's frames for one robot. A late subscriber gets the last
@@ -224,15 +264,26 @@ pub fn wake(
     process: &str,
 ) -> Result<Event, IpcError> {
     let name = names::wake_service(process);
-    node.service_builder(&service_name(&name)?)
-        .event()
-        .max_notifiers(limits.robots + 2 + ServiceLimits::OBSERVERS)
-        .max_listeners(2)
-        .max_nodes(limits.nodes())
-        .event_id_max_value(EVENT_ID_MAX)
-        .notifier_dead_event(PEER_GONE)
-        .open_or_create()
-        .map_err(|e| IpcError::port("open event service", &name, e))
+    let service = service_name(&name)?;
+    until_not_half_made(
+        || {
+            node.service_builder(&service)
+                .event()
+                .max_notifiers(limits.robots + 2 + ServiceLimits::OBSERVERS)
+                .max_listeners(2)
+                .max_nodes(limits.nodes())
+                .event_id_max_value(EVENT_ID_MAX)
+                .notifier_dead_event(PEER_GONE)
+                .open_or_create()
+        },
+        |e| {
+            matches!(
+                e,
+                EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation)
+            )
+        },
+    )
+    .map_err(|e| IpcError::port("open event service", &name, e))
 }
 
 /// A publisher on `service`.
@@ -362,6 +413,28 @@ mod tests {
 
     use super::*;
     use crate::{Namespace, RemovedOnDrop as Removed};
+
+    #[test]
+    fn opening_waits_out_a_half_made_service_and_no_other_failure() {
+        let mut tries = 0;
+        let opened: Result<u32, &str> = until_not_half_made(
+            || {
+                tries += 1;
+                if tries < 3 { Err("half made") } else { Ok(7) }
+            },
+            |e| *e == "half made",
+        );
+        assert_eq!((opened, tries), (Ok(7), 3));
+        let mut tries = 0;
+        let refused: Result<u32, &str> = until_not_half_made(
+            || {
+                tries += 1;
+                Err("refused")
+            },
+            |e| *e == "half made",
+        );
+        assert_eq!((refused, tries), (Err("refused"), 1));
+    }
 
     #[test]
     fn a_listener_wait_times_out_then_wakes_on_a_notification_and_drains_it() {
