@@ -6,6 +6,8 @@
 //! - [`services`]: the one place that sets every service's limits and opens it;
 //! - [`Namespace`]: the iceoryx2 configuration of one swarm, its process locks, node list and
 //!   files;
+//! - [`ServiceKeeper`]: every service of a swarm, made before its processes start and held
+//!   until it ends;
 //! - [`Holders`]: who published a sample, by the process locks of the swarm's identities;
 //! - [`FutexTransport`]: the service variant with the semaphore event, for the transport floor;
 //! - [`process`]: logging, the monotonic clock and file-descriptor limits of a swarm process.
@@ -14,6 +16,8 @@
 mod futex;
 #[cfg(feature = "shm")]
 mod identity;
+#[cfg(feature = "shm")]
+mod keeper;
 pub mod messages;
 #[cfg(feature = "shm")]
 mod namespace;
@@ -27,6 +31,8 @@ pub mod services;
 pub use futex::FutexTransport;
 #[cfg(feature = "shm")]
 pub use identity::{Holders, publisher_pid};
+#[cfg(feature = "shm")]
+pub use keeper::ServiceKeeper;
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION, ROBOT_SLOTS};
 #[cfg(feature = "shm")]
 pub use namespace::{
@@ -81,6 +87,13 @@ pub enum IpcError {
         name: String,
         /// What iceoryx2 said.
         detail: String,
+    },
+    /// A service of the swarm was left half-made: a process died while it created it, and
+    /// iceoryx2 refuses to open it for good.
+    #[error("service `{service}` is half-made: a process died while it created it")]
+    HalfMade {
+        /// The service.
+        service: String,
     },
     /// A file of the namespace could not be used.
     #[error("cannot {action} {path}")]

@@ -66,14 +66,14 @@ impl ServiceLimits {
         self.robots
     }
 
-    /// Processes that may open any one service: the world, every robot, a respawned robot
-    /// whose dead predecessor is not yet cleaned, and the observers.
+    /// Processes that may open any one service: the keeper, the world, every robot, a
+    /// respawned robot whose dead predecessor is not yet cleaned, and the observers.
     fn nodes(&self) -> usize {
-        self.robots + 2 + Self::OBSERVERS
+        self.robots + 3 + Self::OBSERVERS
     }
 }
 
-fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+pub(crate) fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(name).map_err(|e| IpcError::port("name service", name, e))
 }
 
@@ -84,24 +84,31 @@ struct PubSubShape {
     history: usize,
 }
 
-/// How long opening a service waits for a half-made one, left by a process killed while it
-/// created it, to be removed: the world removes a dead node's resources as soon as it is told
-/// of the death.
+/// How long opening a service waits, beyond iceoryx2's own creation timeout, for a process
+/// that is creating it to finish. One that is still half-made after that was left by a
+/// process that died creating it, and stays so: only a [`crate::ServiceKeeper`] removes it.
 const HALF_MADE_PATIENCE: Duration = Duration::from_secs(2);
 
 /// Runs `open` again while it fails because a service is half-made (`half_made`), up to
-/// [`HALF_MADE_PATIENCE`]; then returns what it last gave.
-fn until_not_half_made<R, E>(
+/// [`HALF_MADE_PATIENCE`]; then returns what it last gave, a half-made service as
+/// [`IpcError::HalfMade`].
+fn until_not_half_made<R, E: std::fmt::Debug>(
     mut open: impl FnMut() -> Result<R, E>,
     half_made: impl Fn(&E) -> bool,
-) -> Result<R, E> {
+    (action, name): (&'static str, &str),
+) -> Result<R, IpcError> {
     let give_up = std::time::Instant::now() + HALF_MADE_PATIENCE;
     loop {
         match open() {
             Err(e) if half_made(&e) && std::time::Instant::now() < give_up => {
                 std::thread::sleep(Duration::from_millis(20));
             }
-            other => return other,
+            Err(e) if half_made(&e) => {
+                return Err(IpcError::HalfMade {
+                    service: name.to_string(),
+                });
+            }
+            other => return other.map_err(|e| IpcError::port(action, name, e)),
         }
     }
 }
@@ -136,8 +143,8 @@ fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
                 )
             )
         },
+        ("open service", name),
     )
-    .map_err(|e| IpcError::port("open service", name, e))
 }
 
 /// `world/sensors/<robot>`: the world's frames for one robot. A late subscriber gets the last
@@ -282,8 +289,8 @@ pub fn wake(
                 EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation)
             )
         },
+        ("open event service", &name),
     )
-    .map_err(|e| IpcError::port("open event service", &name, e))
 }
 
 /// A publisher on `service`.
@@ -416,24 +423,35 @@ mod tests {
 
     #[test]
     fn opening_waits_out_a_half_made_service_and_no_other_failure() {
+        let what = ("open service", "group/stats");
         let mut tries = 0;
-        let opened: Result<u32, &str> = until_not_half_made(
+        let opened = until_not_half_made(
             || {
                 tries += 1;
                 if tries < 3 { Err("half made") } else { Ok(7) }
             },
             |e| *e == "half made",
+            what,
         );
-        assert_eq!((opened, tries), (Ok(7), 3));
+        assert_eq!((opened.ok(), tries), (Some(7), 3));
         let mut tries = 0;
-        let refused: Result<u32, &str> = until_not_half_made(
+        let refused = until_not_half_made(
             || {
                 tries += 1;
-                Err("refused")
+                Err::<u32, _>("refused")
             },
             |e| *e == "half made",
+            what,
         );
-        assert_eq!((refused, tries), (Err("refused"), 1));
+        assert!(matches!(refused, Err(IpcError::Port { .. })), "{refused:?}");
+        assert_eq!(tries, 1);
+        let started = Instant::now();
+        let left = until_not_half_made(|| Err::<u32, _>("half made"), |e| *e == "half made", what);
+        assert!(
+            matches!(&left, Err(IpcError::HalfMade { service }) if service == "group/stats"),
+            "{left:?}"
+        );
+        assert!(started.elapsed() >= HALF_MADE_PATIENCE);
     }
 
     #[test]

@@ -6,8 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::Node;
 use ipc_types::process::EXIT_WITH_PARENT_ENV;
-use ipc_types::{IpcError, Namespace};
+use ipc_types::services::ServiceLimits;
+use ipc_types::{IpcError, Namespace, ServiceKeeper, Transport};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
@@ -315,6 +317,10 @@ pub struct RunningSwarm {
     spec: SwarmSpec,
     programs: Programs,
     namespace: Namespace,
+    /// Every service of the swarm, made before its first process starts and held until its
+    /// last ends, so that no process of it is ever the one to make a service; and the node
+    /// that holds them, dropped after them.
+    services: Option<(ServiceKeeper, Node<Transport>)>,
     world: Option<Child>,
     robots: Vec<Option<Child>>,
     /// Whether each robot has been started before: a robot started again rejoins the swarm
@@ -339,6 +345,11 @@ impl RunningSwarm {
     /// Starts only the world; robots are started one by one with [`RunningSwarm::start_robot`].
     pub fn launch_world(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
         let namespace = Namespace::new(&spec.swarm)?;
+        let node = namespace.create_node("supervisor")?;
+        let keeper = ServiceKeeper::hold(&node, &ServiceLimits::for_swarm(spec.robots))?;
+        for service in keeper.remade() {
+            crate::say!("supervisor: service `{service}` was left half-made; it was made again");
+        }
         let robots = (0..spec.robots).map(|_| None).collect();
         let started = vec![false; usize::from(spec.robots)];
         let deaths = vec![DeathLedger::default(); usize::from(spec.robots)];
@@ -346,6 +357,7 @@ impl RunningSwarm {
             spec,
             programs,
             namespace,
+            services: Some((keeper, node)),
             world: None,
             robots,
             started,
@@ -627,6 +639,7 @@ impl RunningSwarm {
             endings.extend(end_all(&mut world, grace));
         }
         self.ended.extend(endings.clone());
+        self.services = None;
         endings
     }
 

@@ -525,7 +525,10 @@ fn an_empty_journal_beside_a_good_snapshot_starts_from_the_snapshot() -> anyhow:
 fn robots_killed_in_their_first_moments_are_taken_back_and_the_swarm_decides() -> anyhow::Result<()>
 {
     let policy = supervisor::supervise::RespawnPolicy::default();
-    for (robot, after_ms) in [(1u16, 50u64), (2, 100), (3, 200)] {
+    // from before a robot has opened anything, through the opening of its services, to its
+    // first rounds
+    let instants = [0u64, 5, 15, 30, 50, 75, 100, 150, 200];
+    for (robot, after_ms) in (1..=3u16).cycle().zip(instants) {
         let mut swarm = TestSwarm::start(&format!("early-{robot}"), REALTIME)?;
         let started = Instant::now();
         std::thread::sleep(Duration::from_millis(after_ms).saturating_sub(started.elapsed()));
