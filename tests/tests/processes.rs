@@ -8,7 +8,7 @@ use supervisor::run_dir::RunDir;
 use anyhow::Context;
 use nix::sys::signal::Signal;
 use sha2::{Digest, Sha256};
-use swarm_tests::{Scratch, TestSwarm, process_exists, program};
+use swarm_tests::{Scratch, TestSwarm, process_exists, program, robot_id};
 use world_engine::recording::Record;
 use world_engine::stats::RunStats;
 
@@ -124,7 +124,7 @@ fn nothing_is_left_behind_after_a_run() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("clean", "[swarm]\nduration = 2.0\n")?;
     let ns = swarm.namespace().clone();
     let pids: Vec<u32> = std::iter::once(swarm.running().world_pid())
-        .chain((1..=3).map(|id| swarm.running().robot_pid(id)))
+        .chain((1..=3).map(|id| swarm.running().robot_pid(robot_id(id))))
         .flatten()
         .collect();
     assert_eq!(pids.len(), 4);
@@ -145,7 +145,7 @@ fn nothing_is_left_behind_when_a_test_fails() -> anyhow::Result<()> {
     let outcome = std::panic::catch_unwind(|| {
         let mut swarm = TestSwarm::start("panic", "[swarm]\nduration = 0.0\n").unwrap();
         let pids: Vec<u32> = (1..=3)
-            .filter_map(|id| swarm.running().robot_pid(id))
+            .filter_map(|id| swarm.running().robot_pid(robot_id(id)))
             .collect();
         *seen.lock().unwrap() = Some((swarm.namespace().clone(), pids));
         let mut observer = swarm.observer().unwrap();
@@ -200,6 +200,9 @@ fn two_swarms_side_by_side_do_not_see_each_other() -> anyhow::Result<()> {
     {
         let mut ox = x.observer()?;
         ox.wait_for_tick(10, Duration::from_secs(60))?;
+        // y's robots are up once its world has ticked: else a listing may come before them
+        let mut oy = y.observer()?;
+        oy.wait_for_tick(10, Duration::from_secs(60))?;
         let x_nodes: Vec<String> = x
             .namespace()
             .nodes()?
@@ -274,7 +277,10 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let mut swarm = TestSwarm::start("dup", "[swarm]\nduration = 0.0\n")?;
     let mut observer = swarm.observer()?;
     let before = observer.wait_for_tick(100, Duration::from_secs(60))?;
-    let first = swarm.running().robot_pid(2).context("robot 2 runs")?;
+    let first = swarm
+        .running()
+        .robot_pid(robot_id(2))
+        .context("robot 2 runs")?;
     let config = swarm.dir().join("config.toml");
     let state = swarm.state_dir();
     let learned = robot_mind::persist::restore(&state, RobotId::new(2)?)?.seq;
@@ -299,7 +305,7 @@ fn a_second_robot_with_a_live_robots_id_is_refused_and_the_swarm_goes_on() -> an
     let kept = robot_mind::persist::restore(&state, RobotId::new(2)?)?;
     assert!(kept.seq >= learned && kept.damage.is_empty(), "{kept:?}");
     assert!(
-        swarm.running().robot_exited(2).is_none(),
+        swarm.running().robot_exited(robot_id(2)).is_none(),
         "the first robot-2 is alive"
     );
     drop(observer);
@@ -351,12 +357,12 @@ fn a_stopped_and_resumed_robot_is_not_mistaken_for_ctrl_c() -> anyhow::Result<()
     let mut swarm = TestSwarm::start("stopcont", "[swarm]\nduration = 0.0\n")?;
     let mut observer = swarm.observer()?;
     observer.wait_for_tick(50, Duration::from_secs(60))?;
-    swarm.running().signal_robot(1, Signal::SIGSTOP)?;
+    swarm.running().signal_robot(robot_id(1), Signal::SIGSTOP)?;
     std::thread::sleep(Duration::from_millis(200));
-    swarm.running().signal_robot(1, Signal::SIGCONT)?;
+    swarm.running().signal_robot(robot_id(1), Signal::SIGCONT)?;
     std::thread::sleep(Duration::from_millis(300));
     assert!(
-        swarm.running().robot_exited(1).is_none(),
+        swarm.running().robot_exited(robot_id(1)).is_none(),
         "robot 1 exited after SIGCONT:
 {}",
         swarm.log("robot-1")
@@ -385,7 +391,10 @@ fn robots_run_under_the_scheduling_policy_the_configuration_names() -> anyhow::R
         observer.wait_for_tick(20, Duration::from_secs(60))?;
         let policies: Vec<_> = (1..=3)
             .map(|r| {
-                let pid = swarm.running().robot_pid(r).context("robot pid")?;
+                let pid = swarm
+                    .running()
+                    .robot_pid(robot_id(r))
+                    .context("robot pid")?;
                 Ok(sched_policy_of(pid)?)
             })
             .collect::<anyhow::Result<_>>()?;
@@ -425,7 +434,7 @@ fn a_lockstep_world_without_robots_waits_and_still_ends_on_sigterm() -> anyhow::
     let mut observer = swarm.observer()?;
     observer.wait_for_tick(100, Duration::from_secs(60))?;
     for id in 1..=3 {
-        swarm.running().kill_robot(id)?;
+        swarm.running().kill_robot(robot_id(id))?;
     }
     // once the world has seen them gone, its clock stands still
     std::thread::sleep(Duration::from_millis(300));
