@@ -85,7 +85,7 @@ pub struct FaultCycle {
     /// Kill or stop.
     pub kind: FaultKind,
     /// The robot faulted.
-    pub robot: u16,
+    pub robot: RobotId,
     /// Whether it was the pivot.
     pub was_pivot: bool,
     /// Fault → the first broadcast of a roster without it, ms.
@@ -122,7 +122,7 @@ pub struct FaultCycle {
 }
 
 impl FaultCycle {
-    fn new(n: usize, kind: FaultKind, robot: u16, was_pivot: bool) -> Self {
+    fn new(n: usize, kind: FaultKind, robot: RobotId, was_pivot: bool) -> Self {
         Self {
             n,
             kind,
@@ -328,7 +328,7 @@ struct Watch {
     rounds: BTreeSet<u64>,
     last: Option<GroupBroadcast>,
     /// The newest heartbeat of each robot.
-    beats: HashMap<u16, Heartbeat>,
+    beats: HashMap<RobotId, Heartbeat>,
     /// Heartbeats since the watch was last cleared.
     recent_beats: Vec<Heartbeat>,
     /// What the supervisor did since the watch was last cleared, with when it was seen.
@@ -345,7 +345,9 @@ impl Watch {
             self.last = Some(b);
         }
         for h in observer.take(&self.heartbeats, from_its_robot) {
-            self.beats.insert(h.robot_id, h);
+            if let Ok(id) = RobotId::new(h.robot_id) {
+                self.beats.insert(id, h);
+            }
             self.recent_beats.push(h);
         }
         for e in running.supervise(policy) {
@@ -375,7 +377,7 @@ impl Watch {
     }
 
     /// When the supervisor did something to `robot` that `pred` picks.
-    fn event_of(&self, robot: u16, pred: impl Fn(&SupervisorEvent) -> bool) -> Option<u64> {
+    fn event_of(&self, robot: RobotId, pred: impl Fn(&SupervisorEvent) -> bool) -> Option<u64> {
         self.events
             .iter()
             .find(|(_, e)| pred(e) && e.robot() == robot)
@@ -540,7 +542,7 @@ impl Bench<'_> {
             .collect();
         kinds.shuffle(&mut rng);
         let bar = supervisor::launch::count_bar(kinds.len() as u64);
-        let mut kills_at: HashMap<u16, Vec<Instant>> = HashMap::new();
+        let mut kills_at: HashMap<RobotId, Vec<Instant>> = HashMap::new();
         let mut cycles = Vec::new();
 
         self.until(running, watch, Duration::from_secs(60), |w| {
@@ -585,12 +587,12 @@ impl Bench<'_> {
         &self,
         running: &mut RunningSwarm,
         watch: &mut Watch,
-        kills_at: &HashMap<u16, Vec<Instant>>,
+        kills_at: &HashMap<RobotId, Vec<Instant>>,
         rng: &mut ChaCha8Rng,
-    ) -> anyhow::Result<u16> {
+    ) -> anyhow::Result<RobotId> {
         let robots = self.options.robots;
         let window = self.policy.window + self.policy.window / 10;
-        let in_window = |r: u16, now: Instant| -> Vec<Instant> {
+        let in_window = |r: RobotId, now: Instant| -> Vec<Instant> {
             kills_at.get(&r).map_or_else(Vec::new, |v| {
                 v.iter()
                     .copied()
@@ -599,7 +601,7 @@ impl Bench<'_> {
             })
         };
         let now = Instant::now();
-        let ready = (1..=robots)
+        let ready = RobotId::all(robots)
             .map(|r| {
                 let recent = in_window(r, now);
                 match recent.len().checked_sub(self.policy.max_deaths) {
@@ -616,7 +618,7 @@ impl Bench<'_> {
             .context("waiting for a robot the supervisor would not give up on")?;
         }
         let now = Instant::now();
-        let eligible: Vec<u16> = (1..=robots)
+        let eligible: Vec<RobotId> = RobotId::all(robots)
             .filter(|&r| in_window(r, now).len() < self.policy.max_deaths)
             .collect();
         if eligible.is_empty() {
@@ -658,14 +660,14 @@ impl Bench<'_> {
         &self,
         n: usize,
         kind: FaultKind,
-        robot: u16,
+        robot: RobotId,
         running: &mut RunningSwarm,
         watch: &mut Watch,
         notes: &services::Sender<Note>,
     ) -> anyhow::Result<FaultCycle> {
         watch.pump(self.observer, running, &self.policy);
         let before = watch.last.context("no broadcast yet")?;
-        let was_pivot = before.lead == robot;
+        let was_pivot = before.lead == robot.get();
         let mut c = FaultCycle::new(n, kind, robot, was_pivot);
         let old_beat = watch.beats.get(&robot).copied();
         c.heartbeat_seq = old_beat.map_or(0, |h| h.learned_seq);
@@ -682,7 +684,7 @@ impl Bench<'_> {
         running.signal_robot(robot, signal)?;
         let role = if was_pivot { "pivot" } else { "follower" };
         let _ = notes.send_copy(Note::new(
-            &format!("fault-bench: {verb} robot-{robot} ({role}), fault {n}"),
+            &format!("fault-bench: {verb} {robot} ({role}), fault {n}"),
             faulted_ns,
         ));
         let outcome = self.follow(&mut c, faulted_ns, old_incarnation, running, watch);
@@ -690,7 +692,7 @@ impl Bench<'_> {
             running.signal_robot(robot, Signal::SIGCONT)?;
         }
         if let Err(e) = outcome {
-            c.failure = Some(format!("{verb} robot-{robot}: {e:#}"));
+            c.failure = Some(format!("{verb} {robot}: {e:#}"));
         }
         // whatever happened, wait for the whole swarm to be back before the next fault
         let robots = usize::from(self.options.robots);
@@ -725,7 +727,7 @@ impl Bench<'_> {
     ) -> anyhow::Result<()> {
         let robot = c.robot;
         let timeout = self.options.cycle_timeout;
-        let without = |b: &GroupBroadcast| !b.roster_in_use().contains(&robot);
+        let without = |b: &GroupBroadcast| !b.roster_in_use().contains(&robot.get());
         self.until(running, watch, timeout, |w| {
             w.first_since(faulted_ns, without).is_some()
         })
@@ -734,7 +736,7 @@ impl Bench<'_> {
             .first_since(faulted_ns, without)
             .map(|b| ms_between(faulted_ns, b.sent_ns));
         if c.was_pivot {
-            let other = |b: &GroupBroadcast| b.pivot != robot;
+            let other = |b: &GroupBroadcast| b.pivot != robot.get();
             self.until(running, watch, timeout, |w| {
                 w.first_since(faulted_ns, other).is_some()
             })
@@ -757,7 +759,7 @@ impl Bench<'_> {
         };
         c.restart_ms = Some(ms_between(faulted_ns, back_ns));
 
-        let with = |b: &GroupBroadcast| b.roster_in_use().contains(&robot);
+        let with = |b: &GroupBroadcast| b.roster_in_use().contains(&robot.get());
         self.until(running, watch, timeout, |w| {
             w.first_since(back_ns, with).is_some()
         })
@@ -769,7 +771,7 @@ impl Bench<'_> {
             let first = watch
                 .recent_beats
                 .iter()
-                .find(|h| h.robot_id == robot && Some(h.incarnation) != old_incarnation)
+                .find(|h| h.robot_id == robot.get() && Some(h.incarnation) != old_incarnation)
                 .context("no heartbeat of its new incarnation")?;
             c.restored_seq = Some(first.learned_seq);
             // compared only while it holds just what it restored, before it learns more
@@ -799,7 +801,7 @@ impl Bench<'_> {
         .context("the supervisor never saw it die")?;
         // dead and not yet restarted (the first backoff is 50 ms): the journal is still, and
         // holds everything the robot will come back with
-        let restored = restore(self.state, RobotId::new(robot)?).context("its journal")?;
+        let restored = restore(self.state, robot).context("its journal")?;
         c.journal_seq = restored.seq;
         c.journal_digest = Some(memory_digest(&restored.memory));
         let restarted = |e: &SupervisorEvent| matches!(e, SupervisorEvent::Restarted { .. });
@@ -976,7 +978,7 @@ mod tests {
     }
 
     fn cycle(kind: FaultKind, found: f64) -> FaultCycle {
-        let mut c = FaultCycle::new(1, kind, 2, false);
+        let mut c = FaultCycle::new(1, kind, RobotId::new(2).unwrap(), false);
         c.found_ms = Some(found);
         c.rejoin_ms = Some(400.0);
         c

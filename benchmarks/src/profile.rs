@@ -9,6 +9,7 @@
 //! broadcast) and the broadcast (to the last follower's receipt); they add up to the round end
 //! to end exactly.
 
+use formation::RobotId;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -126,7 +127,7 @@ pub fn summarize(system: &str, rounds: &[RoundLegs]) -> Option<SystemProfile> {
 #[derive(Debug, Clone, Serialize)]
 pub struct KillReport {
     /// The follower killed.
-    pub robot: u16,
+    pub robot: RobotId,
     /// Measured rounds before the kill.
     pub at_round: u64,
     /// From the kill to the first round completed over the survivors, ms.
@@ -464,7 +465,7 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     };
     let mut running = RunningSwarm::launch(Programs::beside_this_program()?, spec)?;
     if let Some(cpus) = &options.pin {
-        for r in 1..=options.robots {
+        for r in RobotId::all(options.robots) {
             if let Some(pid) = running.robot_pid(r) {
                 pin(pid, cpus)?;
             }
@@ -528,10 +529,10 @@ struct RoundWatch<'a> {
     /// Measured rounds: hops, first send, legs.
     measured: Vec<(u16, u64, RoundLegs)>,
     /// The robot killed, at which measured round, and when (ns).
-    kill: Option<(u16, u64, u64)>,
+    kill: Option<(RobotId, u64, u64)>,
     /// The first send of the first round after the kill.
     first_after: Option<u64>,
-    last_first_follower: u16,
+    last_first_follower: RobotId,
     /// Reports kept for the trace.
     raw: Vec<RoundReport>,
 }
@@ -548,14 +549,14 @@ impl<'a> RoundWatch<'a> {
             measured: Vec::new(),
             kill: None,
             first_after: None,
-            last_first_follower: 1,
+            last_first_follower: RobotId::FIRST,
             raw: Vec::new(),
         }
     }
 
     fn report(&mut self, r: &RoundReport) {
-        if r.position == 0 {
-            self.last_first_follower = r.robot_id;
+        if let (0, Ok(id)) = (r.position, RobotId::new(r.robot_id)) {
+            self.last_first_follower = id;
         }
         self.tracker.observe(r);
         let full = usize::from(self.options.robots);

@@ -8,6 +8,9 @@ use swarm_config::MAX_ROBOTS;
 pub struct RobotId(u16);
 
 impl RobotId {
+    /// Robot 1, the paper's Robot1: the first member of every swarm.
+    pub const FIRST: RobotId = RobotId(1);
+
     /// The id `n`, if it is one a swarm can have.
     pub fn new(n: u16) -> Result<Self, RosterError> {
         if (1..=MAX_ROBOTS).contains(&n) {

@@ -155,9 +155,9 @@ struct Ports<'n> {
     relay_in: Receiver<RelayFrame>,
     broadcast_in: Receiver<GroupBroadcast>,
     stats: Sender<RoundReport>,
-    relay_out: HashMap<u16, Sender<RelayFrame>>,
+    relay_out: HashMap<RobotId, Sender<RelayFrame>>,
     broadcast_out: Option<Sender<GroupBroadcast>>,
-    wake_robot: HashMap<u16, WakeNotifier>,
+    wake_robot: HashMap<RobotId, WakeNotifier>,
     listener: WakeListener,
     /// Who holds each identity of the swarm: whose samples are whose.
     holders: Holders,
@@ -201,7 +201,7 @@ impl<'n> Ports<'n> {
             batch: config.swarm.scheduling == RobotScheduling::Batch,
         };
         // a notifier to every other robot's wake: if this robot dies, everyone is told
-        for other in (1..=robots).filter(|&r| r != id) {
+        for other in RobotId::all(robots).filter(|&r| r != me) {
             ports.hold_wake_notifier(other)?;
         }
         Ok(ports)
@@ -219,15 +219,15 @@ impl<'n> Ports<'n> {
         }
     }
 
-    fn hold_wake_notifier(&mut self, robot: u16) -> Result<(), IpcError> {
+    fn hold_wake_notifier(&mut self, robot: RobotId) -> Result<(), IpcError> {
         if !self.wake_robot.contains_key(&robot) {
-            let service = services::wake(self.node, &self.limits, &robot_process(robot))?;
+            let service = services::wake(self.node, &self.limits, &robot_process(robot.get()))?;
             self.wake_robot.insert(robot, services::notifier(&service)?);
         }
         Ok(())
     }
 
-    fn notify_robot(&mut self, robot: u16) -> Result<(), IpcError> {
+    fn notify_robot(&mut self, robot: RobotId) -> Result<(), IpcError> {
         self.hold_wake_notifier(robot)?;
         // spinning robots look for themselves: a notification is a system call for nothing
         if self.wait == WaitMode::Spin {
@@ -239,9 +239,9 @@ impl<'n> Ports<'n> {
         Ok(())
     }
 
-    fn relay_to(&mut self, robot: u16, frame: &RelayFrame) -> Result<(), IpcError> {
+    fn relay_to(&mut self, robot: RobotId, frame: &RelayFrame) -> Result<(), IpcError> {
         if !self.relay_out.contains_key(&robot) {
-            let service = services::relay(self.node, &self.limits, robot)?;
+            let service = services::relay(self.node, &self.limits, robot.get())?;
             self.relay_out.insert(robot, services::sender(&service)?);
         }
         if let Some(s) = self.relay_out.get(&robot) {
@@ -291,14 +291,14 @@ impl<'n> Ports<'n> {
                     self.let_the_others_take_it();
                 }
                 stamp_own_hop(&mut frame, self.me, monotonic_ns());
-                self.relay_to(to.get(), &frame)
+                self.relay_to(to, &frame)
             }
             Transmit::Broadcast { mut frame, tell } => {
                 frame.sent_ns = monotonic_ns();
                 let sent = self.broadcast(&frame);
                 sent.and_then(|()| {
                     for r in tell.iter() {
-                        self.notify_robot(r.get())?;
+                        self.notify_robot(r)?;
                     }
                     self.let_the_others_take_it();
                     Ok(())

@@ -79,28 +79,28 @@ impl Simulation {
         self.members[id.index()] =
             Some(Member::new(brain, None, self.robots, me, self.heartbeat_ns));
         self.stopped[id.index()] = false;
-        self.runner.set_present(id.get(), true);
+        self.runner.set_present(id, true);
     }
 
     /// Kills robot `id` (SIGKILL): its body holds still; its brain is gone.
-    pub fn kill(&mut self, id: u16) {
-        if let Some(slot) = self.members.get_mut(usize::from(id).wrapping_sub(1)) {
+    pub fn kill(&mut self, id: RobotId) {
+        if let Some(slot) = self.members.get_mut(id.index()) {
             *slot = None;
             self.runner.set_present(id, false);
         }
     }
 
     /// Stops robot `id` (SIGSTOP): alive, but deaf and silent until resumed.
-    pub fn stop(&mut self, id: u16) {
-        if let Some(s) = self.stopped.get_mut(usize::from(id).wrapping_sub(1)) {
+    pub fn stop(&mut self, id: RobotId) {
+        if let Some(s) = self.stopped.get_mut(id.index()) {
             *s = true;
             self.runner.set_present(id, false);
         }
     }
 
     /// Resumes robot `id` (SIGCONT): it finds the newest broadcast in its buffer.
-    pub fn resume(&mut self, id: u16) {
-        let index = usize::from(id).wrapping_sub(1);
+    pub fn resume(&mut self, id: RobotId) {
+        let index = id.index();
         if let Some(s) = self.stopped.get_mut(index) {
             *s = false;
             self.runner.set_present(id, true);
@@ -113,11 +113,9 @@ impl Simulation {
     }
 
     /// Starts robot `id` again with `state` (its restored memory).
-    pub fn respawn(&mut self, config: &SwarmConfig, id: u16, state: RobotState) {
-        if let Ok(robot) = RobotId::new(id)
-            && robot.get() <= self.robots
-        {
-            self.start(config, robot, state, Start::Rejoin);
+    pub fn respawn(&mut self, config: &SwarmConfig, id: RobotId, state: RobotState) {
+        if id.get() <= self.robots {
+            self.start(config, id, state, Start::Rejoin);
         }
     }
 
@@ -131,9 +129,9 @@ impl Simulation {
     }
 
     /// Robot `id`'s brain, if it lives.
-    pub fn brain(&self, id: u16) -> Option<&Brain> {
+    pub fn brain(&self, id: RobotId) -> Option<&Brain> {
         self.members
-            .get(usize::from(id).wrapping_sub(1))
+            .get(id.index())
             .and_then(Option::as_ref)
             .map(Member::brain)
     }
@@ -146,11 +144,14 @@ impl Simulation {
     /// One lockstep tick: every frame, relay and broadcast delivered, every answer taken.
     pub fn tick(&mut self) -> TickRecord {
         let now_ns = self.runner.world().tick() * TICK_NS;
-        let mut queue: VecDeque<(u16, Delivery, Origin)> = self
+        let mut queue: VecDeque<(RobotId, Delivery, Origin)> = self
             .runner
             .frames()
             .into_iter()
-            .map(|f| (f.robot_id, Delivery::Frame(Box::new(f)), Origin::World))
+            .filter_map(|f| {
+                let to = RobotId::new(f.robot_id).ok()?;
+                Some((to, Delivery::Frame(Box::new(f)), Origin::World))
+            })
             .collect();
         self.housekeeping(now_ns, &mut queue);
         while let Some((to, delivery, from)) = queue.pop_front() {
@@ -162,7 +163,7 @@ impl Simulation {
     }
 
     /// Every living robot lists the nodes, looks for the gone and heartbeats when due.
-    fn housekeeping(&mut self, now_ns: u64, queue: &mut VecDeque<(u16, Delivery, Origin)>) {
+    fn housekeeping(&mut self, now_ns: u64, queue: &mut VecDeque<(RobotId, Delivery, Origin)>) {
         let alive: formation::MemberSet = RobotId::all(self.robots)
             .filter(|id| self.members[id.index()].is_some())
             .collect();
@@ -174,14 +175,14 @@ impl Simulation {
                 let _ = member.handle_listing(alive, now_ns);
                 let _ = member.handle_timeout(now_ns);
             }
-            self.dispatch(id.get(), now_ns, queue);
+            self.dispatch(id, now_ns, queue);
         }
     }
 
     /// Hands `delivery`, published by `from`, to robot `to`; whether a living robot took it
     /// (one that dropped it counts).
-    fn deliver(&mut self, to: u16, delivery: Delivery, from: Origin, now_ns: u64) -> bool {
-        let index = usize::from(to).wrapping_sub(1);
+    fn deliver(&mut self, to: RobotId, delivery: Delivery, from: Origin, now_ns: u64) -> bool {
+        let index = to.index();
         if index >= self.members.len() || !self.live(index) {
             return false;
         }
@@ -202,10 +203,15 @@ impl Simulation {
 
     /// Carries out what robot `to` has to publish: messages onto the queue, answers to the
     /// world.
-    fn dispatch(&mut self, to: u16, now_ns: u64, queue: &mut VecDeque<(u16, Delivery, Origin)>) {
-        let from = Origin::Robot(to);
+    fn dispatch(
+        &mut self,
+        to: RobotId,
+        now_ns: u64,
+        queue: &mut VecDeque<(RobotId, Delivery, Origin)>,
+    ) {
+        let from = Origin::Robot(to.get());
         loop {
-            let Some(Some(member)) = self.members.get_mut(usize::from(to).wrapping_sub(1)) else {
+            let Some(Some(member)) = self.members.get_mut(to.index()) else {
                 return;
             };
             let Ok(Some(transmit)) = member.poll_transmit(now_ns) else {
@@ -215,16 +221,16 @@ impl Simulation {
                 Transmit::Relay {
                     to: next, frame, ..
                 } => {
-                    queue.push_back((next.get(), Delivery::Relay(frame), from));
+                    queue.push_back((next, Delivery::Relay(frame), from));
                 }
                 Transmit::Broadcast { frame, .. } => {
                     self.last_broadcast = Some(frame.clone());
-                    for id in (1..=self.robots).filter(|&id| id != to) {
+                    for id in RobotId::all(self.robots).filter(|&id| id != to) {
                         queue.push_back((id, Delivery::Broadcast(frame.clone()), from));
                     }
                 }
                 Transmit::Heartbeat(hb) => {
-                    for id in (1..=self.robots).filter(|&id| id != to) {
+                    for id in RobotId::all(self.robots).filter(|&id| id != to) {
                         queue.push_back((id, Delivery::Heartbeat(hb.clone()), from));
                     }
                 }
@@ -321,6 +327,10 @@ mod tests {
 
     use super::*;
 
+    fn r(n: u16) -> RobotId {
+        RobotId::new(n).unwrap()
+    }
+
     fn config(text: &str) -> SwarmConfig {
         SwarmConfig::from_toml(text, "test").unwrap()
     }
@@ -370,7 +380,7 @@ mod tests {
         let mut sim = Simulation::new(&c);
         let mut ticks = Vec::new();
         run_to(&mut sim, 5.0, &mut ticks);
-        sim.kill(1);
+        sim.kill(r(1));
         run_to(&mut sim, 10.0, &mut ticks);
         let after: Vec<_> = ticks
             .iter()
@@ -385,7 +395,7 @@ mod tests {
                 t.tick
             );
         }
-        let g = sim.brain(3).unwrap().group();
+        let g = sim.brain(r(3)).unwrap().group();
         assert_eq!(
             g.roster.order(),
             &[RobotId::new(2).unwrap(), RobotId::new(3).unwrap()]
@@ -400,10 +410,10 @@ mod tests {
         let mut sim = Simulation::new(&c);
         let mut ticks = Vec::new();
         run_to(&mut sim, 5.0, &mut ticks);
-        sim.kill(3);
+        sim.kill(r(3));
         run_to(&mut sim, 10.0, &mut ticks);
-        let e1 = sim.brain(1).unwrap().group().roster.epoch();
-        let e2 = sim.brain(2).unwrap().group().roster.epoch();
+        let e1 = sim.brain(r(1)).unwrap().group().roster.epoch();
+        let e2 = sim.brain(r(2)).unwrap().group().roster.epoch();
         assert_eq!(e1, e2, "the survivors agree");
         assert_ne!(e1.pivot.get(), 3);
         let last = ticks.last().unwrap();
@@ -416,7 +426,7 @@ mod tests {
         assert_eq!(pivots, vec![e1.pivot.get()]);
         let taken_over: u64 = [1, 2]
             .iter()
-            .map(|&id| sim.brain(id).unwrap().counters().takeovers)
+            .map(|&id| sim.brain(r(id)).unwrap().counters().takeovers)
             .sum();
         assert_eq!(taken_over, 1, "one heir took over");
         one_pivot_per_epoch(&ticks);
@@ -428,13 +438,13 @@ mod tests {
         let mut sim = Simulation::new(&c);
         let mut ticks = Vec::new();
         run_to(&mut sim, 5.0, &mut ticks);
-        sim.stop(3);
+        sim.stop(r(3));
         run_to(&mut sim, 7.0, &mut ticks);
-        let heir = sim.brain(1).unwrap().group().roster.pivot();
+        let heir = sim.brain(r(1)).unwrap().group().roster.pivot();
         assert_ne!(heir.get(), 3, "someone took over while robot 3 was stopped");
-        sim.resume(3);
+        sim.resume(r(3));
         run_to(&mut sim, 10.0, &mut ticks);
-        let old = sim.brain(3).unwrap();
+        let old = sim.brain(r(3)).unwrap();
         assert!(!old.joining(), "robot 3 is back in a roster");
         assert_eq!(old.role(), robot_mind::brain::MemberRole::Follower);
         assert_eq!(old.group().roster.pivot(), heir);
@@ -448,15 +458,15 @@ mod tests {
         let mut sim = Simulation::new(&c);
         let mut ticks = Vec::new();
         run_to(&mut sim, 8.0, &mut ticks);
-        let memory = sim.brain(2).unwrap().state().conceptual.clone();
+        let memory = sim.brain(r(2)).unwrap().state().conceptual.clone();
         assert!(!memory.is_void());
-        sim.kill(2);
+        sim.kill(r(2));
         run_to(&mut sim, 9.0, &mut ticks);
-        let without = sim.brain(3).unwrap().group().roster.epoch();
-        sim.respawn(&c, 2, RobotState::with_memory(memory.clone()));
-        assert!(sim.brain(2).unwrap().joining());
+        let without = sim.brain(r(3)).unwrap().group().roster.epoch();
+        sim.respawn(&c, r(2), RobotState::with_memory(memory.clone()));
+        assert!(sim.brain(r(2)).unwrap().joining());
         run_to(&mut sim, 10.0, &mut ticks);
-        let back = sim.brain(2).unwrap();
+        let back = sim.brain(r(2)).unwrap();
         assert!(!back.joining());
         assert!(back.group().roster.epoch() > without);
         assert_eq!(back.group().roster.len(), 3);
@@ -464,13 +474,13 @@ mod tests {
     }
 
     fn memory_of(sim: &Simulation, id: u16) -> RobotState {
-        RobotState::with_memory(sim.brain(id).unwrap().state().conceptual.clone())
+        RobotState::with_memory(sim.brain(r(id)).unwrap().state().conceptual.clone())
     }
 
     /// Every robot alive is in one epoch of `n` members.
     fn one_roster_of(sim: &Simulation, n: usize) -> formation::Epoch {
         let epochs: Vec<_> = (1..=3)
-            .filter_map(|id| sim.brain(id))
+            .filter_map(|id| sim.brain(r(id)))
             .map(|b| {
                 assert!(!b.joining(), "robot {} still waits", b.id());
                 assert_eq!(b.group().roster.len(), n);
@@ -489,11 +499,11 @@ mod tests {
         run_to(&mut sim, 5.0, &mut ticks);
         let memories: Vec<_> = (1..=3).map(|id| memory_of(&sim, id)).collect();
         for id in 1..=3 {
-            sim.kill(id);
+            sim.kill(r(id));
         }
         run_to(&mut sim, 5.5, &mut ticks);
         for (id, m) in (1..=3).zip(memories) {
-            sim.respawn(&c, id, m);
+            sim.respawn(&c, r(id), m);
         }
         run_to(&mut sim, 6.0, &mut ticks);
         let formed = one_roster_of(&sim, 3);
@@ -524,8 +534,8 @@ mod tests {
         let before = one_roster_of(&sim, 3);
         let memory = memory_of(&sim, 3);
         // no tick between the kill and the restart: its node is never seen dead
-        sim.kill(3);
-        sim.respawn(&c, 3, memory);
+        sim.kill(r(3));
+        sim.respawn(&c, r(3), memory);
         run_to(&mut sim, 7.0, &mut ticks);
         let after = one_roster_of(&sim, 3);
         assert!(after > before);
@@ -534,7 +544,7 @@ mod tests {
             3,
             "the restarted pivot came back as a follower"
         );
-        assert_eq!(sim.brain(3).unwrap().role(), MemberRole::Follower);
+        assert_eq!(sim.brain(r(3)).unwrap().role(), MemberRole::Follower);
         one_pivot_per_epoch(&ticks);
     }
 
@@ -545,12 +555,12 @@ mod tests {
         let mut ticks = Vec::new();
         run_to(&mut sim, 5.0, &mut ticks);
         let memories: Vec<_> = (1..=2).map(|id| memory_of(&sim, id)).collect();
-        sim.kill(1);
-        sim.kill(2);
+        sim.kill(r(1));
+        sim.kill(r(2));
         run_to(&mut sim, 7.0, &mut ticks);
-        assert_eq!(sim.brain(3).unwrap().role(), MemberRole::Solo);
+        assert_eq!(sim.brain(r(3)).unwrap().role(), MemberRole::Solo);
         for (id, m) in (1..=2).zip(memories) {
-            sim.respawn(&c, id, m);
+            sim.respawn(&c, r(id), m);
         }
         run_to(&mut sim, 8.0, &mut ticks);
         let e = one_roster_of(&sim, 3);
@@ -565,7 +575,7 @@ mod tests {
         let records = sim.run(&c);
         assert_eq!(sim.dropped(), 0);
         for id in 1..=3 {
-            let counters = sim.brain(id).unwrap().counters();
+            let counters = sim.brain(r(id)).unwrap().counters();
             assert_eq!(counters.rounds, 200, "robot {id}: {counters:?}");
             assert_eq!(counters.timeouts, 0);
         }
@@ -593,7 +603,7 @@ mod tests {
                 t.tick
             );
         }
-        assert_eq!(sim.brain(3).unwrap().role(), MemberRole::Pivot);
-        assert_eq!(sim.brain(1).unwrap().role(), MemberRole::Follower);
+        assert_eq!(sim.brain(r(3)).unwrap().role(), MemberRole::Pivot);
+        assert_eq!(sim.brain(r(1)).unwrap().role(), MemberRole::Follower);
     }
 }

@@ -20,6 +20,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use formation::RobotId;
 use ipc_types::Namespace;
 
 use ipc_types::messages::Note;
@@ -34,7 +35,7 @@ use rand::{RngExt, SeedableRng};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Target {
     /// Robot `id`.
-    Robot(u16),
+    Robot(RobotId),
     /// Whoever leads when the fault is due.
     Pivot,
     /// A robot drawn at random.
@@ -116,10 +117,10 @@ pub fn parse_plan(text: &str, robots: u16) -> Result<Vec<Fault>, PlanError> {
                     .strip_prefix("robot-")
                     .and_then(|n| n.parse().ok())
                     .ok_or_else(|| err(format!("`{t}` is not robot-N, pivot or random")))?;
-                if id == 0 || id > robots {
-                    return Err(err(format!("robot-{id} is not in this swarm of {robots}")));
+                match RobotId::new(id) {
+                    Ok(id) if id.get() <= robots => Target::Robot(id),
+                    _ => return Err(err(format!("robot-{id} is not in this swarm of {robots}"))),
                 }
-                Target::Robot(id)
             }
             None => return Err(err("a target is missing".to_string())),
         };
@@ -159,7 +160,7 @@ pub struct Injector {
     next: usize,
     rng: ChaCha8Rng,
     robots: u16,
-    stopped: Vec<(u16, u32, Instant)>,
+    stopped: Vec<(RobotId, u32, Instant)>,
 }
 
 impl Injector {
@@ -184,8 +185,8 @@ impl Injector {
     pub fn step(
         &mut self,
         sim_time: f64,
-        pivot: Option<u16>,
-        pid_of: impl Fn(u16) -> Option<u32>,
+        pivot: Option<RobotId>,
+        pid_of: impl Fn(RobotId) -> Option<u32>,
         notes: Option<&Sender<Note>>,
     ) -> Vec<String> {
         let mut did = Vec::new();
@@ -201,7 +202,7 @@ impl Injector {
                 return true;
             }
             let _ = kill(Pid::from_raw(pid as i32), Signal::SIGCONT);
-            note(format!("fault: resume robot-{robot} (pid {pid})"));
+            note(format!("fault: resume {robot} (pid {pid})"));
             false
         });
         while let Some(f) = self.plan.get(self.next).copied() {
@@ -219,14 +220,14 @@ impl Injector {
         &mut self,
         f: Fault,
         sim_time: f64,
-        pivot: Option<u16>,
-        pid_of: impl Fn(u16) -> Option<u32>,
+        pivot: Option<RobotId>,
+        pid_of: impl Fn(RobotId) -> Option<u32>,
         now: Instant,
     ) -> String {
         let robot = match f.target {
             Target::Robot(id) => Some(id),
             Target::Pivot => pivot,
-            Target::Random => Some(self.rng.random_range(1..=self.robots)),
+            Target::Random => RobotId::new(self.rng.random_range(1..=self.robots)).ok(),
         };
         let Some(robot) = robot else {
             return format!(
@@ -236,7 +237,7 @@ impl Injector {
         };
         let Some(pid) = pid_of(robot) else {
             return format!(
-                "fault (line {}): robot-{robot} has no process to strike at {sim_time:.2} s",
+                "fault (line {}): {robot} has no process to strike at {sim_time:.2} s",
                 f.line
             );
         };
@@ -248,13 +249,13 @@ impl Injector {
         match f.action {
             Action::Kill => {
                 let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
-                format!("fault: kill robot-{robot} (pid {pid}{role}) at {sim_time:.2} s")
+                format!("fault: kill {robot} (pid {pid}{role}) at {sim_time:.2} s")
             }
             Action::Stop(d) => {
                 let _ = kill(Pid::from_raw(pid as i32), Signal::SIGSTOP);
                 self.stopped.push((robot, pid, now + d));
                 format!(
-                    "fault: stop robot-{robot} (pid {pid}{role}) for {:.2} s at {sim_time:.2} s",
+                    "fault: stop {robot} (pid {pid}{role}) for {:.2} s at {sim_time:.2} s",
                     d.as_secs_f64()
                 )
             }
@@ -289,7 +290,7 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
     let heartbeats = observer.heartbeats()?;
     let notes = observer.notes()?;
     let mut injector = Injector::new(plan, robots, seed);
-    let mut pids: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut pids: BTreeMap<RobotId, u32> = BTreeMap::new();
     let mut sim_time: Option<f64> = None;
     let mut pivot = None;
     let started = Instant::now();
@@ -300,10 +301,12 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
             world_stopped |= !ipc_types::messages::is_set(s.running);
         }
         for b in observer.take(&broadcasts, from_its_pivot) {
-            pivot = Some(b.lead);
+            pivot = RobotId::new(b.lead).ok();
         }
         for h in observer.take(&heartbeats, from_its_robot) {
-            pids.insert(h.robot_id, h.pid);
+            if let Ok(id) = RobotId::new(h.robot_id) {
+                pids.insert(id, h.pid);
+            }
         }
         if let Some(t) = sim_time {
             for did in injector.step(t, pivot, |r| pids.get(&r).copied(), Some(&notes)) {
@@ -347,7 +350,7 @@ mod tests {
                 Fault {
                     line: 2,
                     action: Action::Kill,
-                    target: Target::Robot(2),
+                    target: Target::Robot(RobotId::new(2).unwrap()),
                     at: 12.5
                 },
                 Fault {

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
+use formation::RobotId;
 use indicatif::{ProgressBar, ProgressStyle};
 use ipc_types::messages::{GroupBroadcast, RoundReport, WorldStatus};
 use ipc_types::services::{Receiver, Sender};
@@ -114,7 +115,7 @@ pub struct LaunchSummary {
     /// How the world died, if it did.
     pub world_died: Option<String>,
     /// Robots the supervisor gave up on.
-    pub given_up: Vec<u16>,
+    pub given_up: Vec<RobotId>,
     /// Where the recording stopped being readable, if it did (a world killed mid-write).
     pub recording_damage: Option<String>,
 }
@@ -251,7 +252,7 @@ struct Watched {
     /// How the world ended, if it ended by itself, and the last tick it reported.
     world_exit: Option<std::process::ExitStatus>,
     last_tick: u64,
-    given_up: Vec<u16>,
+    given_up: Vec<RobotId>,
 }
 
 /// The fault plan of `options`, checked against the swarm's size.
@@ -394,7 +395,9 @@ fn record_peaks(peaks: &mut [(String, Option<u32>, Option<u64>)], running: &Runn
         *pid = if i == 0 {
             running.world_pid()
         } else {
-            running.robot_pid(i as u16)
+            RobotId::new(i as u16)
+                .ok()
+                .and_then(|id| running.robot_pid(id))
         };
         if let Some(kib) = pid.and_then(RunningSwarm::peak_rss_kib) {
             *peak = Some(kib);
@@ -413,7 +416,7 @@ struct LaunchView {
     observer: Observer,
     sim_time: f64,
     tick: u64,
-    lead: Option<u16>,
+    lead: Option<RobotId>,
 }
 
 impl LaunchView {
@@ -441,7 +444,7 @@ impl LaunchView {
             tracker.observe(&r);
         }
         if let Some(b) = self.observer.take(&self.broadcasts, from_its_pivot).last() {
-            self.lead = Some(b.lead);
+            self.lead = RobotId::new(b.lead).ok();
         }
     }
 }
@@ -641,7 +644,8 @@ fn print_rounds_and_faults(s: &LaunchSummary) {
         say!("{leads}");
     }
     if !s.given_up.is_empty() {
-        say!("the supervisor gave up on robots {:?}", s.given_up);
+        let robots: Vec<String> = s.given_up.iter().map(RobotId::to_string).collect();
+        say!("the supervisor gave up on {}", robots.join(", "));
     }
     match s.end {
         RunEnd::Finished => {}

@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use formation::RobotId;
 use iceoryx2::node::Node;
 use ipc_types::process::EXIT_WITH_PARENT_ENV;
 use ipc_types::services::ServiceLimits;
-use ipc_types::{IpcError, Namespace, ServiceKeeper, Transport};
+use ipc_types::{IpcError, Namespace, ServiceKeeper, Transport, robot_process};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
@@ -41,8 +42,8 @@ pub enum SuperviseError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     /// A robot that is still running was asked to start.
-    #[error("robot {0} is still running")]
-    RobotRunning(u16),
+    #[error("{0} is still running")]
+    RobotRunning(RobotId),
     /// A robot id outside the swarm.
     #[error("robot {id} is not in this swarm of {robots}")]
     NoSuchRobot {
@@ -158,41 +159,41 @@ pub enum SupervisorEvent {
     /// A robot's process ended on its own (or was killed).
     Died {
         /// The robot.
-        robot: u16,
+        robot: RobotId,
         /// How it ended.
         how: String,
     },
     /// A robot was started again.
     Restarted {
         /// The robot.
-        robot: u16,
+        robot: RobotId,
         /// Its new pid.
         pid: u32,
     },
     /// A robot could not be started again; it is tried again after the next backoff.
     RestartFailed {
         /// The robot.
-        robot: u16,
+        robot: RobotId,
         /// Why.
         why: String,
     },
     /// A robot died too often and is not restarted again.
     GaveUp {
         /// The robot.
-        robot: u16,
+        robot: RobotId,
         /// Deaths within the window.
         deaths: usize,
     },
     /// A robot refused the memory kept in its state directory; it is not restarted.
     Refused {
         /// The robot.
-        robot: u16,
+        robot: RobotId,
     },
 }
 
 impl SupervisorEvent {
     /// The robot the event is about.
-    pub fn robot(&self) -> u16 {
+    pub fn robot(&self) -> RobotId {
         match self {
             SupervisorEvent::Died { robot, .. }
             | SupervisorEvent::Restarted { robot, .. }
@@ -206,20 +207,20 @@ impl SupervisorEvent {
 impl std::fmt::Display for SupervisorEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            SupervisorEvent::Died { robot, how } => write!(f, "robot-{robot} died ({how})"),
+            SupervisorEvent::Died { robot, how } => write!(f, "{robot} died ({how})"),
             SupervisorEvent::Restarted { robot, pid } => {
-                write!(f, "robot-{robot} restarted (pid {pid})")
+                write!(f, "{robot} restarted (pid {pid})")
             }
             SupervisorEvent::RestartFailed { robot, why } => {
-                write!(f, "robot-{robot} could not be restarted: {why}")
+                write!(f, "{robot} could not be restarted: {why}")
             }
             SupervisorEvent::GaveUp { robot, deaths } => write!(
                 f,
-                "robot-{robot} died {deaths} times within the window: given up, not restarted"
+                "{robot} died {deaths} times within the window: given up, not restarted"
             ),
             SupervisorEvent::Refused { robot } => write!(
                 f,
-                "robot-{robot} refused the memory in its state directory (its log says why): not restarted"
+                "{robot} refused the memory in its state directory (its log says why): not restarted"
             ),
         }
     }
@@ -336,7 +337,7 @@ impl RunningSwarm {
     /// Starts the world, then every robot.
     pub fn launch(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
         let mut swarm = Self::launch_world(programs, spec)?;
-        for id in 1..=swarm.spec.robots {
+        for id in RobotId::all(swarm.spec.robots) {
             swarm.start_robot(id)?;
         }
         Ok(swarm)
@@ -434,7 +435,7 @@ impl RunningSwarm {
 
     /// Starts robot `id`, or starts it again after it ended: then it rejoins the swarm under
     /// way (`robot-proc --rejoin`).
-    pub fn start_robot(&mut self, id: u16) -> Result<(), SuperviseError> {
+    pub fn start_robot(&mut self, id: RobotId) -> Result<(), SuperviseError> {
         let slot = self.slot(id)?;
         if let Some(old) = self.robots[slot].as_mut() {
             match old.try_wait() {
@@ -442,8 +443,8 @@ impl RunningSwarm {
                 _ => return Err(SuperviseError::RobotRunning(id)),
             }
         }
-        let mut cmd = self.command(&self.programs.robot.clone(), &format!("robot-{id}"))?;
-        cmd.arg("--id").arg(id.to_string());
+        let mut cmd = self.command(&self.programs.robot.clone(), &robot_process(id.get()))?;
+        cmd.arg("--id").arg(id.get().to_string());
         if let Some(state) = &self.spec.state {
             cmd.arg("--state-dir").arg(state);
         }
@@ -459,14 +460,14 @@ impl RunningSwarm {
         Ok(())
     }
 
-    fn slot(&self, id: u16) -> Result<usize, SuperviseError> {
-        if id == 0 || id > self.spec.robots {
+    fn slot(&self, id: RobotId) -> Result<usize, SuperviseError> {
+        if id.get() > self.spec.robots {
             return Err(SuperviseError::NoSuchRobot {
-                id,
+                id: id.get(),
                 robots: self.spec.robots,
             });
         }
-        Ok(usize::from(id - 1))
+        Ok(id.index())
     }
 
     /// The pid of the world, if it runs.
@@ -475,13 +476,13 @@ impl RunningSwarm {
     }
 
     /// The pid of robot `id`, if it runs.
-    pub fn robot_pid(&self, id: u16) -> Option<u32> {
+    pub fn robot_pid(&self, id: RobotId) -> Option<u32> {
         let slot = self.slot(id).ok()?;
         self.robots[slot].as_ref().map(Child::id)
     }
 
     /// Sends `signal` to robot `id`.
-    pub fn signal_robot(&self, id: u16, signal: Signal) -> Result<(), SuperviseError> {
+    pub fn signal_robot(&self, id: RobotId, signal: Signal) -> Result<(), SuperviseError> {
         if let Some(pid) = self.robot_pid(id) {
             let _ = kill(Pid::from_raw(pid as i32), signal);
         }
@@ -489,7 +490,7 @@ impl RunningSwarm {
     }
 
     /// Kills robot `id` with SIGKILL and reaps it.
-    pub fn kill_robot(&mut self, id: u16) -> Result<Option<ExitStatus>, SuperviseError> {
+    pub fn kill_robot(&mut self, id: RobotId) -> Result<Option<ExitStatus>, SuperviseError> {
         let slot = self.slot(id)?;
         let Some(mut child) = self.robots[slot].take() else {
             return Ok(None);
@@ -502,8 +503,8 @@ impl RunningSwarm {
     pub fn supervise(&mut self, policy: &RespawnPolicy) -> Vec<SupervisorEvent> {
         let mut events = Vec::new();
         let now_ns = u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        for i in 0..self.robots.len() {
-            let robot = i as u16 + 1;
+        for robot in RobotId::all(self.spec.robots) {
+            let i = robot.index();
             if let Some(status) = self.reap(i) {
                 events.push(SupervisorEvent::Died {
                     robot,
@@ -527,11 +528,11 @@ impl RunningSwarm {
 
     fn restart(
         &mut self,
-        robot: u16,
+        robot: RobotId,
         now_ns: u64,
         policy: &RespawnPolicy,
     ) -> Option<SupervisorEvent> {
-        let i = usize::from(robot - 1);
+        let i = robot.index();
         match self.start_robot(robot) {
             Ok(()) => {
                 self.deaths[i].restarted(None);
@@ -550,20 +551,21 @@ impl RunningSwarm {
     }
 
     /// Robots the supervisor gave up on (they died too often, or refused their memory).
-    pub fn given_up(&self) -> Vec<u16> {
-        (1..=self.spec.robots)
-            .filter(|&r| self.deaths[usize::from(r - 1)].given_up())
+    pub fn given_up(&self) -> Vec<RobotId> {
+        RobotId::all(self.spec.robots)
+            .filter(|r| self.deaths[r.index()].given_up())
             .collect()
     }
 
     /// Reaps robots that died, without restarting them; returns what happened.
     pub fn reap_robots(&mut self) -> Vec<SupervisorEvent> {
-        (0..self.robots.len())
-            .filter_map(|i| {
-                self.reap(i).map(|status| SupervisorEvent::Died {
-                    robot: i as u16 + 1,
-                    how: status.to_string(),
-                })
+        RobotId::all(self.spec.robots)
+            .filter_map(|robot| {
+                self.reap(robot.index())
+                    .map(|status| SupervisorEvent::Died {
+                        robot,
+                        how: status.to_string(),
+                    })
             })
             .collect()
     }
@@ -577,8 +579,8 @@ impl RunningSwarm {
 
     /// Whether every robot has ended and none is waiting to be restarted.
     pub fn no_robot_left(&mut self) -> bool {
-        (1..=self.spec.robots).all(|id| {
-            let i = usize::from(id - 1);
+        RobotId::all(self.spec.robots).all(|id| {
+            let i = id.index();
             let running = self.robots[i]
                 .as_mut()
                 .is_some_and(|c| c.try_wait().ok().flatten().is_none());
@@ -594,7 +596,7 @@ impl RunningSwarm {
     }
 
     /// Whether robot `id` has exited, and how.
-    pub fn robot_exited(&mut self, id: u16) -> Option<ExitStatus> {
+    pub fn robot_exited(&mut self, id: RobotId) -> Option<ExitStatus> {
         let slot = self.slot(id).ok()?;
         self.robots[slot]
             .as_mut()

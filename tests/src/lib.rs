@@ -42,6 +42,11 @@ pub fn program(name: &str) -> anyhow::Result<Command> {
     Ok(Command::new(path))
 }
 
+/// Robot `n` of a test's swarm (a test names only robots its swarm has).
+pub fn robot_id(n: u16) -> formation::RobotId {
+    formation::RobotId::new(n).expect("a robot id of the test's swarm")
+}
+
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
 /// A swarm id no other test of this run uses: `tag` (up to 6 characters) and a number.

@@ -12,7 +12,7 @@ use ipc_types::messages::{
     SensorFrame, Status,
 };
 use simulator::sim::simulate_to_file;
-use swarm_tests::{KilledOnDrop, Observer, TestSwarm, program};
+use swarm_tests::{KilledOnDrop, Observer, TestSwarm, program, robot_id};
 
 /// Generous enough that no healthy robot ever misses one, however loaded the machine.
 const PATIENT: &str = "answer_deadline_ms = 30000\n";
@@ -280,7 +280,10 @@ fn a_fault_plan_strikes_the_robot_it_names_not_the_process_a_stranger_names() ->
     let at = observer
         .wait_for_tick(100, Duration::from_secs(60))?
         .sim_time;
-    let real = swarm.running().robot_pid(2).context("robot 2's process")?;
+    let real = swarm
+        .running()
+        .robot_pid(robot_id(2))
+        .context("robot 2's process")?;
     // a process the stranger would have the plan kill
     let bystander = KilledOnDrop(
         std::process::Command::new("sleep")

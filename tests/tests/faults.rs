@@ -14,7 +14,7 @@ use nix::unistd::Pid;
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use robot_mind::persist::{Journal, journal_records, memory_digest, restore, robot_dir};
-use swarm_tests::{Observer, TestSwarm, program};
+use swarm_tests::{Observer, TestSwarm, program, robot_id};
 use world_engine::recording::Record;
 
 /// Real time, until stopped: faults land in wall time, as they do in a deployment.
@@ -131,7 +131,7 @@ fn a_killed_follower_is_found_and_the_two_left_go_on() -> anyhow::Result<()> {
         .find(|&&r| r != before.lead)
         .context("a follower")?;
     let killed = Instant::now();
-    swarm.running().kill_robot(follower)?;
+    swarm.running().kill_robot(robot_id(follower))?;
     let (_, reformed) = until(&mut observer, Duration::from_secs(10), "without it", |b| {
         !b.roster_in_use().contains(&follower)
     })?;
@@ -192,7 +192,7 @@ fn a_killed_pivot_gives_one_new_pivot_and_the_relay_reforms_over_the_survivors()
         .copied()
         .find(|&r| r != old)
         .context("a successor")?;
-    swarm.running().kill_robot(old)?;
+    swarm.running().kill_robot(robot_id(old))?;
     let (_, reformed) = until(
         &mut observer,
         Duration::from_secs(10),
@@ -227,7 +227,9 @@ fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> 
     let before = settled(&mut observer, 3)?;
     let old = before.lead;
     let stopped = Instant::now();
-    swarm.running().signal_robot(old, Signal::SIGSTOP)?;
+    swarm
+        .running()
+        .signal_robot(robot_id(old), Signal::SIGSTOP)?;
     let (_, replaced) = until(
         &mut observer,
         Duration::from_secs(10),
@@ -238,7 +240,9 @@ fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> 
     assert!(!replaced.roster_in_use().contains(&old));
     // hung well past the deadline, then back
     std::thread::sleep((deadline * 4).saturating_sub(stopped.elapsed()));
-    swarm.running().signal_robot(old, Signal::SIGCONT)?;
+    swarm
+        .running()
+        .signal_robot(robot_id(old), Signal::SIGCONT)?;
     let (_, back) = until(
         &mut observer,
         Duration::from_secs(10),
@@ -317,14 +321,14 @@ fn a_robot_killed_and_restarted_twenty_times_comes_back_with_all_it_had_learned(
         let held = heartbeat_of(&mut observer, robot, Duration::from_secs(10), |h| {
             h.sent_ns > quiet
         })?;
-        swarm.running().kill_robot(robot)?;
+        swarm.running().kill_robot(robot_id(robot))?;
         let on_disk = restore(&state, RobotId::new(robot)?)?;
         assert_eq!(
             memory_digest(&on_disk.memory),
             held.memory_digest,
             "cycle {cycle}: the journal holds what the robot held"
         );
-        swarm.running().start_robot(robot)?;
+        swarm.running().start_robot(robot_id(robot))?;
         let back = heartbeat_of(&mut observer, robot, Duration::from_secs(20), |h| {
             h.incarnation != held.incarnation
         })?;
@@ -372,18 +376,18 @@ fn a_hundred_kill_and_restart_cycles_leave_no_stale_shared_memory() -> anyhow::R
 
     // the check sees a dead robot's files while the world (the cleaner) is stopped
     signal_world(&mut swarm, Signal::SIGSTOP)?;
-    swarm.running().kill_robot(1)?;
+    swarm.running().kill_robot(robot_id(1))?;
     let seen = swarm.namespace().stale_files()?;
     signal_world(&mut swarm, Signal::SIGCONT)?;
     assert!(!seen.is_empty(), "a killed robot left nothing to clean?");
-    swarm.running().start_robot(1)?;
+    swarm.running().start_robot(robot_id(1))?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut incarnation: BTreeMap<u16, u64> = BTreeMap::new();
     for cycle in 0..100 {
         let robot = rng.random_range(1..=3u16);
-        swarm.running().kill_robot(robot)?;
-        swarm.running().start_robot(robot)?;
+        swarm.running().kill_robot(robot_id(robot))?;
+        swarm.running().start_robot(robot_id(robot))?;
         let old = incarnation.get(&robot).copied();
         let up = heartbeat_of(&mut observer, robot, Duration::from_secs(20), |h| {
             Some(h.incarnation) != old
@@ -427,7 +431,7 @@ fn journaled_state(tag: &str) -> anyhow::Result<(TestSwarm, std::path::PathBuf)>
     drop(observer);
     // killed, not stopped: a clean end would compact the journal into a snapshot
     for r in 1..=3 {
-        swarm.running().kill_robot(r)?;
+        swarm.running().kill_robot(robot_id(r))?;
     }
     swarm.finish(Duration::from_secs(2))?;
     let state = swarm.state_dir();
@@ -535,7 +539,7 @@ fn robots_killed_in_their_first_moments_are_taken_back_and_the_swarm_decides() -
         // killed as from outside: the supervisor finds the death and restarts it
         let pid = swarm
             .running()
-            .robot_pid(robot)
+            .robot_pid(robot_id(robot))
             .context("a running robot")?;
         kill(Pid::from_raw(pid as i32), Signal::SIGKILL)?;
         let mut observer = swarm.observer()?;

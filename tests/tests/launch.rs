@@ -189,7 +189,7 @@ fn a_robot_the_supervisor_gives_up_on_ends_the_launch_with_its_code() -> anyhow:
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        stdout.contains("the supervisor gave up on robots [2]"),
+        stdout.contains("the supervisor gave up on robot-2"),
         "{stdout}"
     );
     Ok(())

@@ -3,6 +3,8 @@
 //! the liveness deadline, is held still until it heartbeats again. The world process and the
 //! simulators apply these rules the same way, on a clock of nanoseconds.
 
+use formation::RobotId;
+
 use crate::runner::WorldRunner;
 
 /// Why a robot was held still.
@@ -46,15 +48,17 @@ impl Attendance {
         }
     }
 
-    fn index(&self, robot: u16) -> Option<usize> {
-        usize::from(robot)
-            .checked_sub(1)
-            .filter(|&i| i < self.heard.len())
+    fn index(&self, robot: RobotId) -> Option<usize> {
+        Some(robot.index()).filter(|&i| i < self.heard.len())
+    }
+
+    fn robots(&self) -> impl Iterator<Item = RobotId> + use<> {
+        RobotId::all(u16::try_from(self.heard.len()).unwrap_or(u16::MAX))
     }
 
     /// A heartbeat of `robot` (verified as its own) arrived at `now_ns`; `leaving`: it said it
     /// is shutting down. Returns whether the robot is heard now.
-    pub fn heartbeat(&mut self, robot: u16, leaving: bool, now_ns: u64) -> bool {
+    pub fn heartbeat(&mut self, robot: RobotId, leaving: bool, now_ns: u64) -> bool {
         let Some(i) = self.index(robot) else {
             return false;
         };
@@ -65,7 +69,7 @@ impl Attendance {
     }
 
     /// Whether `robot` has been heard since it last left or was held.
-    pub fn heard(&self, robot: u16) -> bool {
+    pub fn heard(&self, robot: RobotId) -> bool {
         self.index(robot).is_some_and(|i| self.heard[i])
     }
 
@@ -73,8 +77,8 @@ impl Attendance {
     /// Every robot must have been heard and be alive, but one heard before and since dead and
     /// silent past the deadline (killed while the swarm came up) is not waited for: it joins
     /// when it comes back, as it would have later in the run.
-    pub fn ready_to_start(&self, alive: impl Fn(u16) -> bool, now_ns: u64) -> bool {
-        (1..=self.heard.len() as u16).all(|r| {
+    pub fn ready_to_start(&self, alive: impl Fn(RobotId) -> bool, now_ns: u64) -> bool {
+        self.robots().all(|r| {
             let live = self.heard(r) && alive(r);
             let gone = !alive(r)
                 && self
@@ -86,14 +90,12 @@ impl Attendance {
     }
 
     /// The robots not heard yet.
-    pub fn missing(&self) -> Vec<u16> {
-        (1..=self.heard.len() as u16)
-            .filter(|&r| !self.heard(r))
-            .collect()
+    pub fn missing(&self) -> Vec<RobotId> {
+        self.robots().filter(|&r| !self.heard(r)).collect()
     }
 
     /// Holds `robot` still until it heartbeats again.
-    pub fn hold(&mut self, runner: &mut WorldRunner, robot: u16) {
+    pub fn hold(&mut self, runner: &mut WorldRunner, robot: RobotId) {
         runner.set_present(robot, false);
         if let Some(i) = self.index(robot) {
             self.heard[i] = false;
@@ -101,8 +103,9 @@ impl Attendance {
     }
 
     /// At a tick's start: robots heard whose nodes are alive join. Returns who joined.
-    pub fn joins(&self, runner: &mut WorldRunner, alive: impl Fn(u16) -> bool) -> Vec<u16> {
-        let joined: Vec<u16> = (1..=self.heard.len() as u16)
+    pub fn joins(&self, runner: &mut WorldRunner, alive: impl Fn(RobotId) -> bool) -> Vec<RobotId> {
+        let joined: Vec<RobotId> = self
+            .robots()
             .filter(|&r| self.heard(r) && !runner.present(r) && alive(r))
             .collect();
         for &r in &joined {
@@ -112,8 +115,13 @@ impl Attendance {
     }
 
     /// Holds still every present robot whose process has died. Returns who was held.
-    pub fn hold_dead(&mut self, runner: &mut WorldRunner, alive: impl Fn(u16) -> bool) -> Vec<u16> {
-        let dead: Vec<u16> = (1..=self.heard.len() as u16)
+    pub fn hold_dead(
+        &mut self,
+        runner: &mut WorldRunner,
+        alive: impl Fn(RobotId) -> bool,
+    ) -> Vec<RobotId> {
+        let dead: Vec<RobotId> = self
+            .robots()
             .filter(|&r| runner.present(r) && !alive(r))
             .collect();
         for &r in &dead {
@@ -127,10 +135,10 @@ impl Attendance {
     pub fn hold_silent(
         &mut self,
         runner: &mut WorldRunner,
-        pending: &mut Vec<u16>,
+        pending: &mut Vec<RobotId>,
         now_ns: u64,
-    ) -> Vec<u16> {
-        let silent: Vec<u16> = pending
+    ) -> Vec<RobotId> {
+        let silent: Vec<RobotId> = pending
             .iter()
             .copied()
             .filter(|&r| {
@@ -154,18 +162,26 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn r(n: u16) -> RobotId {
+        RobotId::new(n).unwrap()
+    }
+
+    fn rs(ns: &[u16]) -> Vec<RobotId> {
+        ns.iter().map(|&n| r(n)).collect()
+    }
+
     #[test]
     fn the_world_starts_without_a_robot_that_died_as_the_swarm_came_up_but_not_one_still_coming() {
         let mut a = Attendance::new(3, 300 * MS);
-        let all_but_3 = |r: u16| r != 3;
-        a.heartbeat(1, false, 0);
-        a.heartbeat(2, false, 0);
+        let all_but_3 = |id: RobotId| id != r(3);
+        a.heartbeat(r(1), false, 0);
+        a.heartbeat(r(2), false, 0);
         assert!(!a.ready_to_start(|_| true, 0), "robot 3 not heard yet");
         assert!(
             !a.ready_to_start(all_but_3, 10 * 1_000 * MS),
             "never heard: it may still be coming"
         );
-        a.heartbeat(3, false, MS);
+        a.heartbeat(r(3), false, MS);
         assert!(a.ready_to_start(|_| true, 2 * MS));
         // robot 3 dies before tick 0 and stays dead
         assert!(
@@ -180,29 +196,29 @@ mod tests {
         let config = SwarmConfig::default();
         let mut runner = WorldRunner::new(&config);
         let mut a = Attendance::new(3, 300 * MS);
-        assert_eq!(a.missing(), vec![1, 2, 3]);
-        assert!(a.heartbeat(1, false, 0));
-        assert!(a.heartbeat(2, false, 0));
-        assert!(!a.heartbeat(3, true, 0), "a leaving robot is not heard");
+        assert_eq!(a.missing(), rs(&[1, 2, 3]));
+        assert!(a.heartbeat(r(1), false, 0));
+        assert!(a.heartbeat(r(2), false, 0));
+        assert!(!a.heartbeat(r(3), true, 0), "a leaving robot is not heard");
         assert_eq!(
-            a.joins(&mut runner, |r| r != 2),
-            vec![1],
+            a.joins(&mut runner, |id| id != r(2)),
+            rs(&[1]),
             "robot 2's node is not alive yet"
         );
-        assert_eq!(a.joins(&mut runner, |_| true), vec![2]);
-        assert_eq!(a.hold_dead(&mut runner, |r| r != 1), vec![1]);
-        assert!(!runner.present(1) && !a.heard(1));
-        let mut pending = vec![2];
+        assert_eq!(a.joins(&mut runner, |_| true), rs(&[2]));
+        assert_eq!(a.hold_dead(&mut runner, |id| id != r(1)), rs(&[1]));
+        assert!(!runner.present(r(1)) && !a.heard(r(1)));
+        let mut pending = rs(&[2]);
         assert!(
             a.hold_silent(&mut runner, &mut pending, 200 * MS)
                 .is_empty()
         );
-        assert_eq!(a.hold_silent(&mut runner, &mut pending, 301 * MS), vec![2]);
-        assert!(pending.is_empty() && !runner.present(2));
+        assert_eq!(a.hold_silent(&mut runner, &mut pending, 301 * MS), rs(&[2]));
+        assert!(pending.is_empty() && !runner.present(r(2)));
         assert!(
-            a.heartbeat(2, false, 400 * MS),
+            a.heartbeat(r(2), false, 400 * MS),
             "heard again, it joins again"
         );
-        assert_eq!(a.joins(&mut runner, |_| true), vec![2]);
+        assert_eq!(a.joins(&mut runner, |_| true), rs(&[2]));
     }
 }

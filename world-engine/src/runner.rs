@@ -2,6 +2,7 @@
 //! step of physics and the record of it all. The world process and the in-process simulator
 //! both drive a [`WorldRunner`], so they produce the same recording.
 
+use formation::RobotId;
 use ipc_types::messages::{
     ActuationFrame, MAX_NEIGHBOURS, NeighbourEntry, PROTOCOL_VERSION, Role, SensorFrame, flag,
     is_set,
@@ -18,7 +19,7 @@ use crate::world::{Command, Reading, World};
 const WORLD_STREAM: u64 = 0;
 
 /// The wire frame of `reading` for robot `id`.
-pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
+pub fn sensor_frame(id: RobotId, reading: &Reading) -> SensorFrame {
     let mut neighbours = [NeighbourEntry::default(); MAX_NEIGHBOURS];
     for (slot, n) in neighbours.iter_mut().zip(&reading.neighbours) {
         *slot = NeighbourEntry {
@@ -32,7 +33,7 @@ pub fn sensor_frame(id: u16, reading: &Reading) -> SensorFrame {
     let (outcome_call, outcome_fed) = reading.outcome.unwrap_or((0, false));
     SensorFrame {
         protocol: PROTOCOL_VERSION,
-        robot_id: id,
+        robot_id: id.get(),
         neighbour_count: reading.neighbours.len().min(MAX_NEIGHBOURS) as u16,
         bump: flag(reading.bump),
         fed_by_light: flag(reading.fed_by_light),
@@ -148,7 +149,7 @@ pub struct WorldRunner {
     actuations: Vec<ActuationRecord>,
     asked: Vec<bool>,
     /// The robot whose latest answer said it leads, if any.
-    pivot: Option<u16>,
+    pivot: Option<RobotId>,
 }
 
 impl WorldRunner {
@@ -185,16 +186,15 @@ impl WorldRunner {
     }
 
     /// Marks robot `id` present or gone (a gone robot holds still and gets no frame).
-    pub fn set_present(&mut self, id: u16, present: bool) {
-        self.world
-            .set_present(usize::from(id).wrapping_sub(1), present);
+    pub fn set_present(&mut self, id: RobotId, present: bool) {
+        self.world.set_present(id.index(), present);
     }
 
     /// Whether robot `id` takes part.
-    pub fn present(&self, id: u16) -> bool {
+    pub fn present(&self, id: RobotId) -> bool {
         self.world
             .bodies()
-            .get(usize::from(id).wrapping_sub(1))
+            .get(id.index())
             .is_some_and(|b| b.present)
     }
 
@@ -203,7 +203,9 @@ impl WorldRunner {
         self.frames.clear();
         self.actuations.clear();
         let mut out = Vec::new();
-        for i in 0..self.world.bodies().len() {
+        let robots = u16::try_from(self.world.bodies().len()).unwrap_or(u16::MAX);
+        for id in RobotId::all(robots) {
+            let i = id.index();
             self.asked[i] = false;
             if !self.world.bodies()[i].present {
                 continue;
@@ -211,7 +213,7 @@ impl WorldRunner {
             let Some(reading) = self.world.sense(i, &mut self.rng) else {
                 continue;
             };
-            let frame = sensor_frame(i as u16 + 1, &reading);
+            let frame = sensor_frame(id, &reading);
             self.frames.push(frame_record(&frame));
             self.asked[i] = true;
             out.push(frame);
@@ -224,7 +226,6 @@ impl WorldRunner {
     /// or why it was refused when it asks for what no body can do.
     pub fn answer(&mut self, a: &ActuationFrame, lockstep: bool) -> Result<bool, AnswerRefused> {
         let tick = self.world.tick();
-        let i = usize::from(a.robot_id).wrapping_sub(1);
         if a.protocol != PROTOCOL_VERSION {
             return Err(AnswerRefused::Protocol(a.protocol));
         }
@@ -233,14 +234,15 @@ impl WorldRunner {
         } else {
             a.tick <= tick
         };
-        if !fits || !self.present(a.robot_id) {
+        let id = RobotId::new(a.robot_id).ok().filter(|&id| self.present(id));
+        let (true, Some(id)) = (fits, id) else {
             return Ok(false);
-        }
+        };
         let cmd = command_of(a)?;
-        self.world.command(i, cmd);
+        self.world.command(id.index(), cmd);
         if a.role == Role::Pivot as u8 {
-            self.pivot = Some(a.robot_id);
-        } else if self.pivot == Some(a.robot_id) {
+            self.pivot = Some(id);
+        } else if self.pivot == Some(id) {
             self.pivot = None;
         }
         self.actuations.retain(|r| r.robot != a.robot_id);
@@ -256,18 +258,15 @@ impl WorldRunner {
     pub fn handout_order(&self, frames: &mut [SensorFrame]) {
         frames.sort_by_key(|f| {
             (
-                Some(f.robot_id) != self.pivot,
+                Some(f.robot_id) != self.pivot.map(RobotId::get),
                 std::cmp::Reverse(f.robot_id),
             )
         });
     }
 
     /// Whether robot `id` was sent a frame this tick.
-    pub fn asked(&self, id: u16) -> bool {
-        self.asked
-            .get(usize::from(id).wrapping_sub(1))
-            .copied()
-            .unwrap_or(false)
+    pub fn asked(&self, id: RobotId) -> bool {
+        self.asked.get(id.index()).copied().unwrap_or(false)
     }
 
     /// Ends the tick: physics, feeding, calls; returns its record (also counted in the stats).
@@ -317,7 +316,7 @@ mod tests {
         let mut config = SwarmConfig::default();
         config.swarm.robots = 4;
         let mut runner = WorldRunner::new(&config);
-        for id in 1..=4 {
+        for id in RobotId::all(4) {
             runner.set_present(id, true);
         }
         let mut frames = runner.frames();
@@ -348,7 +347,7 @@ mod tests {
     fn an_answer_no_body_can_take_is_refused_and_moves_nothing() {
         let config = SwarmConfig::default();
         let mut runner = WorldRunner::new(&config);
-        runner.set_present(1, true);
+        runner.set_present(RobotId::new(1).unwrap(), true);
         let mut absurd = answer_of(1, Role::Follower);
         absurd.torque = f64::NAN;
         let refused = runner.answer(&absurd, true);

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use formation::RobotId;
 use iceoryx2::node::Node;
 use ipc_types::messages::{
     ActuationFrame, Heartbeat, Note, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus, flag,
@@ -78,7 +79,7 @@ pub enum WorldError {
 
 /// The world's link to one robot.
 struct RobotLink {
-    id: u16,
+    id: RobotId,
     frames: Sender<SensorFrame>,
     actuations: Receiver<ActuationFrame>,
     wake: WakeNotifier,
@@ -101,12 +102,13 @@ impl WorldPorts {
     fn open(node: &Node<Transport>, ns: &Namespace, robots: u16) -> Result<Self, IpcError> {
         let limits = ServiceLimits::for_swarm(robots);
         let mut links = Vec::with_capacity(usize::from(robots));
-        for id in 1..=robots {
+        for id in RobotId::all(robots) {
+            let n = id.get();
             links.push(RobotLink {
                 id,
-                frames: services::sender(&services::sensors(node, &limits, id)?)?,
-                actuations: services::receiver(&services::actuation(node, &limits, id)?)?,
-                wake: services::notifier(&services::wake(node, &limits, &robot_process(id))?)?,
+                frames: services::sender(&services::sensors(node, &limits, n)?)?,
+                actuations: services::receiver(&services::actuation(node, &limits, n)?)?,
+                wake: services::notifier(&services::wake(node, &limits, &robot_process(n))?)?,
             });
         }
         Ok(Self {
@@ -138,7 +140,7 @@ impl WorldPorts {
     }
 
     /// Sends the current tick's frames, in the order to hand them out; returns who was asked.
-    fn send_frames(&self, runner: &mut WorldRunner, wake: bool) -> Vec<u16> {
+    fn send_frames(&self, runner: &mut WorldRunner, wake: bool) -> Vec<RobotId> {
         let mut pending = Vec::new();
         let mut frames = runner.frames();
         runner.handout_order(&mut frames);
@@ -257,8 +259,9 @@ impl World<'_> {
                     .attendance
                     .ready_to_start(|r| liveness.seen_alive(r), monotonic_ns())
             {
-                let gone: Vec<u16> = (1..=self.config.swarm.robots)
+                let gone: Vec<u16> = RobotId::all(self.config.swarm.robots)
                     .filter(|&r| !liveness.seen_alive(r))
+                    .map(RobotId::get)
                     .collect();
                 if !gone.is_empty() {
                     warn!(
@@ -269,7 +272,12 @@ impl World<'_> {
                 return Ok(());
             }
             if started.elapsed() >= timeout {
-                let missing = self.attendance.missing();
+                let missing: Vec<u16> = self
+                    .attendance
+                    .missing()
+                    .into_iter()
+                    .map(RobotId::get)
+                    .collect();
                 warn!(
                     ?missing,
                     "starting without robots that did not come up in time"
@@ -290,7 +298,7 @@ impl World<'_> {
             .attendance
             .hold_dead(&mut self.runner, |r| liveness.alive(r))
         {
-            warn!(robot = r, tick, "{}", Held::Dead);
+            warn!(robot = r.get(), tick, "{}", Held::Dead);
         }
     }
 
@@ -304,11 +312,11 @@ impl World<'_> {
             .attendance
             .joins(&mut self.runner, |r| liveness.alive(r))
         {
-            info!(robot = r, tick, "robot joins");
+            info!(robot = r.get(), tick, "robot joins");
         }
         self.hold_the_dead();
         let robots = self.config.swarm.robots;
-        if self.clock.waits_for_answers() && (1..=robots).all(|r| !self.runner.present(r)) {
+        if self.clock.waits_for_answers() && RobotId::all(robots).all(|r| !self.runner.present(r)) {
             return self.idle();
         }
         // SIGINT and SIGTERM are read in the waits: a tick whose answers were all in before
@@ -345,7 +353,7 @@ impl World<'_> {
     /// Real time: takes the answers until the next tick is due, on a timer (in real time no
     /// robot wakes the world; a WaitSet's epoll, the wait of old, rounded its timeout up to
     /// the next millisecond and paced 1 kHz ticks unevenly).
-    fn await_due(&mut self, pending: &mut Vec<u16>, due: Instant) -> Result<(), WorldError> {
+    fn await_due(&mut self, pending: &mut Vec<RobotId>, due: Instant) -> Result<(), WorldError> {
         loop {
             let ports = &mut self.ports;
             ports
@@ -365,7 +373,7 @@ impl World<'_> {
 
     /// Lockstep: waits for every present robot's answer, holding still the dead, those silent
     /// past the liveness deadline and those that miss the answer deadline.
-    fn await_answers(&mut self, pending: &mut Vec<u16>) -> Result<(), WorldError> {
+    fn await_answers(&mut self, pending: &mut Vec<RobotId>) -> Result<(), WorldError> {
         let tick = self.runner.world().tick();
         let deadline = Duration::from_millis(self.config.swarm.answer_deadline_ms);
         let asked = Instant::now();
@@ -380,7 +388,7 @@ impl World<'_> {
             }
             if asked.elapsed() >= deadline {
                 for &r in pending.iter() {
-                    warn!(robot = r, tick, "{}", Held::Late);
+                    warn!(robot = r.get(), tick, "{}", Held::Late);
                     self.attendance.hold(&mut self.runner, r);
                 }
                 return Ok(());
@@ -391,7 +399,7 @@ impl World<'_> {
                 self.drain_heartbeats();
                 let now = monotonic_ns();
                 for r in self.attendance.hold_silent(&mut self.runner, pending, now) {
-                    warn!(robot = r, tick, "{}", Held::Silent);
+                    warn!(robot = r.get(), tick, "{}", Held::Silent);
                 }
             }
             pending.retain(|&r| self.runner.present(r));
@@ -499,7 +507,8 @@ impl Inbox {
         // their way, or its pid taken by another process, then speak for nobody
         if liveness.listings() != self.listings_seen {
             self.listings_seen = liveness.listings();
-            self.holders.forget_the_dead(|r| liveness.alive(r));
+            self.holders
+                .forget_the_dead(|r| RobotId::new(r).is_ok_and(|id| liveness.alive(id)));
         }
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.heartbeats.receive() else {
@@ -510,9 +519,12 @@ impl Inbox {
             if hb.protocol != PROTOCOL_VERSION || !self.verified_as(origin, hb.robot_id) {
                 continue;
             }
+            let Ok(id) = RobotId::new(hb.robot_id) else {
+                continue;
+            };
             let leaving = hb.status == Status::Leaving as u8;
-            if attendance.heartbeat(hb.robot_id, leaving, now_ns) {
-                liveness.watch(hb.robot_id, publisher_pid(origin));
+            if attendance.heartbeat(id, leaving, now_ns) {
+                liveness.watch(id, publisher_pid(origin));
             }
         }
     }
@@ -522,7 +534,7 @@ impl Inbox {
     fn take_answers(
         &mut self,
         links: &[RobotLink],
-        pending: &mut Vec<u16>,
+        pending: &mut Vec<RobotId>,
         runner: &mut WorldRunner,
         lockstep: bool,
     ) {
@@ -533,13 +545,13 @@ impl Inbox {
                 };
                 let (a, origin) = (*sample, sample.origin());
                 drop(sample);
-                if a.robot_id != l.id || !self.verified_as(origin, l.id) {
+                if a.robot_id != l.id.get() || !self.verified_as(origin, l.id.get()) {
                     continue;
                 }
                 match runner.answer(&a, lockstep) {
                     Ok(true) => pending.retain(|&p| p != l.id),
                     Ok(false) => {}
-                    Err(why) => warn!(robot = l.id, tick = a.tick, %why, "refused an answer"),
+                    Err(why) => warn!(robot = l.id.get(), tick = a.tick, %why, "refused an answer"),
                 }
             }
         }
@@ -695,11 +707,8 @@ impl Liveness {
     }
 
     /// Watches `pid` as robot `id`'s process from now on.
-    fn watch(&self, id: u16, pid: u32) {
-        if let Some(slot) = usize::from(id)
-            .checked_sub(1)
-            .and_then(|i| self.pids.get(i))
-        {
+    fn watch(&self, id: RobotId, pid: u32) {
+        if let Some(slot) = self.pids.get(id.index()) {
             slot.store(pid, Ordering::Release);
         }
     }
@@ -710,17 +719,17 @@ impl Liveness {
     }
 
     /// Whether a listing has shown robot `id`'s node alive.
-    fn seen_alive(&self, id: u16) -> bool {
+    fn seen_alive(&self, id: RobotId) -> bool {
         self.listings.load(Ordering::Acquire) > 0 && self.alive(id)
     }
 
     /// Whether robot `id`'s node is alive; `true` until the first listing is in.
-    fn alive(&self, id: u16) -> bool {
+    fn alive(&self, id: RobotId) -> bool {
         if self.listings.load(Ordering::Acquire) == 0 {
             return true;
         }
-        id.checked_sub(1)
-            .is_some_and(|i| i < 64 && self.alive.load(Ordering::Acquire) & (1 << i) != 0)
+        let i = id.index();
+        i < 64 && self.alive.load(Ordering::Acquire) & (1 << i) != 0
     }
 }
 

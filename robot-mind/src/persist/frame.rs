@@ -4,6 +4,8 @@
 
 use std::ops::Range;
 
+use formation::RobotId;
+
 /// The first bytes of a journal.
 pub const JOURNAL_MAGIC: &[u8; 8] = b"CIRBAJNL";
 /// The first bytes of a snapshot.
@@ -54,23 +56,23 @@ pub enum HeaderError {
 }
 
 /// The header of a journal of robot `robot` whose earlier records went up to `seq_floor`.
-pub fn journal_header(robot: u16, seq_floor: u64) -> [u8; JOURNAL_HEADER] {
+pub fn journal_header(robot: RobotId, seq_floor: u64) -> [u8; JOURNAL_HEADER] {
     let mut h = [0u8; JOURNAL_HEADER];
     h[..8].copy_from_slice(JOURNAL_MAGIC);
     h[8..10].copy_from_slice(&JOURNAL_FORMAT.to_le_bytes());
     h[10..12].copy_from_slice(&STATE_ENCODING.to_le_bytes());
-    h[12..14].copy_from_slice(&robot.to_le_bytes());
+    h[12..14].copy_from_slice(&robot.get().to_le_bytes());
     h[16..24].copy_from_slice(&seq_floor.to_le_bytes());
     h
 }
 
 /// The header of a snapshot of robot `robot`.
-pub fn snapshot_header(robot: u16) -> [u8; SHORT_HEADER] {
+pub fn snapshot_header(robot: RobotId) -> [u8; SHORT_HEADER] {
     let mut h = [0u8; SHORT_HEADER];
     h[..8].copy_from_slice(SNAPSHOT_MAGIC);
     h[8..10].copy_from_slice(&SNAPSHOT_FORMAT.to_le_bytes());
     h[10..12].copy_from_slice(&STATE_ENCODING.to_le_bytes());
-    h[12..14].copy_from_slice(&robot.to_le_bytes());
+    h[12..14].copy_from_slice(&robot.get().to_le_bytes());
     h
 }
 
@@ -269,13 +271,13 @@ mod tests {
 
     #[test]
     fn headers_round_trip_and_strangers_are_refused() {
-        let h = journal_header(3, 77);
+        let h = journal_header(RobotId::new(3).unwrap(), 77);
         let read = read_header(&h, JOURNAL_MAGIC).unwrap();
         assert_eq!(
             (read.format, read.robot, read.len, read.seq_floor),
             (2, 3, 24, 77)
         );
-        let s = snapshot_header(3);
+        let s = snapshot_header(RobotId::new(3).unwrap());
         assert_eq!(read_header(&s, SNAPSHOT_MAGIC).unwrap().len, 16);
         assert_eq!(read_header(&s, JOURNAL_MAGIC), Err(HeaderError::NotOurs));
         let mut old = s;

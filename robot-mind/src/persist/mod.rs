@@ -213,14 +213,14 @@ fn checked_header(
     name: &str,
     bytes: &[u8],
     magic: &'static [u8; 8],
-    robot: u16,
+    robot: RobotId,
 ) -> Result<Result<Header, HeaderError>, PersistError> {
     let header = read_header(bytes, magic);
     match header {
-        Ok(h) if h.robot != robot => Err(PersistError::WrongRobot {
+        Ok(h) if h.robot != robot.get() => Err(PersistError::WrongRobot {
             path: store.path_of(name),
             found: h.robot,
-            expected: robot,
+            expected: robot.get(),
         }),
         Err(HeaderError::Version { format, encoding }) => Err(PersistError::WrongVersion {
             path: store.path_of(name),
@@ -231,7 +231,11 @@ fn checked_header(
     }
 }
 
-fn read_snapshot(store: &impl Store, name: &str, robot: u16) -> Result<SnapshotRead, PersistError> {
+fn read_snapshot(
+    store: &impl Store,
+    name: &str,
+    robot: RobotId,
+) -> Result<SnapshotRead, PersistError> {
     let Some(bytes) = store
         .read(name)
         .map_err(|e| io_err(store, "read", name, e))?
@@ -281,7 +285,7 @@ fn decode_entry(payload: &[u8]) -> Option<JournalEntry> {
     postcard::from_bytes::<JournalEntry>(payload).ok()
 }
 
-fn read_journal_file(store: &impl Store, robot: u16) -> Result<JournalRead, PersistError> {
+fn read_journal_file(store: &impl Store, robot: RobotId) -> Result<JournalRead, PersistError> {
     let Some(bytes) = store
         .read(JOURNAL)
         .map_err(|e| io_err(store, "read", JOURNAL, e))?
@@ -355,9 +359,9 @@ struct Reading {
     reserved: Option<u64>,
 }
 
-fn reservation(robot: u16, up_to: u64) -> Vec<u8> {
+fn reservation(robot: RobotId, up_to: u64) -> Vec<u8> {
     let mut bytes = RESERVE_MAGIC.to_vec();
-    bytes.extend_from_slice(&robot.to_le_bytes());
+    bytes.extend_from_slice(&robot.get().to_le_bytes());
     bytes.extend_from_slice(&[0; 6]);
     bytes.extend_from_slice(&up_to.to_le_bytes());
     let crc = crc32fast::hash(&bytes);
@@ -365,7 +369,7 @@ fn reservation(robot: u16, up_to: u64) -> Vec<u8> {
     bytes
 }
 
-fn read_reservation(store: &impl Store, robot: u16) -> Result<Option<u64>, PersistError> {
+fn read_reservation(store: &impl Store, robot: RobotId) -> Result<Option<u64>, PersistError> {
     let Some(b) = store
         .read(RESERVE)
         .map_err(|e| io_err(store, "read", RESERVE, e))?
@@ -374,7 +378,7 @@ fn read_reservation(store: &impl Store, robot: u16) -> Result<Option<u64>, Persi
     };
     // a damaged reservation, or another robot's, reserves nothing: the other files still
     // bound the numbers used
-    let ours = b.len() == 28 && &b[..8] == RESERVE_MAGIC && b[8..10] == robot.to_le_bytes();
+    let ours = b.len() == 28 && &b[..8] == RESERVE_MAGIC && b[8..10] == robot.get().to_le_bytes();
     if !ours || crc32fast::hash(&b[..24]).to_le_bytes() != b[24..28] {
         return Ok(None);
     }
@@ -383,7 +387,7 @@ fn read_reservation(store: &impl Store, robot: u16) -> Result<Option<u64>, Persi
     Ok(Some(u64::from_le_bytes(n)))
 }
 
-fn read_all(store: &impl Store, robot: u16) -> Result<Reading, PersistError> {
+fn read_all(store: &impl Store, robot: RobotId) -> Result<Reading, PersistError> {
     Ok(Reading {
         current: read_snapshot(store, SNAPSHOT, robot)?,
         previous: read_snapshot(store, PREVIOUS_SNAPSHOT, robot)?,
@@ -494,7 +498,7 @@ pub fn snapshot_contents(bytes: &[u8]) -> Option<(u64, ConceptualMemory)> {
 
 /// What robot `robot` would restore from `store`, read without changing anything.
 pub fn restore_from(store: &impl Store, robot: RobotId) -> Result<Restored, PersistError> {
-    Ok(read_all(store, robot.get())?.restored())
+    Ok(read_all(store, robot)?.restored())
 }
 
 /// What robot `robot` would restore from the state directory `state`, read without changing
@@ -529,7 +533,7 @@ fn framed_entries<'a>(entries: impl IntoIterator<Item = &'a JournalEntry>) -> Ve
 #[derive(Debug)]
 pub struct Journal<S: Store> {
     store: S,
-    robot: u16,
+    robot: RobotId,
     next_seq: u64,
     /// The last record written (or restored).
     last_written: u64,
@@ -566,7 +570,6 @@ impl<S: Store> Journal<S> {
         robot: RobotId,
         compact_every: usize,
     ) -> Result<(Self, Restored), PersistError> {
-        let robot = robot.get();
         let reading = read_all(&store, robot)?;
         let mut restored = reading.restored();
         let base = restored.snapshot_seq;

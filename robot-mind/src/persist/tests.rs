@@ -257,7 +257,7 @@ fn a_journal_emptied_before_any_snapshot_never_gives_its_numbers_again() {
 #[test]
 fn a_journal_of_the_first_format_is_read_and_written_again_in_the_new_one() {
     let all = changes(4);
-    let mut old = frame::snapshot_header(1).to_vec();
+    let mut old = frame::snapshot_header(RobotId::new(1).unwrap()).to_vec();
     old[..8].copy_from_slice(JOURNAL_MAGIC);
     old.extend(framed_entries(
         &all.iter()

@@ -11,7 +11,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use formation::{Bounds, Epoch, GroupGains};
+use formation::{Bounds, Epoch, GroupGains, RobotId};
 use ipc_types::messages::{ActuationFrame, GroupBroadcast, RoundReport};
 use robot_mind::memory::{ConceptualMemory, Learned};
 use robot_mind::persist::{
@@ -127,12 +127,12 @@ impl Checker {
 
     /// Robot `by` (or a process in its name) sent broadcast `b`; `genuine`: its own member
     /// sent it, not an impostor.
-    pub fn broadcast_sent(&mut self, at_ns: u64, by: u16, b: &GroupBroadcast, genuine: bool) {
+    pub fn broadcast_sent(&mut self, at_ns: u64, by: RobotId, b: &GroupBroadcast, genuine: bool) {
         if b.kind != 0 {
             return;
         }
         let pivot = (b.epoch & 0xffff) as u16;
-        if pivot != by {
+        if pivot != by.get() {
             if genuine {
                 let e = Epoch::from_wire(b.epoch);
                 self.fail(
@@ -170,7 +170,7 @@ impl Checker {
     pub fn applied(
         &mut self,
         at_ns: u64,
-        robot: u16,
+        robot: RobotId,
         report: &RoundReport,
         gains: Option<GroupGains>,
     ) {
@@ -178,21 +178,21 @@ impl Checker {
         match self.closed.get(&key) {
             None => {
                 let what = format!(
-                    "robot-{robot} applied round {} of epoch {:#x}, which its pivot never closed",
+                    "{robot} applied round {} of epoch {:#x}, which its pivot never closed",
                     report.round, report.epoch
                 );
                 self.fail(at_ns, what);
             }
             Some(closed) if !gains.is_some_and(|g| closed.iter().any(|(c, _)| *c == g)) => {
                 let what = format!(
-                    "robot-{robot} applied round {} of epoch {:#x} with gains {gains:?}, not the {closed:?} its pivot closed",
+                    "{robot} applied round {} of epoch {:#x} with gains {gains:?}, not the {closed:?} its pivot closed",
                     report.round, report.epoch
                 );
                 self.fail(at_ns, what);
             }
             Some(_) => {}
         }
-        if let Some(a) = self.applied.get_mut(usize::from(robot) - 1) {
+        if let Some(a) = self.applied.get_mut(robot.index()) {
             a.insert(
                 report.round,
                 AppliedRound {
@@ -205,13 +205,13 @@ impl Checker {
     }
 
     /// Robot `robot` answered the world with `a`.
-    pub fn actuation(&mut self, at_ns: u64, robot: u16, a: &ActuationFrame) {
+    pub fn actuation(&mut self, at_ns: u64, robot: RobotId, a: &ActuationFrame) {
         let (kp, kd) = self.bounds.clamp(a.kp, a.kd);
         if kp != a.kp || kd != a.kd {
             self.fail(
                 at_ns,
                 format!(
-                    "robot-{robot} drove with kp {}, kd {}: outside their saturation",
+                    "{robot} drove with kp {}, kd {}: outside their saturation",
                     a.kp, a.kd
                 ),
             );
@@ -220,19 +220,19 @@ impl Checker {
             self.fail(
                 at_ns,
                 format!(
-                    "robot-{robot} commanded torque {} and speed {}",
+                    "{robot} commanded torque {} and speed {}",
                     a.torque, a.speed
                 ),
             );
         }
     }
 
-    fn truth(&mut self, robot: u16) -> &mut JournalTruth {
-        &mut self.journals[usize::from(robot) - 1]
+    fn truth(&mut self, robot: RobotId) -> &mut JournalTruth {
+        &mut self.journals[robot.index()]
     }
 
     /// Robot `robot`'s journal took the whole appends `appended`.
-    pub fn appended(&mut self, at_ns: u64, robot: u16, appended: Vec<Vec<u8>>) {
+    pub fn appended(&mut self, at_ns: u64, robot: RobotId, appended: Vec<Vec<u8>>) {
         let mut reused = Vec::new();
         let t = self.truth(robot);
         for bytes in appended {
@@ -253,21 +253,21 @@ impl Checker {
         for seq in reused {
             self.fail(
                 at_ns,
-                format!("robot-{robot} used journal sequence number {seq} twice"),
+                format!("{robot} used journal sequence number {seq} twice"),
             );
         }
     }
 
     /// Robot `robot` was killed in the middle of an append: numbers below `next_seq` were
     /// handed out, though their records never reached the file whole.
-    pub fn torn(&mut self, robot: u16, next_seq: u64) {
+    pub fn torn(&mut self, robot: RobotId, next_seq: u64) {
         let t = self.truth(robot);
         t.max_assigned = t.max_assigned.max(next_seq.saturating_sub(1));
     }
 
     /// Robot `robot`'s file `file` is about to be damaged; `store` holds the files before the
     /// damage.
-    pub fn damaging(&mut self, robot: u16, store: &MemStore, file: &'static str) {
+    pub fn damaging(&mut self, robot: RobotId, store: &MemStore, file: &'static str) {
         let t = self.truth(robot);
         if let Some(bytes) = store.file(file) {
             t.before_damage
@@ -278,7 +278,7 @@ impl Checker {
 
     /// What robot `robot` must restore from `store` (its files as they are, damage included):
     /// every record written that has an intact copy, a snapshot's or the journal's.
-    fn expected(&mut self, robot: u16, store: &MemStore) -> (ConceptualMemory, BTreeSet<u64>) {
+    fn expected(&mut self, robot: RobotId, store: &MemStore) -> (ConceptualMemory, BTreeSet<u64>) {
         let t = self.truth(robot).clone();
         let damaged_snapshots = t.damaged_snapshots(store);
         let damaged = t.damaged(store);
@@ -315,7 +315,7 @@ impl Checker {
 
     /// Whether the journal of `store` holds every record written after the previous snapshot,
     /// as it must for a damaged newest snapshot to cost nothing.
-    fn journal_keeps_enough(&mut self, at_ns: u64, robot: u16, store: &MemStore) {
+    fn journal_keeps_enough(&mut self, at_ns: u64, robot: RobotId, store: &MemStore) {
         let t = self.truth(robot).clone();
         if !t.before_damage.is_empty() {
             return;
@@ -335,7 +335,7 @@ impl Checker {
                 .and_then(snapshot_contents)
                 .map(|(s, _)| s);
             let what = format!(
-                "robot-{robot}'s journal lacks record {missing}, written after its previous snapshot (at {prev}; newest at {current:?}; journal holds {:?}; written {:?})",
+                "{robot}'s journal lacks record {missing}, written after its previous snapshot (at {prev}; newest at {current:?}; journal holds {:?}; written {:?})",
                 held.iter().take(8).collect::<Vec<_>>(),
                 t.written.keys().take(8).collect::<Vec<_>>()
             );
@@ -344,13 +344,13 @@ impl Checker {
     }
 
     /// Robot `robot` restored `restored` from `store` (its files before it opened them).
-    pub fn restored(&mut self, at_ns: u64, robot: u16, store: &MemStore, restored: &Restored) {
+    pub fn restored(&mut self, at_ns: u64, robot: RobotId, store: &MemStore, restored: &Restored) {
         self.journal_keeps_enough(at_ns, robot, store);
         let (memory, recovered) = self.expected(robot, store);
         if restored.memory != memory {
             let t = self.truth(robot);
             let what = format!(
-                "robot-{robot} restored a memory other than its intact records give ({} written, {} recoverable, damaged {:?} and {:?})",
+                "{robot} restored a memory other than its intact records give ({} written, {} recoverable, damaged {:?} and {:?})",
                 t.written.len(),
                 recovered.len(),
                 t.damaged(store),
@@ -364,7 +364,7 @@ impl Checker {
             self.fail(
                 at_ns,
                 format!(
-                    "robot-{robot} would number its next record {} though {max} was used",
+                    "{robot} would number its next record {} though {max} was used",
                     restored.next_seq
                 ),
             );
@@ -375,8 +375,8 @@ impl Checker {
     }
 
     /// The rounds robot `robot` applied.
-    pub fn applied_rounds(&self, robot: u16) -> &BTreeMap<u64, AppliedRound> {
-        &self.applied[usize::from(robot) - 1]
+    pub fn applied_rounds(&self, robot: RobotId) -> &BTreeMap<u64, AppliedRound> {
+        &self.applied[robot.index()]
     }
 
     /// Records that a liveness check failed.

@@ -6,7 +6,7 @@
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
-use formation::{Bounds, MemberSet};
+use formation::{Bounds, MemberSet, RobotId};
 use ipc_types::Origin;
 use ipc_types::messages::{GroupBroadcast, Heartbeat, SensorFrame};
 use rand::rngs::ChaCha8Rng;
@@ -48,13 +48,22 @@ const SUBSCRIBER_BUFFER: usize = 4;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Dest {
     World,
-    Robot(u16),
+    Robot(RobotId),
+}
+
+impl std::fmt::Display for Dest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Dest::World => f.write_str("the world"),
+            Dest::Robot(id) => write!(f, "{id}"),
+        }
+    }
 }
 
 #[derive(Debug)]
 enum Event {
     Start {
-        robot: u16,
+        robot: RobotId,
     },
     WorldTick {
         tick_gen: u64,
@@ -67,30 +76,30 @@ enum Event {
         life: u32,
     },
     Timer {
-        robot: u16,
+        robot: RobotId,
         life: u32,
     },
     Listing {
-        robot: u16,
+        robot: RobotId,
         life: u32,
         periodic: bool,
     },
     WorldSees,
     Fault(usize),
     Resume {
-        robot: u16,
+        robot: RobotId,
         life: u32,
     },
     KillIfArmed {
-        robot: u16,
+        robot: RobotId,
         life: u32,
     },
     ImpostorSends {
-        robot: u16,
+        robot: RobotId,
         life: u32,
     },
     ImpostorEnds {
-        robot: u16,
+        robot: RobotId,
         life: u32,
     },
 }
@@ -135,7 +144,7 @@ enum Life {
 }
 
 struct SimRobot {
-    id: u16,
+    id: RobotId,
     life: Life,
     /// Its files while it is not running (while it runs, its journal holds them).
     store: Option<MemStore>,
@@ -171,7 +180,7 @@ struct SimWorld {
     listed: bool,
     started: bool,
     in_tick: bool,
-    pending: Vec<u16>,
+    pending: Vec<RobotId>,
     asked_at: u64,
     tick_gen: u64,
     last_frames: Vec<Option<Box<SensorFrame>>>,
@@ -296,7 +305,7 @@ impl Sim {
             queue: BinaryHeap::new(),
             seq: 0,
             world,
-            robots: (1..=robots).map(robot).collect(),
+            robots: RobotId::all(robots).map(robot).collect(),
             genuine: Genuine::default(),
             policy: RespawnPolicy::default(),
             links: vec![0; slots * slots],
@@ -339,8 +348,8 @@ impl Sim {
         }
     }
 
-    fn robot(&mut self, id: u16) -> &mut SimRobot {
-        &mut self.robots[usize::from(id) - 1]
+    fn robot(&mut self, id: RobotId) -> &mut SimRobot {
+        &mut self.robots[id.index()]
     }
 
     /// The life of the process that holds the identity `from` names now (0 for the world and
@@ -373,7 +382,7 @@ impl Sim {
 
     /// Runs the schedule to its end and checks what it must.
     pub fn run(mut self) -> Outcome {
-        for id in 1..=self.schedule.robots {
+        for id in RobotId::all(self.schedule.robots) {
             let at = self.rng.random_range(0..40) * MS;
             self.at(at, Event::Start { robot: id });
         }

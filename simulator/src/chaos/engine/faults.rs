@@ -1,5 +1,6 @@
 //! The schedule's faults, carried out on the simulated processes and their files.
 
+use formation::RobotId;
 use ipc_types::Origin;
 use rand::RngExt;
 
@@ -24,13 +25,21 @@ impl Sim {
                     self.kill(r, false);
                 }
             }
-            Fault::KillMidWrite { robot, cut } => self.arm_mid_write(robot, cut),
+            Fault::KillMidWrite { robot, cut } => {
+                if let Ok(id) = RobotId::new(robot) {
+                    self.arm_mid_write(id, cut);
+                }
+            }
             Fault::Stop { robot, for_ns } => {
                 if let Some(r) = self.target(robot) {
                     self.stop(r, for_ns);
                 }
             }
-            Fault::Damage { robot, how } => self.damage(robot, how),
+            Fault::Damage { robot, how } => {
+                if let Ok(id) = RobotId::new(robot) {
+                    self.damage(id, how);
+                }
+            }
             Fault::Foreign {
                 forgery,
                 channel,
@@ -41,17 +50,25 @@ impl Sim {
                 robot,
                 for_ns,
                 count,
-            } => self.impostor(robot, for_ns, count),
+            } => {
+                if let Ok(id) = RobotId::new(robot) {
+                    self.impostor(id, for_ns, count);
+                }
+            }
         }
     }
 
     /// The running robot a fault strikes: `robot`, or for 0 the pivot of the moment.
-    fn target(&self, robot: u16) -> Option<u16> {
-        let id = if robot == 0 { self.pivot_now()? } else { robot };
-        self.robots[usize::from(id) - 1].running().then_some(id)
+    fn target(&self, robot: u16) -> Option<RobotId> {
+        let id = if robot == 0 {
+            self.pivot_now()?
+        } else {
+            RobotId::new(robot).ok()?
+        };
+        self.robots.get(id.index())?.running().then_some(id)
     }
 
-    fn stop(&mut self, id: u16, for_ns: u64) {
+    fn stop(&mut self, id: RobotId, for_ns: u64) {
         let life = self.robot(id).life_no;
         if let Life::Running { stopped, .. } = &mut self.robot(id).life {
             if *stopped {
@@ -64,7 +81,7 @@ impl Sim {
 
     /// SIGCONT: a stopped robot takes what came meanwhile, as its process would after its wait:
     /// broadcasts, relays, sensor frames, then its housekeeping.
-    pub(super) fn resume(&mut self, id: u16, life: u32) {
+    pub(super) fn resume(&mut self, id: RobotId, life: u32) {
         self.disturbed();
         if self.robot(id).life_no != life {
             return;
@@ -76,7 +93,7 @@ impl Sim {
             }
             _ => return,
         };
-        self.trace(|| format!("robot-{id} resumes with {} samples waiting", held.len()));
+        self.trace(|| format!("{id} resumes with {} samples waiting", held.len()));
         let order = |m: &Msg| match m {
             Msg::Broadcast(_) => 0,
             Msg::Relay(_) => 1,
@@ -105,7 +122,7 @@ impl Sim {
         );
     }
 
-    fn arm_mid_write(&mut self, id: u16, cut: usize) {
+    fn arm_mid_write(&mut self, id: RobotId, cut: usize) {
         let life = self.robot(id).life_no;
         let Life::Running { member, .. } = &mut self.robot(id).life else {
             return;
@@ -117,14 +134,14 @@ impl Sim {
         self.at(self.now + 100 * MS, Event::KillIfArmed { robot: id, life });
     }
 
-    pub(super) fn kill_if_armed(&mut self, id: u16, life: u32) {
+    pub(super) fn kill_if_armed(&mut self, id: RobotId, life: u32) {
         if self.robot(id).life_no == life {
             self.kill(id, false);
         }
     }
 
     /// Damages robot `id`'s files, first killing it if it runs: files are damaged at rest.
-    fn damage(&mut self, id: u16, how: Damage) {
+    fn damage(&mut self, id: RobotId, how: Damage) {
         if self.robot(id).running() {
             self.kill(id, false);
         }
@@ -145,7 +162,7 @@ impl Sim {
 
     fn damage_file(
         &mut self,
-        id: u16,
+        id: RobotId,
         store: &mut robot_mind::persist::MemStore,
         file: &'static str,
         header: usize,
@@ -206,14 +223,15 @@ impl Sim {
     /// Sends a forged message where its service takes it.
     fn post(&mut self, at: u64, from: Origin, channel: Channel, robot: u16, msg: Msg) {
         let robots = self.schedule.robots;
+        let one = |n: u16| RobotId::new(n.clamp(1, robots)).ok().map(Dest::Robot);
         let dests: Vec<Dest> = match (&msg, channel) {
-            (Msg::Relay(r), _) => vec![Dest::Robot(r.to.clamp(1, robots))],
-            (Msg::Frame(_), _) => vec![Dest::Robot(robot)],
+            (Msg::Relay(r), _) => one(r.to).into_iter().collect(),
+            (Msg::Frame(_), _) => one(robot).into_iter().collect(),
             (Msg::Actuation(_), _) => vec![Dest::World],
             (Msg::Heartbeat(_), _) => std::iter::once(Dest::World)
-                .chain((1..=robots).map(Dest::Robot))
+                .chain(RobotId::all(robots).map(Dest::Robot))
                 .collect(),
-            (Msg::Broadcast(_), _) => (1..=robots).map(Dest::Robot).collect(),
+            (Msg::Broadcast(_), _) => RobotId::all(robots).map(Dest::Robot).collect(),
         };
         let life = self.life_of(from);
         for to in dests {
@@ -231,7 +249,7 @@ impl Sim {
 
     /// Robot `id` is killed, and until it restarts another process holds its identity and
     /// speaks in its name.
-    fn impostor(&mut self, id: u16, for_ns: u64, count: u16) {
+    fn impostor(&mut self, id: RobotId, for_ns: u64, count: u16) {
         if self.robot(id).running() {
             self.kill(id, false);
         }
@@ -249,7 +267,7 @@ impl Sim {
         self.at(sees, Event::WorldSees);
     }
 
-    pub(super) fn impostor_sends(&mut self, id: u16, life: u32) {
+    pub(super) fn impostor_sends(&mut self, id: RobotId, life: u32) {
         if self.robot(id).life_no != life || !matches!(self.robot(id).life, Life::Impostor) {
             return;
         }
@@ -273,22 +291,22 @@ impl Sim {
             to,
             robots,
             &self.genuine,
-            Some(id),
+            Some(id.get()),
         );
         if let Msg::Broadcast(b) = &msg {
             self.check.broadcast_sent(self.now, id, b, false);
         }
         self.outcome.forged += 1;
-        self.post(self.now, Origin::Robot(id), channel, to, msg);
+        self.post(self.now, Origin::Robot(id.get()), channel, to, msg);
     }
 
-    pub(super) fn impostor_ends(&mut self, id: u16, life: u32) {
+    pub(super) fn impostor_ends(&mut self, id: RobotId, life: u32) {
         if self.robot(id).life_no != life || !matches!(self.robot(id).life, Life::Impostor) {
             return;
         }
         self.robot(id).life = Life::Down;
         self.disturbed();
-        self.trace(|| format!("the impostor of robot-{id} dies"));
+        self.trace(|| format!("the impostor of {id} dies"));
         // its process is gone: the world and the robots find out as for any death
         self.others_find_out_death_of(id);
     }

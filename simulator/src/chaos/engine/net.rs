@@ -1,6 +1,7 @@
 //! The network between the simulated processes: a few microseconds a hop, the order of each
 //! link kept, and while the schedule's faults last, messages lost, doubled and held back.
 
+use formation::RobotId;
 use ipc_types::Origin;
 use rand::RngExt;
 
@@ -17,7 +18,7 @@ impl Sim {
         };
         let to = match to {
             Dest::World => 0,
-            Dest::Robot(r) => usize::from(r),
+            Dest::Robot(r) => usize::from(r.get()),
         };
         (from < n && to < n).then_some(from * n + to)
     }
@@ -27,7 +28,7 @@ impl Sim {
         let net = self.schedule.net;
         let faulty = self.now < self.schedule.window_ns && !net.none();
         if faulty && self.rng.random_bool(net.drop) {
-            self.trace(|| format!("lost on the way to {to:?}"));
+            self.trace(|| format!("lost on the way to {to}"));
             return;
         }
         let mut at = self.now + 3_000 + self.rng.random_range(0..20_000);
@@ -65,9 +66,9 @@ impl Sim {
         );
     }
 
-    /// Sends `msg` from `from` to every robot but `except` (0: to all).
-    pub(super) fn send_to_robots(&mut self, from: Origin, except: u16, msg: &Msg) {
-        for r in 1..=self.schedule.robots {
+    /// Sends `msg` from `from` to every robot but `except`.
+    pub(super) fn send_to_robots(&mut self, from: Origin, except: RobotId, msg: &Msg) {
+        for r in RobotId::all(self.schedule.robots) {
             if r != except {
                 self.send(from, Dest::Robot(r), msg.clone());
             }

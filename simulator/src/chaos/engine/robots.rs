@@ -2,7 +2,7 @@
 //! restarted by the supervisor's rule, fed its samples as its process would be, and publishing
 //! what its member asks.
 
-use formation::{GroupGains, MemberSet};
+use formation::{GroupGains, MemberSet, RobotId};
 use ipc_types::Origin;
 use ipc_types::messages::RoundReport;
 use rand::RngExt;
@@ -28,11 +28,11 @@ impl Sim {
         self.robots
             .iter()
             .filter(|r| r.listed_alive())
-            .filter_map(|r| formation::RobotId::new(r.id).ok())
+            .map(|r| r.id)
             .collect()
     }
 
-    fn member_mut(&mut self, id: u16) -> Option<&mut Member<MemStore>> {
+    fn member_mut(&mut self, id: RobotId) -> Option<&mut Member<MemStore>> {
         match &mut self.robot(id).life {
             Life::Running { member, .. } => Some(member),
             _ => None,
@@ -40,7 +40,7 @@ impl Sim {
     }
 
     /// Robot `id`'s process starts: it restores its memory and takes its ports.
-    pub(super) fn start(&mut self, id: u16) {
+    pub(super) fn start(&mut self, id: RobotId) {
         if matches!(self.robot(id).life, Life::Impostor) {
             // the impostor holds its lock: the supervisor tries again after its longest wait
             let retry = self.now + u64::try_from(self.policy.max_backoff.as_nanos()).unwrap_or(0);
@@ -57,12 +57,11 @@ impl Sim {
         };
         let before = store.clone();
         let every = self.config.memory.compact_every as usize;
-        let robot = formation::RobotId::new(id).expect("a robot of the swarm");
-        let (journal, restored) = match Journal::open_in(store, robot, every) {
+        let (journal, restored) = match Journal::open_in(store, id, every) {
             Ok(opened) => opened,
             Err(e) => {
                 self.check
-                    .stuck(self.now, format!("robot-{id} refused its memory: {e}"));
+                    .stuck(self.now, format!("{id} refused its memory: {e}"));
                 self.robot(id).store = Some(before);
                 self.robot(id).life = Life::GivenUp;
                 return;
@@ -72,11 +71,10 @@ impl Sim {
         self.launch_member(id, journal, RobotState::with_memory(restored.memory));
     }
 
-    fn launch_member(&mut self, id: u16, journal: Journal<MemStore>, state: RobotState) {
+    fn launch_member(&mut self, id: RobotId, journal: Journal<MemStore>, state: RobotState) {
         let rejoin = self.robot(id).started_before;
         let start = if rejoin { Start::Rejoin } else { Start::Fresh };
-        let robot = formation::RobotId::new(id).expect("a robot of the swarm");
-        let brain = brain_for(&self.config, robot, state, start);
+        let brain = brain_for(&self.config, id, state, start);
         self.next_pid += 1;
         let me = Incarnation {
             pid: self.next_pid,
@@ -98,7 +96,7 @@ impl Sim {
             self.outcome.restarts += 1;
         }
         self.disturbed();
-        self.trace(|| format!("robot-{id} starts ({start:?})"));
+        self.trace(|| format!("{id} starts ({start:?})"));
         self.subscribe(id);
         self.at(self.now, Event::Timer { robot: id, life });
         self.at(
@@ -114,26 +112,28 @@ impl Sim {
     }
 
     /// A new subscriber gets each live publisher's last sample (iceoryx2's history).
-    fn subscribe(&mut self, id: u16) {
-        let others: Vec<u16> = (1..=self.schedule.robots).filter(|&r| r != id).collect();
-        for r in &others {
-            if let Some(b) = self.robot(*r).last_broadcast.clone() {
-                self.send(Origin::Robot(*r), Dest::Robot(id), Msg::Broadcast(b));
+    fn subscribe(&mut self, id: RobotId) {
+        let others: Vec<RobotId> = RobotId::all(self.schedule.robots)
+            .filter(|&r| r != id)
+            .collect();
+        for &r in &others {
+            if let Some(b) = self.robot(r).last_broadcast.clone() {
+                self.send(Origin::Robot(r.get()), Dest::Robot(id), Msg::Broadcast(b));
             }
         }
-        if let Some(f) = self.world.last_frames[usize::from(id) - 1].clone() {
+        if let Some(f) = self.world.last_frames[id.index()].clone() {
             self.send(Origin::World, Dest::Robot(id), Msg::Frame(f));
         }
-        for r in &others {
-            if let Some(h) = self.robot(*r).last_heartbeat.clone() {
-                self.send(Origin::Robot(*r), Dest::Robot(id), Msg::Heartbeat(h));
+        for &r in &others {
+            if let Some(h) = self.robot(r).last_heartbeat.clone() {
+                self.send(Origin::Robot(r.get()), Dest::Robot(id), Msg::Heartbeat(h));
             }
         }
     }
 
     /// A sample for robot `id` arrives from `from` in its `life`. A stopped robot's
     /// subscribers keep the newest few of each publisher; it verifies them when it takes them.
-    pub(super) fn deliver_to_robot(&mut self, id: u16, msg: Msg, from: Origin, life: u32) {
+    pub(super) fn deliver_to_robot(&mut self, id: RobotId, msg: Msg, from: Origin, life: u32) {
         match &mut self.robot(id).life {
             Life::Running {
                 stopped: true,
@@ -160,7 +160,7 @@ impl Sim {
     }
 
     /// Hands a sample to robot `id`'s member, and publishes what follows.
-    pub(super) fn hand_over(&mut self, id: u16, msg: Msg, from: Origin) {
+    pub(super) fn hand_over(&mut self, id: RobotId, msg: Msg, from: Origin) {
         if self.tracing {
             let kind = match &msg {
                 Msg::Frame(f) => format!("frame of tick {}", f.tick),
@@ -178,7 +178,7 @@ impl Sim {
                 ),
                 Msg::Actuation(_) => "answer".to_string(),
             };
-            self.trace(|| format!("robot-{id} takes {kind} from {from}"));
+            self.trace(|| format!("{id} takes {kind} from {from}"));
         }
         let now = self.now;
         let Some(m) = self.member_mut(id) else {
@@ -194,7 +194,7 @@ impl Sim {
         match result {
             Ok(Some(why)) => {
                 self.outcome.dropped += 1;
-                self.trace(|| format!("robot-{id} dropped a message from {from}: {why}"));
+                self.trace(|| format!("{id} dropped a message from {from}: {why}"));
             }
             Ok(None) => {}
             Err(e) => return self.persist_failed(id, e),
@@ -203,7 +203,7 @@ impl Sim {
     }
 
     /// Robot `id`'s member is due at its timeout.
-    pub(super) fn timer(&mut self, id: u16, life: u32) {
+    pub(super) fn timer(&mut self, id: RobotId, life: u32) {
         let now = self.now;
         let slot = self.robot(id);
         if slot.life_no != life || slot.timer_at != Some(now) {
@@ -226,7 +226,7 @@ impl Sim {
     }
 
     /// Robot `id` lists the swarm's nodes: periodically, or because it was told of a death.
-    pub(super) fn listing(&mut self, id: u16, life: u32, periodic: bool) {
+    pub(super) fn listing(&mut self, id: RobotId, life: u32, periodic: bool) {
         if self.robot(id).life_no != life {
             return;
         }
@@ -257,7 +257,7 @@ impl Sim {
         self.drain(id);
     }
 
-    fn take_drained(&mut self, id: u16) -> Option<Drained> {
+    fn take_drained(&mut self, id: RobotId) -> Option<Drained> {
         let now = self.now;
         let m = self.member_mut(id)?;
         let mut d = Drained {
@@ -288,7 +288,7 @@ impl Sim {
     }
 
     /// Publishes what robot `id`'s member asks for, and sets its next timeout.
-    pub(super) fn drain(&mut self, id: u16) {
+    pub(super) fn drain(&mut self, id: RobotId) {
         let Some(d) = self.take_drained(id) else {
             return;
         };
@@ -315,14 +315,14 @@ impl Sim {
     }
 
     /// Traces robot `id`'s epoch when it changed.
-    fn trace_epoch(&mut self, id: u16) {
+    fn trace_epoch(&mut self, id: RobotId) {
         let Some(m) = self.member_mut(id) else {
             return;
         };
         let b = m.brain();
         let now = (b.group().roster.epoch(), b.joining());
         let line = format!(
-            "robot-{id} is in {} ({:?}{}), roster {:?}",
+            "{id} is in {} ({:?}{}), roster {:?}",
             now.0,
             b.role(),
             match (now.1, b.last_resync()) {
@@ -344,21 +344,18 @@ impl Sim {
         }
     }
 
-    fn route(&mut self, id: u16, t: Transmit, gains: Option<GroupGains>) {
-        let me = Origin::Robot(id);
+    fn route(&mut self, id: RobotId, t: Transmit, gains: Option<GroupGains>) {
+        let me = Origin::Robot(id.get());
         match t {
             Transmit::Relay { to, frame, .. } => {
                 self.genuine.relay = Some(*frame);
-                self.send(me, Dest::Robot(to.get()), Msg::Relay(frame));
+                self.send(me, Dest::Robot(to), Msg::Relay(frame));
             }
             Transmit::Broadcast { frame, .. } => {
                 if frame.kind == 1 {
                     self.trace(|| {
                         let e = formation::Epoch::from_wire(frame.next_epoch);
-                        format!(
-                            "robot-{id} announces {e:?}, roster {:?}",
-                            frame.roster_in_use()
-                        )
+                        format!("{id} announces {e:?}, roster {:?}", frame.roster_in_use())
                     });
                 }
                 self.check.broadcast_sent(self.now, id, &frame, true);
@@ -381,28 +378,26 @@ impl Sim {
         }
     }
 
-    fn report(&mut self, id: u16, r: &RoundReport, gains: Option<GroupGains>) {
+    fn report(&mut self, id: RobotId, r: &RoundReport, gains: Option<GroupGains>) {
         self.check.applied(self.now, id, r, gains);
     }
 
     /// A journal write failed: the simulated kill in the middle of it, or a failure no robot
     /// may meet.
-    fn persist_failed(&mut self, id: u16, e: PersistError) {
+    fn persist_failed(&mut self, id: RobotId, e: PersistError) {
         let killed = match &e {
             PersistError::Io { source, .. } => source.to_string() == KILLED_MID_WRITE,
             _ => false,
         };
         if !killed {
-            self.check.stuck(
-                self.now,
-                format!("robot-{id} could not keep its memory: {e}"),
-            );
+            self.check
+                .stuck(self.now, format!("{id} could not keep its memory: {e}"));
         }
         self.kill(id, killed);
     }
 
     /// SIGKILL of robot `id`; `torn`: in the middle of a journal append.
-    pub(super) fn kill(&mut self, id: u16, torn: bool) {
+    pub(super) fn kill(&mut self, id: RobotId, torn: bool) {
         let life = std::mem::replace(&mut self.robot(id).life, Life::Down);
         let Life::Running { member, .. } = life else {
             self.robot(id).life = life;
@@ -421,7 +416,7 @@ impl Sim {
         }
         self.trace(|| {
             format!(
-                "robot-{id} dies{}",
+                "{id} dies{}",
                 if torn {
                     " in the middle of a journal write"
                 } else {
@@ -434,7 +429,7 @@ impl Sim {
 
     /// What follows a death: its publishers go, the world and the robots find out, and the
     /// supervisor restarts it or gives up.
-    pub(super) fn died(&mut self, id: u16) {
+    pub(super) fn died(&mut self, id: RobotId) {
         self.disturbed();
         let (now, policy) = (self.now, self.policy);
         let slot = self.robot(id);
@@ -445,7 +440,7 @@ impl Sim {
             AfterDeath::RestartAt(at) => self.at(at, Event::Start { robot: id }),
             AfterDeath::GiveUp { .. } | AfterDeath::Refused => {
                 self.robot(id).life = Life::GivenUp;
-                self.trace(|| format!("the supervisor gives robot-{id} up"));
+                self.trace(|| format!("the supervisor gives {id} up"));
             }
         }
         self.others_find_out_death_of(id);
@@ -453,10 +448,10 @@ impl Sim {
 
     /// The world notices a dead process and removes its node's resources, which tells every
     /// robot it had a notifier to; each lists the nodes at once.
-    pub(super) fn others_find_out_death_of(&mut self, id: u16) {
+    pub(super) fn others_find_out_death_of(&mut self, id: RobotId) {
         let sees = self.now + self.rng.random_range(200_000..5_000_000);
         self.at(sees, Event::WorldSees);
-        for r in 1..=self.schedule.robots {
+        for r in RobotId::all(self.schedule.robots) {
             let life = self.robot(r).life_no;
             if r != id && self.robot(r).running() {
                 let at = self.now + self.rng.random_range(1..=6) * MS;
@@ -473,7 +468,7 @@ impl Sim {
     }
 
     /// The robot of role pivot in its own view, if one runs (the lowest id if several).
-    pub(super) fn pivot_now(&self) -> Option<u16> {
+    pub(super) fn pivot_now(&self) -> Option<RobotId> {
         self.robots.iter().find_map(|r| match &r.life {
             Life::Running { member, .. } if member.brain().role() == MemberRole::Pivot => {
                 Some(r.id)

@@ -2,6 +2,7 @@
 
 use super::{LONGEST_RUN_NS, Life, Outcome, Sim};
 use crate::chaos::schedule::MS;
+use formation::RobotId;
 
 impl Sim {
     /// What each live robot is and knows, for a failure's account.
@@ -43,7 +44,7 @@ impl Sim {
             let what = format!("the run never quieted down: {}", self.describe());
             self.check.stuck(self.now, what);
         }
-        let live: Vec<u16> = self
+        let live: Vec<RobotId> = self
             .robots
             .iter()
             .filter(|r| matches!(r.life, Life::Running { stopped: false, .. }))
@@ -59,7 +60,7 @@ impl Sim {
 
     /// The first round after `quiet` that every robot of `live` applied in one epoch over a
     /// roster of them all; then every round due after it must be applied by them all.
-    fn check_deciding(&mut self, live: &[u16], quiet: u64) {
+    fn check_deciding(&mut self, live: &[RobotId], quiet: u64) {
         let n = live.len() as u16;
         let round_ticks = u64::from(self.config.formation.round_ticks.max(1));
         // the rounds due after the last fault: rounds due while it lasted may be lost for good
@@ -117,6 +118,7 @@ impl Sim {
                 .iter()
                 .copied()
                 .filter(|&r| !self.check.applied_rounds(r).contains_key(&later))
+                .map(RobotId::get)
                 .collect();
             if !missing.is_empty() {
                 let what = format!(

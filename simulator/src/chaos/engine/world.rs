@@ -2,6 +2,7 @@
 //! two clocks: in real time a tick every control period, in lockstep a tick once every present
 //! robot has answered (or died, fell silent, or missed its deadline).
 
+use formation::RobotId;
 use ipc_types::Origin;
 use ipc_types::messages::{PROTOCOL_VERSION, Status};
 
@@ -49,10 +50,10 @@ impl Sim {
     fn world_startup(&mut self) {
         let alive = self.world.alive;
         let ready = self.world.listed
-            && self.world.attendance.ready_to_start(
-                |r| formation::RobotId::new(r).is_ok_and(|id| alive.contains(id)),
-                self.now,
-            );
+            && self
+                .world
+                .attendance
+                .ready_to_start(|id| alive.contains(id), self.now);
         if ready {
             self.world.started = true;
             self.trace(|| "the world starts tick 0".to_string());
@@ -62,19 +63,19 @@ impl Sim {
         }
     }
 
-    fn alive_in_world(&self, robot: u16) -> bool {
-        formation::RobotId::new(robot).is_ok_and(|id| self.world.alive.contains(id))
+    fn alive_in_world(&self, robot: RobotId) -> bool {
+        self.world.alive.contains(robot)
     }
 
     fn start_tick(&mut self) {
         self.world.tick_gen += 1;
         let alive = self.world.alive;
         let w = &mut self.world;
-        let is_alive = |r: u16| formation::RobotId::new(r).is_ok_and(|id| alive.contains(id));
+        let is_alive = |id: RobotId| alive.contains(id);
         w.attendance.joins(&mut w.runner, is_alive);
         w.attendance.hold_dead(&mut w.runner, is_alive);
         let robots = self.schedule.robots;
-        if self.lockstep() && (1..=robots).all(|r| !self.world.runner.present(r)) {
+        if self.lockstep() && RobotId::all(robots).all(|r| !self.world.runner.present(r)) {
             // nobody to step with: time stands still until a robot comes (back)
             return self.next_world_tick(self.now + 20 * MS);
         }
@@ -83,10 +84,12 @@ impl Sim {
         self.world.pending.clear();
         for mut f in frames {
             f.sent_ns = self.now;
-            let id = f.robot_id;
+            let Ok(id) = RobotId::new(f.robot_id) else {
+                continue;
+            };
             self.world.pending.push(id);
             let frame = Box::new(f);
-            self.world.last_frames[usize::from(id) - 1] = Some(frame.clone());
+            self.world.last_frames[id.index()] = Some(frame.clone());
             self.genuine.frame = Some(*frame);
             self.send(Origin::World, Dest::Robot(id), Msg::Frame(frame));
         }
@@ -104,7 +107,7 @@ impl Sim {
     /// Lockstep, while it waits: the dead, the silent and the late are held still.
     fn lockstep_wait(&mut self) {
         let alive = self.world.alive;
-        let is_alive = |r: u16| formation::RobotId::new(r).is_ok_and(|id| alive.contains(id));
+        let is_alive = |id: RobotId| alive.contains(id);
         let now = self.now;
         let deadline = self.config.swarm.answer_deadline_ms * MS;
         let w = &mut self.world;
@@ -140,7 +143,7 @@ impl Sim {
                 }
                 let lockstep = self.lockstep();
                 if self.world.runner.answer(&a, lockstep) == Ok(true) {
-                    self.world.pending.retain(|&r| r != a.robot_id);
+                    self.world.pending.retain(|&r| r.get() != a.robot_id);
                     if lockstep && self.world.pending.is_empty() {
                         self.next_world_tick(self.now + LOCKSTEP_TICK_NS);
                     }
@@ -150,10 +153,11 @@ impl Sim {
                 if from != Origin::Robot(h.robot_id) || h.protocol != PROTOCOL_VERSION {
                     return;
                 }
+                let Ok(id) = RobotId::new(h.robot_id) else {
+                    return;
+                };
                 let leaving = h.status == Status::Leaving as u8;
-                self.world
-                    .attendance
-                    .heartbeat(h.robot_id, leaving, self.now);
+                self.world.attendance.heartbeat(id, leaving, self.now);
             }
             _ => {}
         }
@@ -166,7 +170,7 @@ impl Sim {
         if !(self.lockstep() && self.world.in_tick) {
             return;
         }
-        let gone: Vec<u16> = self
+        let gone: Vec<RobotId> = self
             .world
             .pending
             .iter()
