@@ -46,7 +46,43 @@ macro_rules! wire_message {
             core::mem::size_of::<$name>() == 0 $( + core::mem::size_of::<$fty>() )*,
             concat!(stringify!($name), " has padding: make it an explicit `_reserved` field")
         );
+
+        impl sealed::PlainBytes for $name {}
+        impl WireBytes for $name {}
     };
+}
+
+mod sealed {
+    /// Only the wire messages, whose layouts are checked to have no padding and whose fields
+    /// are all integers and floats, are plain bytes.
+    pub trait PlainBytes: Copy + 'static {}
+}
+
+/// A message as the bytes of its layout, to carry it where shared memory does not reach (to
+/// another host). Every field of a wire message is an integer or a float, or an array of them,
+/// and no byte is padding: so every message has its bytes, and every run of bytes of the
+/// right length is a message (whose values are checked where it is used, as any sample's).
+pub trait WireBytes: sealed::PlainBytes {
+    /// The message's bytes, in this machine's byte order.
+    fn as_wire_bytes(&self) -> &[u8] {
+        // SAFETY: `Self` has no padding (checked where it is defined), so each of its
+        // `size_of::<Self>()` bytes is initialized, and the slice borrows `self`
+        #[allow(unsafe_code)]
+        unsafe {
+            core::slice::from_raw_parts((self as *const Self).cast::<u8>(), size_of::<Self>())
+        }
+    }
+
+    /// The message of `bytes`, or `None` when they are not exactly one message long.
+    fn from_wire_bytes(bytes: &[u8]) -> Option<Self> {
+        if bytes.len() != size_of::<Self>() {
+            return None;
+        }
+        // SAFETY: the length matches, the read is unaligned, and every bit pattern is a value
+        // of every field (integers and floats only)
+        #[allow(unsafe_code)]
+        Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
 }
 
 /// A wire flag: 1 for true, 0 for false.
@@ -623,5 +659,26 @@ mod tests {
         assert_eq!(core::mem::offset_of!(WorldStatus, protocol), 0);
         assert_eq!(core::mem::offset_of!(RoundReport, protocol), 0);
         assert_eq!(core::mem::offset_of!(Note, protocol), 0);
+    }
+
+    #[test]
+    fn a_message_crosses_as_its_bytes_and_only_whole_ones_come_back() {
+        let mut frame = SensorFrame {
+            robot_id: 3,
+            tick: 77,
+            x: -1.25,
+            neighbour_count: 1,
+            ..SensorFrame::default()
+        };
+        frame.neighbours[0].robot_id = 2;
+        let bytes = frame.as_wire_bytes().to_vec();
+        assert_eq!(bytes.len(), size_of::<SensorFrame>());
+        assert_eq!(SensorFrame::from_wire_bytes(&bytes), Some(frame));
+        assert_eq!(SensorFrame::from_wire_bytes(&bytes[1..]), None, "short");
+        assert_eq!(SensorFrame::from_wire_bytes(&[bytes.clone(), vec![0]].concat()), None);
+        // any bytes of the right length are a message; its values are checked where used
+        let noise = vec![0xa5; size_of::<Heartbeat>()];
+        let hb = Heartbeat::from_wire_bytes(&noise).expect("a heartbeat's length");
+        assert_eq!(hb.robot_id, 0xa5a5);
     }
 }
