@@ -8,7 +8,10 @@
 //!   makes any port.
 //!
 //! A sample speaks for robot `n` only when its publisher's process is the one robot `n`'s lock
-//! file names, and no listing has shown that process's node dead since. [`Holders`] keeps
+//! file names, and no listing has shown that holding dead since. A lock file names the process
+//! and the moment it took the lock: a gateway that stands in for a robot of another host takes
+//! the lock again when that robot comes back, and so is a holder anew, after a listing that
+//! showed its robot gone. [`Holders`] keeps
 //! what each lock file said, and reads one again when a sample claims its identity from
 //! another process (a restarted robot), at most every [`Holders::REFRESH`]. The kernel's own
 //! table of locks (`/proc/locks`) would say who holds each lock, but reading it waits for an
@@ -28,32 +31,48 @@ pub fn publisher_pid(id: UniquePublisherId) -> u32 {
     UniqueSystemId::from(id.value()).pid().value() as u32
 }
 
+/// A holding of an identity, as its lock file names it: the process and when it took the lock.
+pub type Holding = (u32, u64);
+
+/// The holding a lock file's text names: `<pid> <stamp>` (a bare pid is stamp 0).
+pub fn parse_holding(text: &str) -> Option<Holding> {
+    let mut words = text.split_whitespace();
+    let pid = words.next()?.parse().ok()?;
+    let stamp = words.next().map_or(Some(0), |w| w.parse().ok())?;
+    Some((pid, stamp))
+}
+
 /// What one identity's lock file said, as last read.
 #[derive(Debug, Clone)]
 struct Holder {
     identity: Origin,
     path: PathBuf,
-    /// The process the file named, if it named one.
-    pid: Option<u32>,
+    /// The holding the file named, if it named one.
+    held: Option<Holding>,
+    /// When this process first read that holding (CLOCK_MONOTONIC ns).
+    held_since_ns: u64,
     read_at: Option<Instant>,
-    /// A process a listing showed dead while it held the identity: it speaks for nobody until
-    /// the file names another.
-    dead: Option<u32>,
+    /// A holding a listing showed dead: it speaks for nobody until the file names another.
+    dead: Option<Holding>,
 }
 
 impl Holder {
     fn read(&mut self, now: Instant) {
         self.read_at = Some(now);
-        self.pid = std::fs::read_to_string(&self.path)
+        let held = std::fs::read_to_string(&self.path)
             .ok()
-            .and_then(|s| s.trim().parse().ok());
-        if self.pid != self.dead {
+            .and_then(|s| parse_holding(&s));
+        if held != self.held {
+            self.held = held;
+            self.held_since_ns = crate::process::monotonic_ns();
+        }
+        if self.held != self.dead {
             self.dead = None;
         }
     }
 
     fn is(&self, pid: u32) -> bool {
-        self.pid == Some(pid) && self.dead != Some(pid)
+        self.held.is_some_and(|(p, _)| p == pid) && self.held != self.dead
     }
 }
 
@@ -74,7 +93,8 @@ impl Holders {
         let holder = |identity, path| Holder {
             identity,
             path,
-            pid: None,
+            held: None,
+            held_since_ns: 0,
             read_at: None,
             dead: None,
         };
@@ -114,17 +134,20 @@ impl Holders {
         if h.is(pid) { claimed } else { Origin::Unknown }
     }
 
-    /// The robots a listing shows dead (`alive(id)` false): the processes that held their
-    /// identities speak for nobody from now on, though their samples are still on the way and
-    /// their pids may be taken by other processes. A robot restarted since names its new
-    /// process in its lock file, which is read again at its first sample.
-    pub fn forget_the_dead(&mut self, alive: impl Fn(u16) -> bool) {
+    /// The robots a listing begun at `listed_ns` (CLOCK_MONOTONIC) shows dead (`alive(id)`
+    /// false): the holdings of their identities speak for nobody from now on, though their
+    /// samples are still on the way and their pids may be taken by other processes. A robot
+    /// restarted since names its new holding in its lock file, which is read again at its first
+    /// sample. A holding first read after the listing began is one the listing could not have
+    /// seen, and it says nothing of it.
+    pub fn forget_the_dead(&mut self, alive: impl Fn(u16) -> bool, listed_ns: u64) {
         for h in &mut self.holders {
             if let Origin::Robot(r) = h.identity
                 && !alive(r)
-                && h.pid.is_some()
+                && h.held.is_some()
+                && h.held_since_ns <= listed_ns
             {
-                h.dead = h.pid;
+                h.dead = h.held;
                 h.read_at = None;
             }
         }
@@ -170,8 +193,11 @@ mod tests {
         );
         // a process that holds no lock is nobody the swarm knows
         assert_eq!(holders.origin_of_pid(1, me), Origin::Unknown);
+        // a listing begun before the holding was first read says nothing of it
+        holders.forget_the_dead(|r| r != 2, 0);
+        assert_eq!(holders.origin_of(sample.origin(), me), me);
         // listed dead: its samples still on the way speak for nobody
-        holders.forget_the_dead(|r| r != 2);
+        holders.forget_the_dead(|r| r != 2, crate::process::monotonic_ns());
         assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
         std::thread::sleep(Holders::REFRESH);
         assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
@@ -181,5 +207,33 @@ mod tests {
         std::thread::sleep(Holders::REFRESH);
         assert_eq!(holders.origin_of_pid(4242, me), me);
         assert_eq!(holders.origin_of(sample.origin(), me), Origin::Unknown);
+    }
+
+    #[test]
+    fn a_holding_taken_anew_speaks_again_after_a_listing_showed_it_gone() {
+        use crate::RemovedOnDrop as Removed;
+        let ns =
+            Removed(Namespace::new(&format!("renew-{}", std::process::id() % 100_000)).unwrap());
+        let mut lock = ns.0.lock_process(&robot_process(3)).unwrap();
+        let (me, pid) = (Origin::Robot(3), std::process::id());
+        let mut holders = Holders::new(&ns.0, 3);
+        assert_eq!(holders.origin_of_pid(pid, me), me);
+        holders.forget_the_dead(|r| r != 3, crate::process::monotonic_ns());
+        std::thread::sleep(Holders::REFRESH);
+        assert_eq!(
+            holders.origin_of_pid(pid, me),
+            Origin::Unknown,
+            "the same holding"
+        );
+        // the same process takes the identity anew (a gateway whose remote robot is back)
+        let listed_before = crate::process::monotonic_ns();
+        lock.renew().unwrap();
+        assert_eq!(holders.origin_of_pid(pid, me), me);
+        // a listing that began before the new holding was read cannot end it
+        holders.forget_the_dead(|r| r != 3, listed_before);
+        assert_eq!(holders.origin_of_pid(pid, me), me);
+        assert_eq!(parse_holding("12 34\n"), Some((12, 34)));
+        assert_eq!(parse_holding("12"), Some((12, 0)));
+        assert_eq!(parse_holding("x 1"), None);
     }
 }

@@ -30,14 +30,14 @@ pub mod services;
 #[cfg(feature = "shm")]
 pub use futex::FutexTransport;
 #[cfg(feature = "shm")]
-pub use identity::{Holders, publisher_pid};
+pub use identity::{Holders, Holding, parse_holding, publisher_pid};
 #[cfg(feature = "shm")]
 pub use keeper::ServiceKeeper;
 pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION, ROBOT_SLOTS};
 #[cfg(feature = "shm")]
 pub use namespace::{
-    MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop, Transport, WORLD_PROCESS,
-    live_robots, robot_of_process, robot_process,
+    GATEWAY_JOINED_NODE, MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop,
+    Transport, WORLD_PROCESS, host_namespace_id, live_robots, robot_of_process, robot_process,
 };
 pub use origin::Origin;
 

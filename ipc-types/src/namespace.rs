@@ -20,6 +20,13 @@ const SHM_DIR: &str = "/dev/shm";
 /// may not exceed 108 bytes.
 pub const MAX_SWARM_ID_LEN: usize = 16;
 
+/// The namespace id of host `host` of swarm `swarm`, when the swarm spans hosts. Each host's
+/// processes share a namespace of their own, and only its gateway joins it to the others: so
+/// two hosts of one machine (network namespaces) cannot meet through shared memory instead.
+pub fn host_namespace_id(swarm: &str, host: &str) -> String {
+    format!("{swarm}-{host}")
+}
+
 /// The name of robot `id`'s node and process: `robot-<id>`.
 pub fn robot_process(id: u16) -> String {
     format!("robot-{id}")
@@ -27,6 +34,10 @@ pub fn robot_process(id: u16) -> String {
 
 /// The name of the world's node and process.
 pub const WORLD_PROCESS: &str = "world";
+
+/// The node a host's gateway makes once it has met the gateway of every other host of the
+/// swarm: the host's supervisor starts the world and the robots then.
+pub const GATEWAY_JOINED_NODE: &str = "gateway-joined";
 
 /// The robot id of a process named by [`robot_process`].
 pub fn robot_of_process(name: &str) -> Option<u16> {
@@ -58,7 +69,7 @@ pub struct NodeEntry {
 /// claim its name again at once while a second live copy cannot.
 #[derive(Debug)]
 pub struct ProcessLock {
-    _file: File,
+    file: File,
     path: PathBuf,
 }
 
@@ -67,6 +78,29 @@ impl ProcessLock {
     pub fn path(&self) -> &Path {
         &self.path
     }
+
+    /// Writes this process's holding anew, with a new stamp: readers take it as a new holder,
+    /// whatever a listing said of the old one (a gateway whose remote robot is back).
+    pub fn renew(&mut self) -> Result<(), IpcError> {
+        write_holding(&mut self.file).map_err(|source| IpcError::Io {
+            action: "renew the process lock",
+            path: self.path.clone(),
+            source,
+        })
+    }
+}
+
+/// Writes `<pid> <stamp>` into a held lock file: the process, and when it took the lock.
+fn write_holding(file: &mut File) -> std::io::Result<()> {
+    file.set_len(0)?;
+    file.rewind()?;
+    write!(
+        file,
+        "{} {}",
+        std::process::id(),
+        crate::process::monotonic_ns()
+    )?;
+    file.flush()
 }
 
 /// The iceoryx2 namespace of one swarm.
@@ -239,16 +273,13 @@ impl Namespace {
                 return Err(IpcError::AlreadyRunning {
                     name: name.to_string(),
                     swarm: self.id.clone(),
-                    pid: holder.trim().parse().ok(),
+                    pid: crate::identity::parse_holding(&holder).map(|(pid, _)| pid),
                 });
             }
             Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
         }
-        file.set_len(0).map_err(io)?;
-        file.rewind().map_err(io)?;
-        write!(file, "{}", std::process::id()).map_err(io)?;
-        file.flush().map_err(io)?;
-        Ok(ProcessLock { _file: file, path })
+        write_holding(&mut file).map_err(io)?;
+        Ok(ProcessLock { file, path })
     }
 
     /// Every node of this namespace, alive or dead.

@@ -26,7 +26,7 @@ pub fn alive_robots(ns: &Namespace) -> Result<MemberSet, IpcError> {
 }
 
 /// A listing's outcome: when it began (CLOCK_MONOTONIC ns) and the robots alive.
-type Listing = (u64, MemberSet);
+pub type Listing = (u64, MemberSet);
 
 #[derive(Default)]
 struct Shared {
@@ -81,12 +81,12 @@ impl BackgroundListing {
         self.shared.own_ns.load(Ordering::Relaxed) != 0
     }
 
-    /// The robots alive in the newest listing not yet taken, if that listing began after the
-    /// robot's own latest: one begun before it could bring a death back.
-    pub fn take_new(&self) -> Option<MemberSet> {
+    /// The newest listing not yet taken (when it began, and the robots alive in it), if it
+    /// began after the robot's own latest: one begun before it could bring a death back.
+    pub fn take_new(&self) -> Option<Listing> {
         // busy: the thread is writing one; it is taken at the next look
         let (began, alive) = self.shared.newest.try_lock().ok()?.take()?;
-        (began > self.shared.own_ns.load(Ordering::Relaxed)).then_some(alive)
+        (began > self.shared.own_ns.load(Ordering::Relaxed)).then_some((began, alive))
     }
 }
 
@@ -167,7 +167,7 @@ mod tests {
         assert!(!listing.robot_listed());
         let mut got = None;
         for _ in 0..400 {
-            got = got.or_else(|| listing.take_new());
+            got = got.or_else(|| listing.take_new().map(|(_, alive)| alive));
             if got.is_some() {
                 break;
             }

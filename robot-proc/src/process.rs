@@ -264,12 +264,14 @@ impl<'n> Ports<'n> {
     /// Lets go of the connections of publishers toward robots that have gone. A publisher
     /// drops them when it next sends, but one this robot no longer sends on (the relay to
     /// its old successor, once it leads) would keep a dead robot's shared memory forever.
-    fn forget_the_departed(&mut self, alive: formation::MemberSet) {
+    fn forget_the_departed(&mut self, alive: formation::MemberSet, listed_ns: u64) {
         use iceoryx2::port::update_connections::UpdateConnections as _;
         // a dead robot's samples still on their way, or its pid taken by another process,
         // speak for nobody: its holder is looked up afresh, not taken from before its death
-        self.holders
-            .forget_the_dead(|r| RobotId::new(r).is_ok_and(|id| alive.contains(id)));
+        self.holders.forget_the_dead(
+            |r| RobotId::new(r).is_ok_and(|id| alive.contains(id)),
+            listed_ns,
+        );
         for s in self.relay_out.values() {
             let _ = s.update_connections();
         }
@@ -535,14 +537,15 @@ fn serve(
         ports.take_heartbeats(member);
         // a death told is listed at once; the periodic listing comes from its thread
         let listed = if wake == Wake::PeerGone || !listing.robot_listed() {
-            listing.listed_at(monotonic_ns());
-            Some(alive_robots(ns)?)
+            let began = monotonic_ns();
+            listing.listed_at(began);
+            Some((began, alive_robots(ns)?))
         } else {
             listing.take_new()
         };
-        if let Some(alive) = listed {
+        if let Some((began, alive)) = listed {
             member.handle_listing(alive, monotonic_ns())?;
-            ports.forget_the_departed(alive);
+            ports.forget_the_departed(alive, began);
         }
         member.handle_timeout(monotonic_ns())?;
         ports.publish_all(member)?;

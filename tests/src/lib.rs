@@ -18,6 +18,8 @@ use supervisor::supervise::{Ending, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::SwarmConfig;
 use world_engine::recording::{Record, read_recording};
 
+pub mod hosts;
+
 /// The directory the workspace's programs are built into (`target/debug` for `cargo test`).
 pub fn bin_dir() -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the test executable")?;
@@ -413,9 +415,6 @@ impl Drop for KilledOnDrop {
 
 /// The process id a swarm's process lock `name` names, once it is written.
 pub fn lock_holder(ns: &Namespace, name: &str) -> Option<u32> {
-    std::fs::read_to_string(ns.lock_path(name))
-        .ok()?
-        .trim()
-        .parse()
-        .ok()
+    let text = std::fs::read_to_string(ns.lock_path(name)).ok()?;
+    ipc_types::parse_holding(&text).map(|(pid, _)| pid)
 }

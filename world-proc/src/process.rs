@@ -507,8 +507,10 @@ impl Inbox {
         // their way, or its pid taken by another process, then speak for nobody
         if liveness.listings() != self.listings_seen {
             self.listings_seen = liveness.listings();
-            self.holders
-                .forget_the_dead(|r| RobotId::new(r).is_ok_and(|id| liveness.alive(id)));
+            self.holders.forget_the_dead(
+                |r| RobotId::new(r).is_ok_and(|id| liveness.alive(id)),
+                liveness.listed_ns(),
+            );
         }
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.heartbeats.receive() else {
@@ -566,14 +568,57 @@ impl Inbox {
 /// finding it, and robots list the nodes themselves on that word), removes the stale
 /// resources, and publishes which robots are alive.
 struct Liveness {
-    /// Bit `id - 1` set: robot `id`'s node is alive.
-    alive: Arc<AtomicU64>,
-    /// Increases with every listing; 0 before the first.
-    listings: Arc<AtomicU64>,
+    /// What the latest listing showed.
+    shown: Arc<Shown>,
     /// The process id robot `id` last announced, at `id - 1`; 0 before its first heartbeat.
     pids: Arc<Vec<AtomicU32>>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// What the latest listing of the liveness thread showed.
+#[derive(Default)]
+struct Shown {
+    /// Bit `id - 1` set: robot `id`'s node is alive.
+    alive: AtomicU64,
+    /// Increases with every listing; 0 before the first.
+    listings: AtomicU64,
+    /// When the latest listing began (CLOCK_MONOTONIC ns).
+    began_ns: AtomicU64,
+}
+
+/// One listing: tells the robots when a node has died since the last (`told`), shows the live
+/// robots, and removes the stale resources of the dead. `None` when the listing failed.
+fn list_once(
+    ns: &Namespace,
+    tell: &[WakeNotifier],
+    told: &mut Vec<NodeEntry>,
+    shown: &Shown,
+) -> Option<bool> {
+    let began = monotonic_ns();
+    let nodes = ns.nodes().ok()?;
+    let dead: Vec<NodeEntry> = nodes.iter().filter(|n| !n.alive).cloned().collect();
+    if dead.iter().any(|d| !told.contains(d)) {
+        for n in tell {
+            let _ = n.notify_with_custom_event_id(PEER_GONE);
+        }
+    }
+    let any_dead = !dead.is_empty();
+    *told = dead;
+    let mask = live_robots(&nodes)
+        .filter(|&r| (1..=64).contains(&r))
+        .fold(0u64, |m, r| m | (1 << (r - 1)));
+    // the mask before its time: a reader that takes the time first never pairs a mask with a
+    // later time than its own listing's, and a listing judged older judges fewer holdings
+    shown.alive.store(mask, Ordering::Release);
+    shown.began_ns.store(began, Ordering::Release);
+    shown.listings.fetch_add(1, Ordering::Release);
+    if any_dead {
+        for name in ns.remove_dead_nodes().unwrap_or_default() {
+            info!(node = %name, "removed the stale resources of a dead process");
+        }
+    }
+    Some(any_dead)
 }
 
 /// A robot's process, as the liveness thread watches it.
@@ -632,11 +677,10 @@ impl Liveness {
         limits: ServiceLimits,
         robots: u16,
     ) -> Self {
-        let alive = Arc::new(AtomicU64::new(0));
-        let listings = Arc::new(AtomicU64::new(0));
+        let shown = Arc::new(Shown::default());
         let pids: Arc<Vec<AtomicU32>> = Arc::new((0..robots).map(|_| AtomicU32::new(0)).collect());
         let stop = Arc::new(AtomicBool::new(false));
-        let (a, l, p, st) = (alive.clone(), listings.clone(), pids.clone(), stop.clone());
+        let (sh, p, st) = (shown.clone(), pids.clone(), stop.clone());
         let thread = std::thread::Builder::new()
             .name("liveness".to_string())
             .spawn(move || {
@@ -673,33 +717,14 @@ impl Liveness {
                         continue;
                     }
                     last_listing = Some(Instant::now());
-                    let Ok(nodes) = ns.nodes() else { continue };
-                    let dead: Vec<NodeEntry> = nodes.iter().filter(|n| !n.alive).cloned().collect();
-                    if dead.iter().any(|d| !told.contains(d)) {
-                        for n in &tell {
-                            let _ = n.notify_with_custom_event_id(PEER_GONE);
-                        }
-                    }
-                    if !dead.is_empty() {
+                    if list_once(&ns, &tell, &mut told, &sh) == Some(true) {
                         chase_until = None;
-                    }
-                    told = dead;
-                    let mask = live_robots(&nodes)
-                        .filter(|&r| (1..=64).contains(&r))
-                        .fold(0u64, |m, r| m | (1 << (r - 1)));
-                    a.store(mask, Ordering::Release);
-                    l.fetch_add(1, Ordering::Release);
-                    if nodes.iter().any(|n| !n.alive) {
-                        for name in ns.remove_dead_nodes().unwrap_or_default() {
-                            info!(node = %name, "removed the stale resources of a dead process");
-                        }
                     }
                 }
             })
             .ok();
         Self {
-            alive,
-            listings,
+            shown,
             pids,
             stop,
             thread,
@@ -715,21 +740,26 @@ impl Liveness {
 
     /// Listings taken so far.
     fn listings(&self) -> u64 {
-        self.listings.load(Ordering::Acquire)
+        self.shown.listings.load(Ordering::Acquire)
+    }
+
+    /// When the latest listing began (CLOCK_MONOTONIC ns).
+    fn listed_ns(&self) -> u64 {
+        self.shown.began_ns.load(Ordering::Acquire)
     }
 
     /// Whether a listing has shown robot `id`'s node alive.
     fn seen_alive(&self, id: RobotId) -> bool {
-        self.listings.load(Ordering::Acquire) > 0 && self.alive(id)
+        self.listings() > 0 && self.alive(id)
     }
 
     /// Whether robot `id`'s node is alive; `true` until the first listing is in.
     fn alive(&self, id: RobotId) -> bool {
-        if self.listings.load(Ordering::Acquire) == 0 {
+        if self.listings() == 0 {
             return true;
         }
         let i = id.index();
-        i < 64 && self.alive.load(Ordering::Acquire) & (1 << i) != 0
+        i < 64 && self.shown.alive.load(Ordering::Acquire) & (1 << i) != 0
     }
 }
 
