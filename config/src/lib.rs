@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 mod figures;
 mod group;
+mod hosts;
 mod modes;
 mod robot;
 mod validate;
@@ -18,6 +19,7 @@ mod world;
 
 pub use figures::FigureParams;
 pub use group::{FormationParams, LivenessParams, MemoryParams, SwarmSettings};
+pub use hosts::{DEFAULT_GATEWAY_PORT, HostEntry, HostLayout, MAX_HOST_NAME_LEN};
 pub use modes::{ClockMode, MoodSource, RobotScheduling, WaitMode};
 pub use robot::{
     DecisionParams, EnergyParams, GainParams, MotionParams, PlantParams, ReflexParams, SenseParams,
