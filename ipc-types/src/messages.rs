@@ -675,7 +675,10 @@ mod tests {
         assert_eq!(bytes.len(), size_of::<SensorFrame>());
         assert_eq!(SensorFrame::from_wire_bytes(&bytes), Some(frame));
         assert_eq!(SensorFrame::from_wire_bytes(&bytes[1..]), None, "short");
-        assert_eq!(SensorFrame::from_wire_bytes(&[bytes.clone(), vec![0]].concat()), None);
+        assert_eq!(
+            SensorFrame::from_wire_bytes(&[bytes.clone(), vec![0]].concat()),
+            None
+        );
         // any bytes of the right length are a message; its values are checked where used
         let noise = vec![0xa5; size_of::<Heartbeat>()];
         let hb = Heartbeat::from_wire_bytes(&noise).expect("a heartbeat's length");

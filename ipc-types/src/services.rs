@@ -386,23 +386,78 @@ pub fn wait_on_listener(listener: &WakeListener, timeout: Duration) -> Result<Wa
     })
 }
 
+/// Waits up to `timeout` on several wake events and one more descriptor (`also`, an eventfd
+/// that threads of the process write to, say), as [`wait_on_listener`] does on one: a `ppoll`
+/// on all of them, then a drain of every listener.
+pub fn wait_on_listeners(
+    listeners: &[WakeListener],
+    also: Option<std::os::fd::BorrowedFd<'_>>,
+    timeout: Duration,
+) -> Result<Wake, IpcError> {
+    use iceoryx2_bb_posix::signal::SignalHandler;
+    use std::os::fd::AsRawFd;
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    let mut fds: Vec<libc::pollfd> = listeners
+        .iter()
+        .map(native_fd)
+        .chain(also.map(|fd| fd.as_raw_fd()))
+        .map(readable_fd)
+        .collect();
+    let readable =
+        poll_any(&mut fds, timeout).map_err(|e| IpcError::port("wait on", "wake events", e))?;
+    let (mut fired, mut gone) = (readable, false);
+    for listener in listeners {
+        let _ = listener.try_wait(|a| {
+            fired = true;
+            gone |= a.id == PEER_GONE;
+        });
+    }
+    if SignalHandler::termination_requested() {
+        return Ok(Wake::Stop);
+    }
+    Ok(if gone {
+        Wake::PeerGone
+    } else if fired {
+        Wake::Woken
+    } else {
+        Wake::TimedOut
+    })
+}
+
+#[allow(unsafe_code)]
+fn native_fd(listener: &WakeListener) -> i32 {
+    // SAFETY: the number is only polled, while the caller keeps `listener` (and so the
+    // descriptor) open
+    unsafe { listener.file_descriptor().native_handle() }
+}
+
 /// Whether `listener`'s socket became readable within `timeout`; `false` also when a signal
 /// interrupted the wait.
-#[allow(unsafe_code)]
 fn poll_readable(listener: &WakeListener, timeout: Duration) -> std::io::Result<bool> {
-    // SAFETY: the descriptor is used for this one call only, while `listener` keeps it open
-    let fd = unsafe { listener.file_descriptor().native_handle() };
-    let mut watched = libc::pollfd {
+    poll_any(&mut [readable_fd(native_fd(listener))], timeout)
+}
+
+fn readable_fd(fd: i32) -> libc::pollfd {
+    libc::pollfd {
         fd,
         events: libc::POLLIN,
         revents: 0,
-    };
+    }
+}
+
+/// Whether any of `watched` became readable within `timeout`; `false` also when a signal
+/// interrupted the wait.
+#[allow(unsafe_code)]
+fn poll_any(watched: &mut [libc::pollfd], timeout: Duration) -> std::io::Result<bool> {
     let timeout = libc::timespec {
         tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
         tv_nsec: libc::c_long::from(timeout.subsec_nanos()),
     };
-    // SAFETY: one valid pollfd and a valid timespec; the signal mask is left as it is
-    let rc = unsafe { libc::ppoll(&mut watched, 1, &timeout, std::ptr::null()) };
+    let count = libc::nfds_t::try_from(watched.len()).unwrap_or(libc::nfds_t::MAX);
+    // SAFETY: `count` valid pollfds and a valid timespec; the signal mask is left as it is
+    let rc = unsafe { libc::ppoll(watched.as_mut_ptr(), count, &timeout, std::ptr::null()) };
     if rc < 0 {
         let e = std::io::Error::last_os_error();
         return if e.kind() == std::io::ErrorKind::Interrupted {

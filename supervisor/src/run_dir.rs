@@ -96,6 +96,7 @@ impl RunDir {
             startup_timeout: 30.0,
             env: Vec::new(),
             state,
+            host: None,
         }
     }
 }

@@ -10,7 +10,10 @@ use formation::RobotId;
 use iceoryx2::node::Node;
 use ipc_types::process::EXIT_WITH_PARENT_ENV;
 use ipc_types::services::ServiceLimits;
-use ipc_types::{IpcError, Namespace, ServiceKeeper, Transport, robot_process};
+use ipc_types::{
+    GATEWAY_JOINED_NODE, IpcError, Namespace, ServiceKeeper, Transport, host_namespace_id,
+    robot_process,
+};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
@@ -41,6 +44,14 @@ pub enum SuperviseError {
     /// The namespace failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// This host's gateway ended before it met the other hosts.
+    #[error("the gateway ended before it met the other hosts ({0}): its log says why")]
+    GatewayEnded(String),
+    /// This host's gateway did not meet every other host's in time.
+    #[error(
+        "the gateway did not meet every other host within {0:?}: are their gateways up, and reachable?"
+    )]
+    NotJoined(Duration),
     /// A robot that is still running was asked to start.
     #[error("{0} is still running")]
     RobotRunning(RobotId),
@@ -64,6 +75,8 @@ pub struct Programs {
     pub world: PathBuf,
     /// `robot-proc`.
     pub robot: PathBuf,
+    /// `swarm-gateway`, when it was built: only a swarm that spans hosts needs it.
+    pub gateway: Option<PathBuf>,
 }
 
 impl Programs {
@@ -80,6 +93,7 @@ impl Programs {
         Ok(Self {
             world: find("world-proc")?,
             robot: find("robot-proc")?,
+            gateway: find("swarm-gateway").ok(),
         })
     }
 
@@ -127,6 +141,48 @@ pub struct SwarmSpec {
     pub env: Vec<(String, String)>,
     /// Where robots keep what they learn; `None` keeps nothing.
     pub state: Option<PathBuf>,
+    /// This host's part, when the swarm spans hosts; `None`: every process runs here.
+    pub host: Option<HostPart>,
+}
+
+impl SwarmSpec {
+    /// The namespace of this host's processes: the swarm's, or on a host of a swarm that
+    /// spans hosts, the host's own.
+    pub fn namespace_id(&self) -> String {
+        match &self.host {
+            Some(h) => host_namespace_id(&self.swarm, &h.name),
+            None => self.swarm.clone(),
+        }
+    }
+
+    /// Whether the world runs here.
+    pub fn runs_world(&self) -> bool {
+        self.host.as_ref().is_none_or(|h| h.world)
+    }
+
+    /// The robots that run here.
+    pub fn local_robots(&self) -> Vec<RobotId> {
+        match &self.host {
+            Some(h) => h.robots.clone(),
+            None => RobotId::all(self.robots).collect(),
+        }
+    }
+}
+
+/// One host's part of a swarm that spans hosts.
+#[derive(Debug, Clone)]
+pub struct HostPart {
+    /// The host's name in the layout.
+    pub name: String,
+    /// The layout every host's gateway reads.
+    pub hosts: PathBuf,
+    /// Whether the world runs here.
+    pub world: bool,
+    /// The robots that run here.
+    pub robots: Vec<RobotId>,
+    /// The network namespace its processes run in (`ip netns exec`), for hosts that share
+    /// one machine.
+    pub netns: Option<String>,
 }
 
 /// When to restart a robot that died, and when to stop trying.
@@ -323,6 +379,8 @@ pub struct RunningSwarm {
     /// that holds them, dropped after them.
     services: Option<(ServiceKeeper, Node<Transport>)>,
     world: Option<Child>,
+    /// This host's gateway, when the swarm spans hosts.
+    gateway: Option<Child>,
     robots: Vec<Option<Child>>,
     /// Whether each robot has been started before: a robot started again rejoins the swarm
     /// under way instead of taking its place in epoch 1.
@@ -334,18 +392,30 @@ pub struct RunningSwarm {
 }
 
 impl RunningSwarm {
-    /// Starts the world, then every robot.
+    /// Starts the world, then every robot. On a host of a swarm that spans hosts: its
+    /// gateway, then, once the gateway has met every other host's, the world if it runs here
+    /// and the robots of the host.
     pub fn launch(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
-        let mut swarm = Self::launch_world(programs, spec)?;
-        for id in RobotId::all(swarm.spec.robots) {
-            swarm.start_robot(id)?;
-        }
+        let mut swarm = Self::join_hosts(programs, spec)?;
+        let timeout = Duration::from_secs_f64(swarm.spec.startup_timeout.max(0.0));
+        swarm.await_joined(timeout)?;
+        swarm.start_here()?;
         Ok(swarm)
     }
 
     /// Starts only the world; robots are started one by one with [`RunningSwarm::start_robot`].
     pub fn launch_world(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
-        let namespace = Namespace::new(&spec.swarm)?;
+        let mut swarm = Self::join_hosts(programs, spec)?;
+        if swarm.spec.runs_world() {
+            swarm.start_world()?;
+        }
+        Ok(swarm)
+    }
+
+    /// Starts what the world and the robots need first: the services, and on a host of a
+    /// swarm that spans hosts, its gateway. [`RunningSwarm::start_here`] starts the rest.
+    pub fn join_hosts(programs: Programs, spec: SwarmSpec) -> Result<Self, SuperviseError> {
+        let namespace = Namespace::new(&spec.namespace_id())?;
         let node = namespace.create_node("supervisor")?;
         let keeper = ServiceKeeper::hold(&node, &ServiceLimits::for_swarm(spec.robots))?;
         for service in keeper.remade() {
@@ -360,14 +430,99 @@ impl RunningSwarm {
             namespace,
             services: Some((keeper, node)),
             world: None,
+            gateway: None,
             robots,
             started,
             ended: Vec::new(),
             deaths,
             epoch: Instant::now(),
         };
-        swarm.start_world()?;
+        if swarm.spec.host.is_some() {
+            swarm.start_gateway()?;
+        }
         Ok(swarm)
+    }
+
+    /// Waits up to `timeout` for this host's gateway to have met every other host's (at once
+    /// when the swarm runs on one host).
+    pub fn await_joined(&mut self, timeout: Duration) -> Result<(), SuperviseError> {
+        if self.spec.host.is_none() {
+            return Ok(());
+        }
+        let until = Instant::now() + timeout;
+        loop {
+            let nodes = self.namespace.nodes()?;
+            if nodes
+                .iter()
+                .any(|n| n.alive && n.name.as_deref() == Some(GATEWAY_JOINED_NODE))
+            {
+                return Ok(());
+            }
+            if let Some(status) = self
+                .gateway
+                .as_mut()
+                .and_then(|g| g.try_wait().ok().flatten())
+            {
+                return Err(SuperviseError::GatewayEnded(status.to_string()));
+            }
+            if Instant::now() >= until {
+                return Err(SuperviseError::NotJoined(timeout));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Starts the world if it runs here, then every robot of this host.
+    pub fn start_here(&mut self) -> Result<(), SuperviseError> {
+        if self.spec.runs_world() {
+            self.start_world()?;
+        }
+        for id in self.spec.local_robots() {
+            self.start_robot(id)?;
+        }
+        Ok(())
+    }
+
+    fn start_gateway(&mut self) -> Result<(), SuperviseError> {
+        let (Some(host), Some(program)) = (self.spec.host.clone(), self.programs.gateway.clone())
+        else {
+            return Err(SuperviseError::MissingProgram(PathBuf::from(
+                "swarm-gateway",
+            )));
+        };
+        let mut cmd = self.command(
+            &program,
+            &format!("gateway-{}", host.name),
+            &self.spec.swarm,
+        )?;
+        cmd.arg("--host")
+            .arg(&host.name)
+            .arg("--hosts")
+            .arg(&host.hosts);
+        let child = cmd.spawn().map_err(|cause| SuperviseError::Spawn {
+            what: "swarm-gateway".to_string(),
+            cause,
+        })?;
+        self.gateway = Some(child);
+        Ok(())
+    }
+
+    /// The pid of this host's gateway, if it runs.
+    pub fn gateway_pid(&self) -> Option<u32> {
+        self.gateway.as_ref().map(Child::id)
+    }
+
+    /// Starts this host's gateway again if it died; whether it did.
+    pub fn restart_gateway_if_dead(&mut self) -> Result<bool, SuperviseError> {
+        let dead = self
+            .gateway
+            .as_mut()
+            .is_some_and(|g| g.try_wait().ok().flatten().is_some());
+        if dead {
+            self.gateway = None;
+            self.start_gateway()?;
+        }
+        Ok(dead)
     }
 
     /// The namespace.
@@ -380,10 +535,23 @@ impl RunningSwarm {
         &self.spec
     }
 
-    fn command(&self, program: &Path, process: &str) -> Result<Command, SuperviseError> {
-        let mut cmd = Command::new(program);
+    fn command(
+        &self,
+        program: &Path,
+        process: &str,
+        swarm: &str,
+    ) -> Result<Command, SuperviseError> {
+        let mut cmd = match self.spec.host.as_ref().and_then(|h| h.netns.as_ref()) {
+            Some(netns) => {
+                // `ip netns exec` execs the program: the child's pid is the program's
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", netns]).arg(program);
+                c
+            }
+            None => Command::new(program),
+        };
         cmd.arg("--swarm")
-            .arg(&self.spec.swarm)
+            .arg(swarm)
             .arg("--config")
             .arg(&self.spec.config)
             .env(EXIT_WITH_PARENT_ENV, "1")
@@ -416,7 +584,8 @@ impl RunningSwarm {
     }
 
     fn start_world(&mut self) -> Result<(), SuperviseError> {
-        let mut cmd = self.command(&self.programs.world.clone(), "world")?;
+        let ns = self.spec.namespace_id();
+        let mut cmd = self.command(&self.programs.world.clone(), "world", &ns)?;
         cmd.arg("--startup-timeout")
             .arg(self.spec.startup_timeout.to_string());
         if let Some(r) = &self.spec.record {
@@ -443,7 +612,8 @@ impl RunningSwarm {
                 _ => return Err(SuperviseError::RobotRunning(id)),
             }
         }
-        let mut cmd = self.command(&self.programs.robot.clone(), &robot_process(id.get()))?;
+        let ns = self.spec.namespace_id();
+        let mut cmd = self.command(&self.programs.robot.clone(), &robot_process(id.get()), &ns)?;
         cmd.arg("--id").arg(id.get().to_string());
         if let Some(state) = &self.spec.state {
             cmd.arg("--state-dir").arg(state);
@@ -639,6 +809,10 @@ impl RunningSwarm {
         if let Some(world) = self.world.take() {
             let mut world = vec![("world".to_string(), world)];
             endings.extend(end_all(&mut world, grace));
+        }
+        if let Some(gateway) = self.gateway.take() {
+            let mut gateway = vec![("gateway".to_string(), gateway)];
+            endings.extend(end_all(&mut gateway, grace));
         }
         self.ended.extend(endings.clone());
         self.services = None;

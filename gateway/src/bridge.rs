@@ -1,0 +1,640 @@
+//! The gateway process: its host's shared-memory ports on one side, a Zenoh session on the
+//! other, and a loop that carries samples across by the rules of [`crate::routes`].
+
+use std::collections::{HashMap, VecDeque};
+use std::os::fd::{AsFd, OwnedFd};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::prelude::ZeroCopySend;
+use ipc_types::messages::{
+    ActuationFrame, GroupBroadcast, Heartbeat, Note, RelayFrame, RoundReport, SensorFrame,
+    WireBytes, WorldStatus,
+};
+use ipc_types::services::{
+    self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
+};
+use ipc_types::{
+    GATEWAY_JOINED_NODE, Holders, IpcError, Namespace, Origin, ProcessLock, Transport,
+    host_namespace_id,
+};
+use swarm_config::{HostLayout, SwarmConfig};
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::sample::SampleKind;
+
+use crate::routes::{
+    HostView, Identity, PlanError, Route, alive_key, alive_keys, gateway_key, gateway_keys,
+    parse_alive_key, parse_gateway_key, parse_sample_key, sample_key, sample_keys,
+};
+
+/// How often the gateway looks without being woken: heartbeats and reports wake nobody.
+const POLL: Duration = Duration::from_millis(2);
+/// How often it lists its host's nodes, to say over Zenoh who lives here.
+const LIST_EVERY: Duration = Duration::from_millis(50);
+/// Samples taken from one port in one pass: a flood on one port cannot starve the others.
+const SAMPLES_PER_PASS: usize = 64;
+
+/// How to run a gateway.
+#[derive(Debug, Clone)]
+pub struct GatewayOptions {
+    /// The swarm's configuration.
+    pub config: SwarmConfig,
+    /// Where every process of the swarm runs.
+    pub layout: HostLayout,
+    /// The swarm id, the same on every host.
+    pub swarm: String,
+    /// This host's name in the layout.
+    pub host: String,
+}
+
+/// Why a gateway could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum GatewayError {
+    /// This host is not one of the layout's.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// Its host's shared memory failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// Zenoh refused its configuration or its session.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// The descriptor that wakes it on a Zenoh arrival could not be made.
+    #[error("cannot make the gateway's eventfd")]
+    EventFd(#[source] std::io::Error),
+}
+
+fn zenoh_error(e: impl std::fmt::Display) -> GatewayError {
+    GatewayError::Zenoh(e.to_string())
+}
+
+/// What a gateway carried over its life.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Carried {
+    /// Local samples sent to other hosts.
+    pub sent: u64,
+    /// Samples from other hosts published here.
+    pub taken: u64,
+    /// Samples from other hosts refused: from a host that does not run the identity they
+    /// name, of the wrong length, or for a service this host does not need.
+    pub refused: u64,
+    /// Local samples not sent: their publisher does not hold the identity they name.
+    pub unverified: u64,
+}
+
+/// What the Zenoh side hands the loop.
+enum Arrival {
+    Sample {
+        from: String,
+        route: Route,
+        bytes: Vec<u8>,
+    },
+    Alive {
+        from: String,
+        id: Identity,
+        alive: bool,
+    },
+    Gateway {
+        host: String,
+        alive: bool,
+    },
+}
+
+/// Arrivals from Zenoh's threads, and the eventfd that wakes the loop for them.
+#[derive(Clone)]
+struct Inbox {
+    queue: Arc<Mutex<VecDeque<Arrival>>>,
+    bell: Arc<OwnedFd>,
+}
+
+impl Inbox {
+    fn new() -> Result<Self, GatewayError> {
+        use rustix::event::{EventfdFlags, eventfd};
+        let bell = eventfd(0, EventfdFlags::CLOEXEC | EventfdFlags::NONBLOCK)
+            .map_err(|e| GatewayError::EventFd(e.into()))?;
+        Ok(Self {
+            queue: Arc::default(),
+            bell: Arc::new(bell),
+        })
+    }
+
+    fn push(&self, arrival: Arrival) {
+        if let Ok(mut q) = self.queue.lock() {
+            q.push_back(arrival);
+        }
+        let _ = rustix::io::write(&*self.bell, &1u64.to_ne_bytes());
+    }
+
+    fn take(&self) -> VecDeque<Arrival> {
+        let mut count = [0u8; 8];
+        let _ = rustix::io::read(&*self.bell, &mut count);
+        self.queue
+            .lock()
+            .map(|mut q| std::mem::take(&mut *q))
+            .unwrap_or_default()
+    }
+}
+
+/// What one lane needs to send a sample out.
+struct Out<'a> {
+    view: &'a HostView,
+    holders: &'a mut Holders,
+    carried: &'a mut Carried,
+}
+
+/// Sends what every lane has for the other hosts, keeping the order in which one process
+/// published them across services: the lanes are read against the causal order (a sample
+/// seen on a later lane was published after any it may follow, which the earlier lanes, read
+/// after it, then hold) and sent along it.
+fn send_out(lanes: &[Box<dyn Lane>], out: &mut Out<'_>, session: &zenoh::Session, swarm: &str) {
+    let mut batches: Vec<Vec<Vec<u8>>> = lanes.iter().rev().map(|l| l.take_out(out)).collect();
+    batches.reverse();
+    for (lane, batch) in lanes.iter().zip(batches) {
+        let key = sample_key(swarm, out.view.here(), lane.route());
+        for bytes in batch {
+            // blocked, never dropped: a lockstep world waits for every answer, and a member for
+            // every hop of its round
+            let sent = session
+                .put(&key, bytes)
+                .express(true)
+                .priority(zenoh::qos::Priority::RealTime)
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .wait();
+            if sent.is_ok() {
+                out.carried.sent += 1;
+            }
+        }
+    }
+}
+
+/// One service's ports, typed by what it carries.
+trait Lane {
+    fn route(&self) -> Route;
+    /// Takes every local sample that a peer elsewhere needs, as the bytes to send.
+    fn take_out(&self, out: &mut Out<'_>) -> Vec<Vec<u8>>;
+    /// Publishes `bytes` from host `from`; whether the rules let them in.
+    fn take_in(&self, view: &HostView, from: &str, bytes: &[u8]) -> bool;
+}
+
+struct TypedLane<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> {
+    route: Route,
+    rx: Option<Receiver<T>>,
+    tx: Option<Sender<T>>,
+    claim: fn(&T) -> Option<Identity>,
+}
+
+fn origin(id: Identity) -> Origin {
+    match id {
+        Identity::World => Origin::World,
+        Identity::Robot(r) => Origin::Robot(r.get()),
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> Lane for TypedLane<T> {
+    fn route(&self) -> Route {
+        self.route
+    }
+
+    fn take_out(&self, out: &mut Out<'_>) -> Vec<Vec<u8>> {
+        let mut taken = Vec::new();
+        let Some(rx) = &self.rx else { return taken };
+        for _ in 0..SAMPLES_PER_PASS {
+            let Ok(Some(sample)) = rx.receive() else {
+                break;
+            };
+            let (message, publisher) = (*sample, sample.origin());
+            drop(sample);
+            let claimed = (self.claim)(&message);
+            let verified =
+                claimed.is_none_or(|c| out.holders.origin_of(publisher, origin(c)) == origin(c));
+            if !verified {
+                out.carried.unverified += 1;
+                continue;
+            }
+            if out.view.exports(self.route, claimed) {
+                taken.push(message.as_wire_bytes().to_vec());
+            }
+        }
+        taken
+    }
+
+    fn take_in(&self, view: &HostView, from: &str, bytes: &[u8]) -> bool {
+        let (Some(tx), Some(message)) = (&self.tx, T::from_wire_bytes(bytes)) else {
+            return false;
+        };
+        if !view.imports(from, self.route, (self.claim)(&message)) {
+            return false;
+        }
+        tx.send_copy(message).is_ok()
+    }
+}
+
+fn lane<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static>(
+    route: Route,
+    service: &services::PubSub<T>,
+    (takes_out, brings_in): (bool, bool),
+    claim: fn(&T) -> Option<Identity>,
+) -> Result<Box<dyn Lane>, IpcError> {
+    Ok(Box::new(TypedLane {
+        route,
+        rx: takes_out.then(|| services::receiver(service)).transpose()?,
+        tx: brings_in.then(|| services::sender(service)).transpose()?,
+        claim,
+    }))
+}
+
+fn robot_claim(n: u16) -> Option<Identity> {
+    formation::RobotId::new(n).ok().map(Identity::Robot)
+}
+
+/// Whether any sample on `route` could go out from here, or come in: a port is opened only
+/// where one could (a publisher too many would take a respawned robot's slot).
+fn directions(view: &HostView, route: Route) -> (bool, bool) {
+    let ids: Vec<Option<Identity>> = match route {
+        Route::Notes => vec![None],
+        _ => view.identities().map(Some).collect(),
+    };
+    let out = ids.iter().any(|&c| view.exports(route, c));
+    let hosts: Vec<String> = view
+        .identities()
+        .map(|i| view.host_of(i).to_string())
+        .collect();
+    let back = hosts
+        .iter()
+        .any(|h| ids.iter().any(|&c| view.imports(h, route, c)));
+    (out, back)
+}
+
+/// Where a route comes in the order samples cross: a process publishes what its peers act on
+/// before it answers (a pivot its broadcast before its actuation; the world answers no one),
+/// so a sample that may follow another from the same process crosses after it.
+fn causal_rank(route: Route) -> u8 {
+    match route {
+        Route::Sensors(_) => 0,
+        Route::Heartbeat => 1,
+        Route::Relay(_) => 2,
+        Route::Broadcast => 3,
+        Route::Stats => 4,
+        Route::Actuation(_) => 5,
+        Route::Notes => 6,
+        Route::Status => 7,
+    }
+}
+
+fn open_lanes(
+    node: &Node<Transport>,
+    limits: &ServiceLimits,
+    view: &HostView,
+) -> Result<Vec<Box<dyn Lane>>, IpcError> {
+    let mut lanes = Vec::new();
+    let mut routes = Route::all(view.robots());
+    routes.sort_by_key(|&r| causal_rank(r));
+    for route in routes {
+        let dirs = directions(view, route);
+        if dirs == (false, false) {
+            continue;
+        }
+        let lane = match route {
+            Route::Sensors(id) => lane::<SensorFrame>(
+                route,
+                &services::sensors(node, limits, id.get())?,
+                dirs,
+                |_| Some(Identity::World),
+            )?,
+            Route::Actuation(id) => lane::<ActuationFrame>(
+                route,
+                &services::actuation(node, limits, id.get())?,
+                dirs,
+                |a| robot_claim(a.robot_id),
+            )?,
+            Route::Relay(id) => lane::<RelayFrame>(
+                route,
+                &services::relay(node, limits, id.get())?,
+                dirs,
+                |r| robot_claim(r.from),
+            )?,
+            Route::Broadcast => {
+                lane::<GroupBroadcast>(route, &services::broadcast(node, limits)?, dirs, |b| {
+                    robot_claim(b.pivot)
+                })?
+            }
+            Route::Heartbeat => {
+                lane::<Heartbeat>(route, &services::heartbeat(node, limits)?, dirs, |h| {
+                    robot_claim(h.robot_id)
+                })?
+            }
+            Route::Stats => {
+                lane::<RoundReport>(route, &services::stats(node, limits)?, dirs, |r| {
+                    robot_claim(r.robot_id)
+                })?
+            }
+            Route::Notes => lane::<Note>(route, &services::notes(node, limits)?, dirs, |_| None)?,
+            Route::Status => {
+                lane::<WorldStatus>(route, &services::world_status(node, limits)?, dirs, |_| {
+                    Some(Identity::World)
+                })?
+            }
+        };
+        lanes.push(lane);
+    }
+    Ok(lanes)
+}
+
+fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError> {
+    let here = options
+        .layout
+        .get(&options.host)
+        .ok_or_else(|| GatewayError::Zenoh(format!("no host `{}`", options.host)))?;
+    let others: Vec<String> = options
+        .layout
+        .host
+        .iter()
+        .filter(|h| h.name != options.host)
+        .map(|h| format!("\"{}\"", h.endpoint()))
+        .collect();
+    // a lost peer is found within the robots' own liveness deadline
+    let lease = options.config.liveness.deadline_ms.clamp(100, 10_000);
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", format!("[\"{}\"]", here.endpoint())),
+        ("connect/endpoints", format!("[{}]", others.join(","))),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("scouting/gossip/enabled", "false".to_string()),
+        ("transport/link/tx/lease", lease.to_string()),
+    ] {
+        config.insert_json5(key, &value).map_err(zenoh_error)?;
+    }
+    Ok(config)
+}
+
+/// The gateway's hold on its host: the identities it stands in for, the nodes that show the
+/// remote ones alive, and what it tells the other hosts lives here.
+struct StandIn {
+    locks: HashMap<Identity, ProcessLock>,
+    listeners: Vec<WakeListener>,
+    wake: HashMap<Identity, WakeNotifier>,
+    proxies: HashMap<Identity, Node<Transport>>,
+    tokens: HashMap<Identity, LivelinessToken>,
+    /// The other hosts whose gateways are up.
+    gateways: std::collections::BTreeSet<String>,
+    /// Made once every other host's gateway was met.
+    joined: Option<Node<Transport>>,
+}
+
+impl StandIn {
+    fn take(
+        ns: &Namespace,
+        node: &Node<Transport>,
+        limits: &ServiceLimits,
+        view: &HostView,
+    ) -> Result<Self, GatewayError> {
+        let mut locks = HashMap::new();
+        let mut listeners = Vec::new();
+        for id in view.stands_in_for() {
+            locks.insert(id, ns.lock_process(&id.process())?);
+            listeners.push(services::listener(&services::wake(
+                node,
+                limits,
+                &id.process(),
+            )?)?);
+        }
+        let mut wake = HashMap::new();
+        for id in view.identities().filter(|&i| view.is_local(i)) {
+            let service = services::wake(node, limits, &id.process())?;
+            wake.insert(id, services::notifier(&service)?);
+        }
+        Ok(Self {
+            locks,
+            listeners,
+            wake,
+            proxies: HashMap::new(),
+            tokens: HashMap::new(),
+            gateways: Default::default(),
+            joined: None,
+        })
+    }
+
+    /// A remote identity came alive or went: its node here follows.
+    fn remote(&mut self, ns: &Namespace, view: &HostView, from: &str, id: Identity, alive: bool) {
+        if view.is_local(id) || view.host_of(id) != from {
+            return;
+        }
+        if !alive {
+            if self.proxies.remove(&id).is_some() {
+                info!(identity = %id.process(), host = from, "gone on its host");
+            }
+            return;
+        }
+        if let std::collections::hash_map::Entry::Vacant(slot) = self.proxies.entry(id) {
+            match ns.create_node(&id.process()) {
+                Ok(node) => {
+                    info!(identity = %id.process(), host = from, "alive on its host");
+                    slot.insert(node);
+                    // a holder anew, after the node: a listing that showed the identity gone
+                    // cannot speak of this holding, and one before the node never read it
+                    if let Some(lock) = self.locks.get_mut(&id)
+                        && let Err(e) = lock.renew()
+                    {
+                        warn!(identity = %id.process(), "cannot renew its lock: {e}");
+                    }
+                }
+                Err(e) => warn!(identity = %id.process(), "cannot stand in: {e}"),
+            }
+        }
+    }
+
+    /// Host `host`'s gateway came up or went; once every other host's is up, the supervisor
+    /// here is told (by a node) that the hosts are joined.
+    fn gateway(&mut self, ns: &Namespace, layout: &HostLayout, here: &str, host: String, up: bool) {
+        if host == here || layout.get(&host).is_none() {
+            return;
+        }
+        if !up {
+            warn!(host = %host, "its gateway is gone");
+            self.gateways.remove(&host);
+            return;
+        }
+        info!(host = %host, "met its gateway");
+        self.gateways.insert(host);
+        self.join_if_all_met(ns, layout, here);
+    }
+
+    fn join_if_all_met(&mut self, ns: &Namespace, layout: &HostLayout, here: &str) {
+        let all = layout
+            .host
+            .iter()
+            .filter(|h| h.name != here)
+            .all(|h| self.gateways.contains(&h.name));
+        if all && self.joined.is_none() {
+            match ns.create_node(GATEWAY_JOINED_NODE) {
+                Ok(node) => {
+                    info!("joined to every host");
+                    self.joined = Some(node);
+                }
+                Err(e) => warn!("cannot say the hosts are joined: {e}"),
+            }
+        }
+    }
+
+    /// Tells the other hosts which of this host's identities live.
+    fn announce(&mut self, ns: &Namespace, view: &HostView, session: &zenoh::Session, swarm: &str) {
+        let Ok(nodes) = ns.nodes() else { return };
+        let alive: Vec<Identity> = nodes
+            .iter()
+            .filter(|n| n.alive)
+            .filter_map(|n| n.name.as_deref().and_then(Identity::of_process))
+            .filter(|&i| view.is_local(i))
+            .collect();
+        self.tokens.retain(|id, _| alive.contains(id));
+        for id in alive {
+            if self.tokens.contains_key(&id) {
+                continue;
+            }
+            let key = alive_key(swarm, view.here(), id);
+            match session.liveliness().declare_token(key).wait() {
+                Ok(token) => {
+                    self.tokens.insert(id, token);
+                }
+                Err(e) => warn!(identity = %id.process(), "cannot announce: {e}"),
+            }
+        }
+        // with no world here, the gateway is its host's cleaner of dead nodes
+        if !view.is_local(Identity::World) && nodes.iter().any(|n| !n.alive) {
+            let _ = ns.remove_dead_nodes();
+        }
+    }
+}
+
+fn subscribe(
+    session: &zenoh::Session,
+    swarm: &str,
+    robots: u16,
+    inbox: &Inbox,
+) -> Result<(), GatewayError> {
+    let (s, i) = (swarm.to_string(), inbox.clone());
+    session
+        .declare_subscriber(sample_keys(swarm))
+        .callback(move |sample| {
+            if let Some((from, route)) = parse_sample_key(&s, sample.key_expr().as_str(), robots) {
+                let bytes = sample.payload().to_bytes().into_owned();
+                i.push(Arrival::Sample { from, route, bytes });
+            }
+        })
+        .background()
+        .wait()
+        .map_err(zenoh_error)?;
+    let (s, i) = (swarm.to_string(), inbox.clone());
+    session
+        .liveliness()
+        .declare_subscriber(alive_keys(swarm))
+        .history(true)
+        .callback(move |sample| {
+            if let Some((from, id)) = parse_alive_key(&s, sample.key_expr().as_str()) {
+                let alive = sample.kind() == SampleKind::Put;
+                i.push(Arrival::Alive { from, id, alive });
+            }
+        })
+        .background()
+        .wait()
+        .map_err(zenoh_error)?;
+    let (s, i) = (swarm.to_string(), inbox.clone());
+    session
+        .liveliness()
+        .declare_subscriber(gateway_keys(swarm))
+        .history(true)
+        .callback(move |sample| {
+            if let Some(host) = parse_gateway_key(&s, sample.key_expr().as_str()) {
+                let alive = sample.kind() == SampleKind::Put;
+                i.push(Arrival::Gateway { host, alive });
+            }
+        })
+        .background()
+        .wait()
+        .map_err(zenoh_error)?;
+    Ok(())
+}
+
+/// Runs the gateway of host `options.host` until SIGINT or SIGTERM.
+pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
+    let robots = options.config.swarm.robots;
+    let view = HostView::new(&options.layout, &options.host, robots)?;
+    let ns = Namespace::new(&host_namespace_id(&options.swarm, &options.host))?;
+    let node = ns.create_node("gateway")?;
+    let limits = ServiceLimits::for_swarm(robots);
+    let mut stand_in = StandIn::take(&ns, &node, &limits, &view)?;
+    let lanes = open_lanes(&node, &limits, &view)?;
+    let by_route: HashMap<Route, usize> = lanes
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (l.route(), i))
+        .collect();
+    let mut holders = Holders::new(&ns, robots);
+    let inbox = Inbox::new()?;
+    let session = zenoh::open(zenoh_config(options)?)
+        .wait()
+        .map_err(zenoh_error)?;
+    subscribe(&session, &options.swarm, robots, &inbox)?;
+    let _up = session
+        .liveliness()
+        .declare_token(gateway_key(&options.swarm, &options.host))
+        .wait()
+        .map_err(zenoh_error)?;
+    stand_in.join_if_all_met(&ns, &options.layout, &options.host);
+    info!(
+        host = %options.host,
+        stands_in_for = ?view.stands_in_for().iter().map(|i| i.process()).collect::<Vec<_>>(),
+        lanes = lanes.len(),
+        "gateway up"
+    );
+    let mut carried = Carried::default();
+    let mut listed = Instant::now() - LIST_EVERY;
+    loop {
+        let woke =
+            services::wait_on_listeners(&stand_in.listeners, Some(inbox.bell.as_fd()), POLL)?;
+        if woke == Wake::Stop {
+            break;
+        }
+        let mut out = Out {
+            view: &view,
+            holders: &mut holders,
+            carried: &mut carried,
+        };
+        send_out(&lanes, &mut out, &session, &options.swarm);
+        for arrival in inbox.take() {
+            match arrival {
+                Arrival::Sample { from, route, bytes } => {
+                    let taken = by_route
+                        .get(&route)
+                        .is_some_and(|&i| lanes[i].take_in(&view, &from, &bytes));
+                    if !taken {
+                        carried.refused += 1;
+                        if carried.refused <= 10 || carried.refused.is_power_of_two() {
+                            warn!(from = %from, ?route, refused = carried.refused, "refused a sample");
+                        }
+                        continue;
+                    }
+                    carried.taken += 1;
+                    for id in view.wakes(route) {
+                        if let Some(n) = stand_in.wake.get(&id) {
+                            let _ = n.notify();
+                        }
+                    }
+                }
+                Arrival::Alive { from, id, alive } => stand_in.remote(&ns, &view, &from, id, alive),
+                Arrival::Gateway { host, alive } => {
+                    stand_in.gateway(&ns, &options.layout, &options.host, host, alive)
+                }
+            }
+        }
+        if listed.elapsed() >= LIST_EVERY {
+            listed = Instant::now();
+            stand_in.announce(&ns, &view, &session, &options.swarm);
+        }
+    }
+    info!(?carried, "gateway stops");
+    Ok(carried)
+}
