@@ -518,6 +518,8 @@ fn subscribe(
     let (s, i) = (swarm.to_string(), inbox.clone());
     session
         .declare_subscriber(sample_keys(swarm))
+        // what this gateway sends is for the others
+        .allowed_origin(zenoh::sample::Locality::Remote)
         .callback(move |sample| {
             if let Some((from, route)) = parse_sample_key(&s, sample.key_expr().as_str(), robots) {
                 let bytes = sample.payload().to_bytes().into_owned();

@@ -1,10 +1,11 @@
 //! A swarm across hosts: network namespaces with addresses of their own, joined by a veth
 //! pair, each host with its own shared memory, supervisor and gateway (as root).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use swarm_tests::TestSwarm;
+use ipc_types::messages::GroupBroadcast;
 use swarm_tests::hosts::HostSwarm;
+use swarm_tests::{Observer, TestSwarm, robot_id};
 use world_engine::recording::{Record, read_recording};
 
 /// Lockstep, patient enough that a hop between hosts never misses an answer.
@@ -63,6 +64,107 @@ fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::R
         std::fs::read(two.recording())?,
         alone_bytes,
         "byte for byte"
+    );
+    Ok(())
+}
+
+/// Real time, until stopped: faults land in wall time. At 20 Hz a round has the time for its
+/// hops between hosts in these debug builds (the latency is the profile's to measure).
+const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\ncontrol_hz = 20.0\n";
+
+/// Waits up to `timeout` for a decision broadcast, as host `a` sees it, over every robot of
+/// `roster` (ascending) and no other; how long it took.
+fn until_roster(
+    observer: &mut Observer,
+    roster: &[u16],
+    timeout: Duration,
+) -> anyhow::Result<Duration> {
+    let start = Instant::now();
+    let mut last = None;
+    while start.elapsed() < timeout {
+        let seen = observer.broadcasts();
+        let over = |b: &GroupBroadcast| {
+            let mut members = b.roster_in_use().to_vec();
+            members.sort_unstable();
+            members == roster
+        };
+        if seen
+            .iter()
+            .any(|b| b.kind == 0 && over(b) && usize::from(b.count) == roster.len())
+        {
+            return Ok(start.elapsed());
+        }
+        last = seen.last().copied().or(last);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let last = last.map(|b| {
+        format!(
+            "kind {} epoch {:#x} round {} count {} roster {:?}",
+            b.kind,
+            b.epoch,
+            b.round,
+            b.count,
+            b.roster_in_use()
+        )
+    });
+    anyhow::bail!("no round over {roster:?} within {timeout:?}; the last broadcast: {last:?}")
+}
+
+#[test]
+fn a_robot_killed_on_another_host_is_found_and_taken_back_when_restarted() -> anyhow::Result<()> {
+    let mut two = HostSwarm::start("kill", REALTIME, &[1, 2])?;
+    let robots = two.config().swarm.robots;
+    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
+    let mut run = || -> anyhow::Result<(Duration, Duration)> {
+        until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
+        two.host(1).kill_robot(robot_id(3))?;
+        let found = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
+        two.host(1).start_robot(robot_id(3))?;
+        let back = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
+        Ok((found, back))
+    };
+    let outcome = run();
+    let logs = two.logs();
+    let (found, back) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    eprintln!("robot 3 killed on host b: found in {found:?}, back {back:?} after its restart");
+    let deadline = Duration::from_millis(two.config().liveness.deadline_ms);
+    assert!(
+        found < deadline * 3,
+        "found after {found:?}, deadline {deadline:?}\n{logs}"
+    );
+    assert!(
+        back < Duration::from_secs(10),
+        "back after {back:?}\n{logs}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_cut_off_host_is_left_behind_and_joins_again_when_the_link_heals() -> anyhow::Result<()> {
+    let mut two = HostSwarm::start("cut", REALTIME, &[1, 2])?;
+    let robots = two.config().swarm.robots;
+    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
+    let mut run = || -> anyhow::Result<(Duration, Duration)> {
+        until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
+        two.net().set_link(1, false)?;
+        let left = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
+        std::thread::sleep(Duration::from_secs(2));
+        two.net().set_link(1, true)?;
+        let joined = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
+        Ok((left, joined))
+    };
+    let outcome = run();
+    let logs = two.logs();
+    let (left, joined) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    eprintln!("host b cut off: the rest went on in {left:?}, one swarm {joined:?} after the heal");
+    let deadline = Duration::from_millis(two.config().liveness.deadline_ms);
+    assert!(
+        left < deadline * 4,
+        "the hosts on the near side went on only after {left:?} (deadline {deadline:?})\n{logs}"
+    );
+    assert!(
+        joined < Duration::from_secs(10),
+        "one swarm again after {joined:?}\n{logs}"
     );
     Ok(())
 }
