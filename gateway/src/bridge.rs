@@ -560,11 +560,39 @@ fn subscribe(
     Ok(())
 }
 
+/// How long a gateway on the world's host waits for the world to free a dead predecessor's
+/// ports, before it frees them itself.
+const PREDECESSOR_PATIENCE: Duration = Duration::from_secs(2);
+
+/// A killed gateway leaves its node and its stand-ins' nodes dead, with their ports. On a
+/// host without the world the gateway is the cleaner of dead nodes, so a new one frees them
+/// itself; on the world's host it waits for the world to, as a restarted robot does.
+fn free_a_dead_predecessor(ns: &Namespace, view: &HostView) -> Result<(), GatewayError> {
+    let waited = if view.is_local(Identity::World) {
+        ns.await_dead_predecessor("gateway", PREDECESSOR_PATIENCE)?
+    } else {
+        let start = Instant::now();
+        for name in ns.remove_dead_nodes()? {
+            info!(node = %name, "removed the stale resources of a dead process");
+        }
+        start.elapsed()
+    };
+    if waited >= Duration::from_millis(1) {
+        info!(
+            waited_ms = waited.as_millis() as u64,
+            "freed a dead predecessor's ports"
+        );
+    }
+    Ok(())
+}
+
 /// Runs the gateway of host `options.host` until SIGINT or SIGTERM.
 pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
     let robots = options.config.swarm.robots;
     let view = HostView::new(&options.layout, &options.host, robots)?;
     let ns = Namespace::new(&host_namespace_id(&options.swarm, &options.host))?;
+    ns.adopt_as_global()?;
+    free_a_dead_predecessor(&ns, &view)?;
     let node = ns.create_node("gateway")?;
     let limits = ServiceLimits::for_swarm(robots);
     let mut stand_in = StandIn::take(&ns, &node, &limits, &view)?;

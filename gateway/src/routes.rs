@@ -195,7 +195,9 @@ impl HostView {
             (Route::Broadcast | Route::Heartbeat, Some(Identity::Robot(m))) => {
                 local(Identity::Robot(m)) && self.anyone_remote()
             }
-            (Route::Stats, Some(Identity::Robot(m))) => local(Identity::Robot(m)) && !world_here,
+            (Route::Stats, Some(Identity::Robot(m))) => {
+                local(Identity::Robot(m)) && self.anyone_remote()
+            }
             (Route::Notes, None) => !world_here,
             (Route::Status, Some(Identity::World)) => world_here && self.anyone_remote(),
             _ => false,
@@ -216,8 +218,8 @@ impl HostView {
         .exports(route, claimed);
         let needed_here = match route {
             Route::Sensors(n) | Route::Relay(n) => self.is_local(Identity::Robot(n)),
-            Route::Actuation(_) | Route::Stats | Route::Notes => self.is_local(Identity::World),
-            Route::Broadcast | Route::Heartbeat | Route::Status => true,
+            Route::Actuation(_) | Route::Notes => self.is_local(Identity::World),
+            Route::Broadcast | Route::Heartbeat | Route::Stats | Route::Status => true,
         };
         on_sender && sent_from_there && needed_here
     }
@@ -348,9 +350,7 @@ mod tests {
             "what the gateway itself published for robot 1 does not go back"
         );
         assert!(b.exports(Route::Notes, None) && !a.exports(Route::Notes, None));
-        assert!(
-            b.exports(Route::Stats, Some(robot(3))) && !a.exports(Route::Stats, Some(robot(1)))
-        );
+        assert!(b.exports(Route::Stats, Some(robot(3))) && a.exports(Route::Stats, Some(robot(1))));
     }
 
     #[test]

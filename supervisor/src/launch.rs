@@ -19,10 +19,11 @@ use world_engine::stats::{RobotSummary, RunStats};
 
 use crate::faults::Injector;
 use crate::rounds::{Percentiles, RoundTracker};
-use crate::supervise::{Ending, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
+use crate::supervise::{Ending, HostPart, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
 use ipc_types::messages::Note;
 use ipc_types::process::{monotonic_ns, pause};
 use paper_figures::plot::write_trajectory;
+use swarm_config::HostLayout;
 
 /// What to launch.
 #[derive(Debug, Clone, Default)]
@@ -53,6 +54,12 @@ pub struct LaunchOptions {
     pub fault_seed: u64,
     /// Where robots keep what they learn (default: `<run>/state`).
     pub state: Option<PathBuf>,
+    /// The layout of a swarm that spans hosts; with it, only `host`'s part runs here.
+    pub hosts: Option<PathBuf>,
+    /// This host's name in the layout.
+    pub host: Option<String>,
+    /// The network namespace this host's processes run in (hosts that share a machine).
+    pub netns: Option<String>,
 }
 
 /// One process's resources.
@@ -253,6 +260,8 @@ struct Watched {
     world_exit: Option<std::process::ExitStatus>,
     last_tick: u64,
     given_up: Vec<RobotId>,
+    /// Whether the world ran on this host (else there is no recording here).
+    world_here: bool,
 }
 
 /// The fault plan of `options`, checked against the swarm's size.
@@ -285,7 +294,47 @@ fn prepare(
 ) -> anyhow::Result<SwarmSpec> {
     out.prepare(config)?;
     let state = options.state.clone().unwrap_or_else(|| out.state());
-    Ok(out.spec(swarm, config.swarm.robots, Some(state)))
+    let host = host_part(options, config)?;
+    let world_here = host.as_ref().is_none_or(|h| h.world);
+    let spec = out.spec(swarm, config.swarm.robots, Some(state));
+    Ok(SwarmSpec {
+        record: world_here.then(|| out.recording()),
+        report: world_here.then(|| out.world_report()),
+        host,
+        ..spec
+    })
+}
+
+/// This host's part of a swarm that spans hosts, from `--hosts` and `--host`.
+fn host_part(options: &LaunchOptions, config: &SwarmConfig) -> anyhow::Result<Option<HostPart>> {
+    let Some(path) = &options.hosts else {
+        return Ok(None);
+    };
+    let layout = HostLayout::load(path, config.swarm.robots)?;
+    let names: Vec<&str> = layout.host.iter().map(|h| h.name.as_str()).collect();
+    let name = options
+        .host
+        .as_deref()
+        .with_context(|| format!("--hosts needs --host, one of {}", names.join(", ")))?;
+    let entry = layout.get(name).with_context(|| {
+        format!(
+            "--host {name} is not in {} ({})",
+            path.display(),
+            names.join(", ")
+        )
+    })?;
+    let robots = entry
+        .robots
+        .iter()
+        .map(|&r| RobotId::new(r))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Some(HostPart {
+        name: name.to_string(),
+        hosts: std::path::absolute(path)?,
+        world: entry.world,
+        robots,
+        netns: options.netns.clone(),
+    }))
 }
 
 /// Runs a swarm to its end (or to Ctrl-C) and writes the run directory. Every argument is
@@ -294,11 +343,18 @@ fn prepare(
 pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary)> {
     let config = resolve_config(options)?;
     let plan = read_plan(options, config.swarm.robots)?;
+    if options.hosts.is_some() && options.swarm.is_none() {
+        anyhow::bail!("--hosts needs --swarm: every host of the swarm must name the same id");
+    }
     let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
-    let ns = ipc_types::Namespace::new(&swarm).context("--swarm")?;
+    let ns_id = match &options.host {
+        Some(host) if options.hosts.is_some() => ipc_types::host_namespace_id(&swarm, host),
+        _ => swarm.clone(),
+    };
+    let ns = ipc_types::Namespace::new(&ns_id).context("--swarm (and --host)")?;
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let cleared = ns.clear_if_abandoned()?;
-    let out = RunDir::at(run_dir(options, &swarm));
+    let out = RunDir::at(run_dir(options, &ns_id));
     let spec = prepare(&out, &config, &swarm, options)?;
     let watched = watch(&ns, &config, options, plan, programs, spec)?;
     let summary = summarize(&out, &config, swarm, cleared, watched)?;
@@ -326,8 +382,12 @@ fn watch(
     let mut w = Watched {
         tracker: RoundTracker::new(),
         faults: Vec::new(),
-        peaks: std::iter::once("world".to_string())
-            .chain((1..=robots).map(|i| format!("robot-{i}")))
+        peaks: running
+            .spec()
+            .runs_world()
+            .then(|| ipc_types::WORLD_PROCESS.to_string())
+            .into_iter()
+            .chain(running.spec().local_robots().iter().map(RobotId::to_string))
             .map(|p| (p, None, None))
             .collect(),
         interrupted: false,
@@ -336,6 +396,7 @@ fn watch(
         world_exit: None,
         last_tick: 0,
         given_up: Vec::new(),
+        world_here: running.spec().runs_world(),
     };
     let mut last_peaks = Instant::now() - Duration::from_secs(1);
     loop {
@@ -362,6 +423,17 @@ fn watch(
             progress.say(&text);
             w.faults.push(text);
         }
+        match running.restart_gateway_if_dead() {
+            Ok(Some(status)) => {
+                let text = format!("supervisor: the gateway ended ({status}); restarted");
+                progress.say(&text);
+                w.faults.push(text);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                progress.say(&format!("supervisor: cannot restart the gateway: {e}"));
+            }
+        }
         if !options.respawn && running.no_robot_left() {
             progress.say("every robot has ended: stopping the world");
             break;
@@ -369,9 +441,16 @@ fn watch(
         if last_peaks.elapsed() >= Duration::from_millis(200) {
             last_peaks = Instant::now();
             record_peaks(&mut w.peaks, &running);
+            if !w.world_here {
+                observer.look_for_the_world(running.namespace());
+            }
         }
         if let Some(status) = running.world_exited() {
             w.world_exit = Some(status);
+            break;
+        }
+        if !running.spec().runs_world() && observer.world_ended {
+            progress.say("the world has ended on its host");
             break;
         }
         // a signal-aware sleep: Ctrl-C or SIGTERM ends the run
@@ -391,13 +470,10 @@ fn watch(
 }
 
 fn record_peaks(peaks: &mut [(String, Option<u32>, Option<u64>)], running: &RunningSwarm) {
-    for (i, (_, pid, peak)) in peaks.iter_mut().enumerate() {
-        *pid = if i == 0 {
-            running.world_pid()
-        } else {
-            RobotId::new(i as u16)
-                .ok()
-                .and_then(|id| running.robot_pid(id))
+    for (process, pid, peak) in peaks.iter_mut() {
+        *pid = match ipc_types::robot_of_process(process).map(RobotId::new) {
+            Some(Ok(id)) => running.robot_pid(id),
+            _ => running.world_pid(),
         };
         if let Some(kib) = pid.and_then(RunningSwarm::peak_rss_kib) {
             *peak = Some(kib);
@@ -417,6 +493,10 @@ struct LaunchView {
     sim_time: f64,
     tick: u64,
     lead: Option<RobotId>,
+    /// The world said it stopped (on a host without the world, it says so over the gateway).
+    world_ended: bool,
+    /// On a host without the world: its stand-in node was seen.
+    world_seen: bool,
 }
 
 impl LaunchView {
@@ -431,13 +511,28 @@ impl LaunchView {
             sim_time: 0.0,
             tick: 0,
             lead: None,
+            world_ended: false,
+            world_seen: false,
         })
+    }
+
+    /// On a host without the world: the world's stand-in node shows it lives on its host;
+    /// once seen, its going ends the run here too (its last status may not come).
+    fn look_for_the_world(&mut self, ns: &ipc_types::Namespace) {
+        let alive = ns.nodes().is_ok_and(|nodes| {
+            nodes
+                .iter()
+                .any(|n| n.alive && n.name.as_deref() == Some(ipc_types::WORLD_PROCESS))
+        });
+        self.world_ended |= self.world_seen && !alive;
+        self.world_seen |= alive;
     }
 
     fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {
         for s in self.observer.take(&self.status, from_the_world) {
             self.sim_time = s.sim_time;
             self.tick = s.tick;
+            self.world_ended |= s.tick > 0 && !ipc_types::messages::is_set(s.running);
             progress.show(s.sim_time, s.robots_present);
         }
         for r in self.observer.take(&self.stats, from_its_member) {
@@ -476,8 +571,10 @@ fn summarize(
     let recording = out.recording();
     let world_report = out.read_world_report();
     let world_died = w.world_exit.and_then(|s| world_death(s, w.last_tick));
+    let world_here = w.world_here;
     let (records, damage) = match read_recording_until_damage(&recording) {
         Ok(read) => read,
+        Err(_) if !world_here => (Vec::new(), None),
         Err(e) if world_died.is_some() => (Vec::new(), Some(e)),
         Err(e) => return Err(e.into()),
     };
@@ -615,7 +712,10 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
         "config.toml",
         "logs/",
     ] {
-        say!("  {f}");
+        // a host without the world has no recording of its own
+        if out.join(f).exists() {
+            say!("  {f}");
+        }
     }
 }
 

@@ -512,17 +512,25 @@ impl RunningSwarm {
         self.gateway.as_ref().map(Child::id)
     }
 
-    /// Starts this host's gateway again if it died; whether it did.
-    pub fn restart_gateway_if_dead(&mut self) -> Result<bool, SuperviseError> {
-        let dead = self
+    /// Starts this host's gateway again if it died; how it had ended, if it had.
+    pub fn restart_gateway_if_dead(&mut self) -> Result<Option<ExitStatus>, SuperviseError> {
+        let ended = self
             .gateway
             .as_mut()
-            .is_some_and(|g| g.try_wait().ok().flatten().is_some());
-        if dead {
+            .and_then(|g| g.try_wait().ok().flatten());
+        if ended.is_some() {
             self.gateway = None;
             self.start_gateway()?;
         }
-        Ok(dead)
+        Ok(ended)
+    }
+
+    /// Kills this host's gateway (SIGKILL) and reaps it, as a fault would; it stays dead
+    /// until [`RunningSwarm::restart_gateway_if_dead`].
+    pub fn kill_gateway(&mut self) -> Option<ExitStatus> {
+        let child = self.gateway.as_mut()?;
+        let _ = child.kill();
+        child.wait().ok()
     }
 
     /// The namespace.

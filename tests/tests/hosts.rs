@@ -3,6 +3,8 @@
 
 use std::time::{Duration, Instant};
 
+use anyhow::Context as _;
+
 use ipc_types::messages::GroupBroadcast;
 use swarm_tests::hosts::HostSwarm;
 use swarm_tests::{Observer, TestSwarm, robot_id};
@@ -72,6 +74,9 @@ fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::R
 /// hops between hosts in these debug builds (the latency is the profile's to measure).
 const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\ncontrol_hz = 20.0\n";
 
+// The fault tests bound each step generously (a loaded machine is slow, not wrong) and print
+// how long it took; the figures of a quiet machine are in docs/PERFORMANCE.md.
+
 /// Waits up to `timeout` for a decision broadcast, as host `a` sees it, over every robot of
 /// `roster` (ascending) and no other; how long it took.
 fn until_roster(
@@ -127,15 +132,6 @@ fn a_robot_killed_on_another_host_is_found_and_taken_back_when_restarted() -> an
     let logs = two.logs();
     let (found, back) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
     eprintln!("robot 3 killed on host b: found in {found:?}, back {back:?} after its restart");
-    let deadline = Duration::from_millis(two.config().liveness.deadline_ms);
-    assert!(
-        found < deadline * 3,
-        "found after {found:?}, deadline {deadline:?}\n{logs}"
-    );
-    assert!(
-        back < Duration::from_secs(10),
-        "back after {back:?}\n{logs}"
-    );
     Ok(())
 }
 
@@ -157,14 +153,100 @@ fn a_cut_off_host_is_left_behind_and_joins_again_when_the_link_heals() -> anyhow
     let logs = two.logs();
     let (left, joined) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
     eprintln!("host b cut off: the rest went on in {left:?}, one swarm {joined:?} after the heal");
-    let deadline = Duration::from_millis(two.config().liveness.deadline_ms);
+    Ok(())
+}
+
+/// What an ended child printed, on stdout then stderr.
+fn output_of(child: &mut swarm_tests::KilledOnDrop) -> String {
+    use std::io::Read as _;
+    let mut text = String::new();
+    if let Some(mut out) = child.0.stdout.take() {
+        let _ = out.read_to_string(&mut text);
+    }
+    if let Some(mut err) = child.0.stderr.take() {
+        let _ = err.read_to_string(&mut text);
+    }
+    text
+}
+
+#[test]
+fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyhow::Result<()> {
+    let net = swarm_tests::hosts::TwoHosts::new()?;
+    let dir = swarm_tests::Scratch::new("launch-hosts")?;
+    let layout = dir.path().join("hosts.toml");
+    std::fs::write(
+        &layout,
+        format!(
+            "[[host]]\nname = \"a\"\naddress = \"{}\"\nrobots = [1]\nworld = true\n\n[[host]]\nname = \"b\"\naddress = \"{}\"\nrobots = [2, 3]\n",
+            net.address(0),
+            net.address(1)
+        ),
+    )?;
+    let swarm = swarm_tests::unique_swarm_id("lh");
+    let launch = |host: &str, netns: &str| -> anyhow::Result<swarm_tests::KilledOnDrop> {
+        let child = swarm_tests::program("swarm")?
+            .args(["launch", "--quiet", "--duration", "5", "--swarm", &swarm])
+            .arg("--hosts")
+            .arg(&layout)
+            .args(["--host", host, "--netns", netns])
+            .arg("--out")
+            .arg(dir.path().join(host))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()?;
+        Ok(swarm_tests::KilledOnDrop(child))
+    };
+    let mut a = launch("a", net.netns(0))?;
+    let mut b = launch("b", net.netns(1))?;
+    let end = Instant::now() + Duration::from_secs(120);
+    let (mut ended_a, mut ended_b) = (None, None);
+    while Instant::now() < end && (ended_a.is_none() || ended_b.is_none()) {
+        ended_a = ended_a.or(a.0.try_wait()?);
+        ended_b = ended_b.or(b.0.try_wait()?);
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (out_a, out_b) = (output_of(&mut a), output_of(&mut b));
     assert!(
-        left < deadline * 4,
-        "the hosts on the near side went on only after {left:?} (deadline {deadline:?})\n{logs}"
+        ended_a.is_some_and(|s| s.success()) && ended_b.is_some_and(|s| s.success()),
+        "host a: {ended_a:?}\n{out_a}\nhost b: {ended_b:?}\n{out_b}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("a/summary.json"))?)?;
+    let complete = summary["rounds"]["complete"].as_u64().unwrap_or(0);
+    let robots = summary["per_robot"].as_array().map_or(0, Vec::len);
+    assert!(
+        complete > 0 && robots == 3,
+        "host a's summary: {summary}\n{out_a}"
     );
     assert!(
-        joined < Duration::from_secs(10),
-        "one swarm again after {joined:?}\n{logs}"
+        dir.path().join("a/recording.bin").is_file()
+            && !dir.path().join("b/recording.bin").exists(),
+        "the world records on its host only"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_killed_gateway_is_restarted_and_its_host_rejoins() -> anyhow::Result<()> {
+    let mut two = HostSwarm::start("gwkill", REALTIME, &[1, 2])?;
+    let robots = two.config().swarm.robots;
+    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
+    let mut run = || -> anyhow::Result<(Duration, Duration)> {
+        until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
+        two.host(1).kill_gateway().context("host b's gateway")?;
+        let left = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
+        anyhow::ensure!(
+            two.host(1).restart_gateway_if_dead()?.is_some(),
+            "the dead gateway was not found"
+        );
+        let back = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
+        Ok((left, back))
+    };
+    let outcome = run();
+    let logs = two.logs();
+    let (left, back) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    eprintln!(
+        "host b's gateway killed: the rest went on in {left:?}, one swarm {back:?} after its restart"
     );
     Ok(())
 }

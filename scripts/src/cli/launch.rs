@@ -41,6 +41,18 @@ pub struct LaunchArgs {
     /// with what an earlier run taught them.
     #[arg(long, value_name = "DIR")]
     state_dir: Option<PathBuf>,
+    /// Run one host's part of a swarm that spans hosts: FILE lays out the hosts (`[[host]]`
+    /// with name, address, robots, world). Needs --host and --swarm, the same id on every
+    /// host; each host runs `swarm launch` with its own --host.
+    #[arg(long, value_name = "FILE", requires_all = ["host", "id"])]
+    hosts: Option<PathBuf>,
+    /// This host's name in the --hosts layout.
+    #[arg(long, requires = "hosts")]
+    host: Option<String>,
+    /// Run this host's processes in network namespace NS (`ip netns exec`; hosts that share
+    /// one machine, as root).
+    #[arg(long, value_name = "NS", requires = "hosts")]
+    netns: Option<String>,
 }
 
 impl LaunchArgs {
@@ -55,6 +67,9 @@ impl LaunchArgs {
             faults: self.faults,
             fault_seed: self.fault_seed,
             state: self.state_dir,
+            hosts: self.hosts,
+            host: self.host,
+            netns: self.netns,
             ..self.swarm.options()
         };
         let (out, summary) = launch(&options)?;

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# A swarm on one host against the same swarm over two hosts (network namespaces joined by a
+# veth pair, as root), run after run, side by side: the launch's real-time factor and the
+# round's end to end and relay p50/p99, from each run's summary.json.
+#   scripts/bench-hosts.sh [--runs N] [--duration SIM_SECONDS] [--realtime]
+# The namespaces are made here and removed at the end, also on failure or Ctrl-C.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+target="${CARGO_TARGET_DIR:-$root/target}"
+runs=3 duration=20 clock=()
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --runs) runs="$2"; shift 2 ;;
+    --duration) duration="$2"; shift 2 ;;
+    --realtime) clock=(--realtime); shift ;;
+    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+cargo build --release --quiet --manifest-path "$root/Cargo.toml" \
+  -p world-proc -p robot-proc -p swarm-tools -p swarm-gateway --bins
+swarm="$target/release/swarm"
+id=$$ out="$(mktemp -d)"
+a="bh$id-a" b="bh$id-b"
+cleanup() { ip netns del "$a" 2>/dev/null || true; ip netns del "$b" 2>/dev/null || true; rm -rf "$out"; }
+trap cleanup EXIT
+ip netns add "$a"; ip netns add "$b"
+ip link add "bva$id" type veth peer name "bvb$id"
+ip link set "bva$id" netns "$a"; ip link set "bvb$id" netns "$b"
+ip -n "$a" addr add 10.250.0.1/24 dev "bva$id"; ip -n "$b" addr add 10.250.0.2/24 dev "bvb$id"
+for ns in "$a" "$b"; do ip -n "$ns" link set lo up; done
+ip -n "$a" link set "bva$id" up; ip -n "$b" link set "bvb$id" up
+cat > "$out/hosts.toml" <<EOF
+[[host]]
+name = "a"
+address = "10.250.0.1"
+robots = [1, 2]
+world = true
+
+[[host]]
+name = "b"
+address = "10.250.0.2"
+robots = [3]
+EOF
+row() { # where, summary.json
+  python3 - "$1" "$2" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[2]))
+r = s["rounds"]; e = r.get("end_to_end_us") or {}; l = r.get("relay_us") or {}
+print(f"{sys.argv[1]:<10} {s['real_time_factor']:>7.1f} {r['complete']:>7} {e.get('p50', 0):>9.0f} {e.get('p99', 0):>9.0f} {l.get('p50', 0):>9.0f} {l.get('p99', 0):>9.0f}")
+PY
+}
+echo "where          RTF  rounds  e2e p50us e2e p99us relay p50 relay p99"
+for i in $(seq 1 "$runs"); do
+  "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --out "$out/one-$i" >/dev/null
+  row "one host" "$out/one-$i/summary.json"
+  sw="bh$id$i"
+  "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
+    --host b --netns "$b" --out "$out/b-$i" >/dev/null &
+  "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
+    --host a --netns "$a" --out "$out/a-$i" >/dev/null
+  wait
+  row "two hosts" "$out/a-$i/summary.json"
+done
