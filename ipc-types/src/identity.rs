@@ -228,6 +228,8 @@ mod tests {
         // the same process takes the identity anew (a gateway whose remote robot is back)
         let listed_before = crate::process::monotonic_ns();
         lock.renew().unwrap();
+        // the file is read again at most once a refresh
+        std::thread::sleep(Holders::REFRESH);
         assert_eq!(holders.origin_of_pid(pid, me), me);
         // a listing that began before the new holding was read cannot end it
         holders.forget_the_dead(|r| r != 3, listed_before);
