@@ -586,6 +586,30 @@ fn free_a_dead_predecessor(ns: &Namespace, view: &HostView) -> Result<(), Gatewa
     Ok(())
 }
 
+/// Publishes a sample that came in from host `from` on `route`, if the rules let it in, and
+/// wakes those it is for; counts it either way.
+fn take_in(
+    lane: Option<&dyn Lane>,
+    view: &HostView,
+    stand_in: &StandIn,
+    (from, route, bytes): (&str, Route, &[u8]),
+    carried: &mut Carried,
+) {
+    if !lane.is_some_and(|l| l.take_in(view, from, bytes)) {
+        carried.refused += 1;
+        if carried.refused <= 10 || carried.refused.is_power_of_two() {
+            warn!(from = %from, ?route, refused = carried.refused, "refused a sample");
+        }
+        return;
+    }
+    carried.taken += 1;
+    for id in view.wakes(route) {
+        if let Some(n) = stand_in.wake.get(&id) {
+            let _ = n.notify();
+        }
+    }
+}
+
 /// Runs the gateway of host `options.host` until SIGINT or SIGTERM.
 pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
     let robots = options.config.swarm.robots;
@@ -637,22 +661,8 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         for arrival in inbox.take() {
             match arrival {
                 Arrival::Sample { from, route, bytes } => {
-                    let taken = by_route
-                        .get(&route)
-                        .is_some_and(|&i| lanes[i].take_in(&view, &from, &bytes));
-                    if !taken {
-                        carried.refused += 1;
-                        if carried.refused <= 10 || carried.refused.is_power_of_two() {
-                            warn!(from = %from, ?route, refused = carried.refused, "refused a sample");
-                        }
-                        continue;
-                    }
-                    carried.taken += 1;
-                    for id in view.wakes(route) {
-                        if let Some(n) = stand_in.wake.get(&id) {
-                            let _ = n.notify();
-                        }
-                    }
+                    let lane = by_route.get(&route).map(|&i| lanes[i].as_ref());
+                    take_in(lane, &view, &stand_in, (&from, route, &bytes), &mut carried);
                 }
                 Arrival::Alive { from, id, alive } => stand_in.remote(&ns, &view, &from, id, alive),
                 Arrival::Gateway { host, alive } => {

@@ -379,25 +379,7 @@ fn watch(
     let policy = RespawnPolicy::default();
     let mut running = RunningSwarm::launch(programs, spec)?;
     let progress = Progress::new(config.swarm.duration, options.quiet);
-    let mut w = Watched {
-        tracker: RoundTracker::new(),
-        faults: Vec::new(),
-        peaks: running
-            .spec()
-            .runs_world()
-            .then(|| ipc_types::WORLD_PROCESS.to_string())
-            .into_iter()
-            .chain(running.spec().local_robots().iter().map(RobotId::to_string))
-            .map(|p| (p, None, None))
-            .collect(),
-        interrupted: false,
-        endings: Vec::new(),
-        removed: 0,
-        world_exit: None,
-        last_tick: 0,
-        given_up: Vec::new(),
-        world_here: running.spec().runs_world(),
-    };
+    let mut w = Watched::of(&running);
     let mut last_peaks = Instant::now() - Duration::from_secs(1);
     loop {
         observer.take(&mut w.tracker, &progress);
@@ -412,28 +394,14 @@ fn watch(
             progress.say(&d);
             w.faults.push(d);
         }
-        let events = if options.respawn {
-            running.supervise(&policy)
-        } else {
-            running.reap_robots()
-        };
-        for e in events {
-            let text = format!("supervisor: {e}");
-            let _ = observer.notes.send_copy(Note::new(&text, monotonic_ns()));
-            progress.say(&text);
-            w.faults.push(text);
-        }
-        match running.restart_gateway_if_dead() {
-            Ok(Some(status)) => {
-                let text = format!("supervisor: the gateway ended ({status}); restarted");
-                progress.say(&text);
-                w.faults.push(text);
-            }
-            Ok(None) => {}
-            Err(e) => {
-                progress.say(&format!("supervisor: cannot restart the gateway: {e}"));
-            }
-        }
+        tend(
+            &mut running,
+            options.respawn,
+            &policy,
+            &observer,
+            &progress,
+            &mut w,
+        );
         if !options.respawn && running.no_robot_left() {
             progress.say("every robot has ended: stopping the world");
             break;
@@ -467,6 +435,62 @@ fn watch(
     drop(observer);
     w.removed = running.namespace().remove_files()?;
     Ok(w)
+}
+
+impl Watched {
+    /// Nothing watched yet of `running`: its processes, with no peak yet.
+    fn of(running: &RunningSwarm) -> Self {
+        let spec = running.spec();
+        let peaks = spec
+            .runs_world()
+            .then(|| ipc_types::WORLD_PROCESS.to_string())
+            .into_iter()
+            .chain(spec.local_robots().iter().map(RobotId::to_string))
+            .map(|p| (p, None, None))
+            .collect();
+        Self {
+            tracker: RoundTracker::new(),
+            faults: Vec::new(),
+            peaks,
+            interrupted: false,
+            endings: Vec::new(),
+            removed: 0,
+            world_exit: None,
+            last_tick: 0,
+            given_up: Vec::new(),
+            world_here: spec.runs_world(),
+        }
+    }
+}
+
+/// Reaps the robots that died, restarting them when asked (`respawn`) by `policy`, and
+/// restarts a dead gateway; says what it did, and writes it into the recording and `w`.
+fn tend(
+    running: &mut RunningSwarm,
+    respawn: bool,
+    policy: &RespawnPolicy,
+    observer: &LaunchView,
+    progress: &Progress,
+    w: &mut Watched,
+) {
+    let events = if respawn {
+        running.supervise(policy)
+    } else {
+        running.reap_robots()
+    };
+    let mut said: Vec<String> = events.iter().map(|e| format!("supervisor: {e}")).collect();
+    match running.restart_gateway_if_dead() {
+        Ok(Some(status)) => said.push(format!(
+            "supervisor: the gateway ended ({status}); restarted"
+        )),
+        Ok(None) => {}
+        Err(e) => said.push(format!("supervisor: cannot restart the gateway: {e}")),
+    }
+    for text in said {
+        let _ = observer.notes.send_copy(Note::new(&text, monotonic_ns()));
+        progress.say(&text);
+        w.faults.push(text);
+    }
 }
 
 fn record_peaks(peaks: &mut [(String, Option<u32>, Option<u64>)], running: &RunningSwarm) {

@@ -100,7 +100,7 @@ pub struct HostSwarm {
     layout: HostLayout,
     config: SwarmConfig,
     dir: Scratch,
-    _net: TwoHosts,
+    net: TwoHosts,
 }
 
 impl HostSwarm {
@@ -165,7 +165,7 @@ impl HostSwarm {
             layout,
             config,
             dir,
-            _net: net,
+            net,
         })
     }
 
@@ -186,7 +186,7 @@ impl HostSwarm {
 
     /// The hosts.
     pub fn net(&self) -> &TwoHosts {
-        &self._net
+        &self.net
     }
 
     /// The run directory (the recording is written here by host `a`'s world).
