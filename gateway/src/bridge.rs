@@ -36,6 +36,8 @@ const POLL: Duration = Duration::from_millis(2);
 const LIST_EVERY: Duration = Duration::from_millis(50);
 /// Samples taken from one port in one pass: a flood on one port cannot starve the others.
 const SAMPLES_PER_PASS: usize = 64;
+/// Arrivals from Zenoh kept until the loop takes them.
+const INBOX_LIMIT: usize = 4096;
 
 /// How to run a gateway.
 #[derive(Debug, Clone)]
@@ -123,6 +125,11 @@ impl Inbox {
 
     fn push(&self, arrival: Arrival) {
         if let Ok(mut q) = self.queue.lock() {
+            // a flood from a peer cannot grow the gateway without bound: the oldest goes, as
+            // from a full subscriber buffer
+            if q.len() >= INBOX_LIMIT {
+                q.pop_front();
+            }
             q.push_back(arrival);
         }
         let _ = rustix::io::write(&*self.bell, &1u64.to_ne_bytes());
