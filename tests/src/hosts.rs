@@ -30,41 +30,65 @@ fn ip(args: &[&str]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Two hosts, `a` and `b`: network namespaces with an address each, joined by a veth pair.
-pub struct TwoHosts {
-    names: [String; 2],
-    addresses: [String; 2],
-    link: [String; 2],
+/// The names of the hosts of the tests: `a`, `b`, `c`, …
+const NAMES: [&str; 6] = ["a", "b", "c", "d", "e", "f"];
+
+/// Hosts `a`, `b`, …: network namespaces with an address each, each joined by a veth pair to
+/// one bridge, as machines on one switch.
+pub struct Hosts {
+    names: Vec<String>,
+    addresses: Vec<String>,
+    /// Each host's end of its veth pair, inside its namespace.
+    link: Vec<String>,
+    bridge: String,
 }
 
-impl TwoHosts {
-    /// Makes the two namespaces and their link (as root).
-    pub fn new() -> anyhow::Result<Self> {
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let id = (std::process::id() % 10_000) * 16 + n % 16;
-        let names = [format!("cirba-{id}-a"), format!("cirba-{id}-b")];
-        let link = [format!("cva{id}"), format!("cvb{id}")];
+impl Hosts {
+    /// Makes `n` (1 to 6) namespaces, their links and the bridge (as root).
+    pub fn new(n: usize) -> anyhow::Result<Self> {
+        anyhow::ensure!((1..=NAMES.len()).contains(&n), "1 to {} hosts", NAMES.len());
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let id = (std::process::id() % 10_000) * 16 + k % 16;
         let net = format!("10.{}.{}", 100 + id % 100, (id / 100) % 250);
-        let addresses = [format!("{net}.1"), format!("{net}.2")];
         let hosts = Self {
-            names,
-            addresses,
-            link,
+            names: NAMES[..n]
+                .iter()
+                .map(|h| format!("cirba-{id}-{h}"))
+                .collect(),
+            addresses: (1..=n).map(|i| format!("{net}.{i}")).collect(),
+            link: (0..n).map(|i| format!("cv{id}{i}")).collect(),
+            bridge: format!("cbr{id}"),
         };
-        // a half-made pair is removed by the drop, as a whole one is
-        for name in &hosts.names {
-            ip(&["netns", "add", name])?;
-            ip(&["-n", name, "link", "set", "lo", "up"])?;
-        }
-        let [a, b] = &hosts.link;
-        ip(&["link", "add", a, "type", "veth", "peer", "name", b])?;
-        for i in 0..2 {
-            let (dev, ns, addr) = (&hosts.link[i], &hosts.names[i], &hosts.addresses[i]);
-            ip(&["link", "set", dev, "netns", ns])?;
-            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
-            ip(&["-n", ns, "link", "set", dev, "up"])?;
+        // what is half made is removed by the drop, as the whole is
+        ip(&["link", "add", &hosts.bridge, "type", "bridge"])?;
+        ip(&["link", "set", &hosts.bridge, "up"])?;
+        for i in 0..n {
+            hosts.join(i, id)?;
         }
         Ok(hosts)
+    }
+
+    fn join(&self, i: usize, id: u32) -> anyhow::Result<()> {
+        let (ns, dev, addr) = (&self.names[i], &self.link[i], &self.addresses[i]);
+        let port = format!("cb{id}{i}");
+        ip(&["netns", "add", ns])?;
+        ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        ip(&["link", "add", dev, "type", "veth", "peer", "name", &port])?;
+        ip(&["link", "set", &port, "master", &self.bridge])?;
+        ip(&["link", "set", &port, "up"])?;
+        ip(&["link", "set", dev, "netns", ns])?;
+        ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
+        ip(&["-n", ns, "link", "set", dev, "up"])
+    }
+
+    /// How many hosts.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
     }
 
     /// The network namespace of host `i` (0 is `a`).
@@ -77,54 +101,71 @@ impl TwoHosts {
         &self.addresses[i]
     }
 
-    /// Cuts the link (`up = false`) or heals it, on host `i`'s side.
+    /// Cuts host `i` off (`up = false`) or heals its link.
     pub fn set_link(&self, i: usize, up: bool) -> anyhow::Result<()> {
         let state = if up { "up" } else { "down" };
         ip(&["-n", &self.names[i], "link", "set", &self.link[i], state])
     }
 }
 
-impl Drop for TwoHosts {
+impl Drop for Hosts {
     fn drop(&mut self) {
+        // deleting a namespace deletes its veth, and with it the peer on the bridge
         for name in &self.names {
             let _ = ip(&["netns", "del", name]);
         }
+        let _ = ip(&["link", "del", &self.bridge]);
     }
 }
 
-/// A swarm laid out over [`TwoHosts`]: host `a` runs the world and the robots `on_a`, host
-/// `b` the rest, each host with its own namespace, supervisor and gateway.
+/// A swarm laid out over [`Hosts`]: host `a` runs the world, each host its own robots, and
+/// each has its own namespace, supervisor and gateway.
 pub struct HostSwarm {
     // declared first, so that the processes end before the namespaces and the directory go
     hosts_running: Vec<RunningSwarm>,
     layout: HostLayout,
     config: SwarmConfig,
     dir: Scratch,
-    net: TwoHosts,
+    net: Hosts,
 }
 
 impl HostSwarm {
-    /// Starts a swarm of `overlay` over two new hosts, robots `on_a` on host `a`.
+    /// Starts a swarm of `overlay` over two new hosts, robots `on_a` on host `a` (with the
+    /// world) and the rest on host `b`.
     pub fn start(tag: &str, overlay: &str, on_a: &[u16]) -> anyhow::Result<Self> {
         let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
-        let net = TwoHosts::new()?;
-        let dir = Scratch::new(tag)?;
-        let run = RunDir::at(dir.path());
-        run.prepare(&config)?;
         let on_b: Vec<u16> = (1..=config.swarm.robots)
             .filter(|r| !on_a.contains(r))
             .collect();
-        let text = format!(
-            "[[host]]\nname = \"a\"\naddress = \"{}\"\nrobots = {on_a:?}\nworld = true\n\n[[host]]\nname = \"b\"\naddress = \"{}\"\nrobots = {on_b:?}\n",
-            net.address(0),
-            net.address(1)
-        );
+        Self::start_over(tag, overlay, &[on_a.to_vec(), on_b])
+    }
+
+    /// Starts a swarm of `overlay` over one new host per entry of `robots_on`: host `a` runs
+    /// the world and the robots `robots_on[0]`, host `b` `robots_on[1]`, and so on.
+    pub fn start_over(tag: &str, overlay: &str, robots_on: &[Vec<u16>]) -> anyhow::Result<Self> {
+        let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
+        let net = Hosts::new(robots_on.len())?;
+        let dir = Scratch::new(tag)?;
+        let run = RunDir::at(dir.path());
+        run.prepare(&config)?;
+        let text: String = robots_on
+            .iter()
+            .enumerate()
+            .map(|(i, robots)| {
+                let world = if i == 0 { "world = true\n" } else { "" };
+                format!(
+                    "[[host]]\nname = \"{}\"\naddress = \"{}\"\nrobots = {robots:?}\n{world}\n",
+                    NAMES[i],
+                    net.address(i)
+                )
+            })
+            .collect();
         let hosts_file = dir.path().join("hosts.toml");
         std::fs::write(&hosts_file, &text)?;
         let layout = HostLayout::from_toml(&text, "hosts.toml", config.swarm.robots)?;
         let swarm = unique_swarm_id(&tag[..tag.len().min(3)]);
         let mut hosts_running = Vec::new();
-        for (i, name) in ["a", "b"].into_iter().enumerate() {
+        for (i, name) in NAMES[..net.len()].iter().copied().enumerate() {
             let entry = layout.get(name).context("a host of the layout")?;
             let robots = entry
                 .robots
@@ -185,7 +226,7 @@ impl HostSwarm {
     }
 
     /// The hosts.
-    pub fn net(&self) -> &TwoHosts {
+    pub fn net(&self) -> &Hosts {
         &self.net
     }
 
@@ -202,7 +243,7 @@ impl HostSwarm {
     /// Every log of both hosts, for failure messages.
     pub fn logs(&self) -> String {
         let mut out = String::new();
-        for host in ["a", "b"] {
+        for host in &NAMES[..self.net.len()] {
             let logs = RunDir::at(self.dir.path().join(format!("host-{host}"))).logs();
             let mut files: Vec<PathBuf> = std::fs::read_dir(&logs)
                 .into_iter()

@@ -70,6 +70,33 @@ fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::R
     Ok(())
 }
 
+#[test]
+fn a_lockstep_swarm_over_three_hosts_records_what_it_records_on_one() -> anyhow::Result<()> {
+    let mut one = TestSwarm::start("one3", LOCKSTEP)?;
+    one.wait_world(Duration::from_secs(120))?;
+    let (alone, alone_bytes) = (one.recording()?, one.recording_bytes()?);
+    one.finish(Duration::from_secs(2))?;
+
+    // a robot on each host: every hop of the relay crosses between hosts
+    let mut three = HostSwarm::start_over("three", LOCKSTEP, &[vec![1], vec![2], vec![3]])?;
+    let ended = three.host(0).wait_world(Duration::from_secs(120));
+    let logs = three.logs();
+    assert!(
+        ended.is_some_and(|s| s.success()),
+        "the world on host a did not end well: {ended:?}\n{logs}"
+    );
+    let across = read_recording(&three.recording())?;
+    if let Some(at) = first_difference(&alone, &across) {
+        panic!("over three hosts the recordings part at {at}\n{logs}");
+    }
+    assert_eq!(
+        std::fs::read(three.recording())?,
+        alone_bytes,
+        "byte for byte"
+    );
+    Ok(())
+}
+
 /// Real time, until stopped: faults land in wall time. At 20 Hz a round has the time for its
 /// hops between hosts in these debug builds (the latency is the profile's to measure).
 const REALTIME: &str = "[swarm]\nclock = \"realtime\"\nduration = 0.0\ncontrol_hz = 20.0\n";
@@ -171,7 +198,7 @@ fn output_of(child: &mut swarm_tests::KilledOnDrop) -> String {
 
 #[test]
 fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyhow::Result<()> {
-    let net = swarm_tests::hosts::TwoHosts::new()?;
+    let net = swarm_tests::hosts::Hosts::new(2)?;
     let dir = swarm_tests::Scratch::new("launch-hosts")?;
     let layout = dir.path().join("hosts.toml");
     std::fs::write(
