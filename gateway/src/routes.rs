@@ -91,11 +91,35 @@ impl Route {
         }
     }
 
-    /// The route of service `name` in a swarm of `robots`.
+    /// The route of service `name` in a swarm of `robots`: read from the name, once per
+    /// sample that comes in, so without spelling every route's name.
     pub fn of_service(name: &str, robots: u16) -> Option<Route> {
-        Route::all(robots.min(MAX_ROBOTS))
-            .into_iter()
-            .find(|r| r.service() == name)
+        let fixed = [
+            Route::Broadcast,
+            Route::Heartbeat,
+            Route::Stats,
+            Route::Notes,
+            Route::Status,
+        ];
+        if let Some(r) = fixed.into_iter().find(|r| r.service() == name) {
+            return Some(r);
+        }
+        let id = |n: &str| {
+            n.parse()
+                .ok()
+                .and_then(|n| RobotId::new(n).ok())
+                .filter(|id| id.get() <= robots.min(MAX_ROBOTS))
+        };
+        let route = if let Some(n) = name.strip_prefix("world/sensors/") {
+            Route::Sensors(id(n)?)
+        } else if let Some(n) = name.strip_prefix("group/relay/") {
+            Route::Relay(id(n)?)
+        } else {
+            let n = name.strip_prefix("robot/")?.strip_suffix("/actuation")?;
+            Route::Actuation(id(n)?)
+        };
+        // only the name as the swarm spells it (no `+3` or `03`)
+        (route.service() == name).then_some(route)
     }
 }
 
@@ -155,7 +179,11 @@ impl HostView {
 
     /// Whether `id` runs on this host.
     pub fn is_local(&self, id: Identity) -> bool {
-        self.host_of(id) == self.here
+        self.runs_on(&self.here, id)
+    }
+
+    fn runs_on(&self, host: &str, id: Identity) -> bool {
+        self.host_of(id) == host
     }
 
     /// Every identity of the swarm.
@@ -175,15 +203,17 @@ impl HostView {
             .collect()
     }
 
-    fn anyone_remote(&self) -> bool {
-        !self.stands_in_for().is_empty()
-    }
-
     /// Whether a sample on `route`, published here by the holder of `claimed` (`None` for
     /// the notes, which speak for no one), is needed on another host.
     pub fn exports(&self, route: Route, claimed: Option<Identity>) -> bool {
-        let local = |i: Identity| self.is_local(i);
+        self.exports_from(&self.here, route, claimed)
+    }
+
+    /// [`HostView::exports`] as host `host` judges it.
+    fn exports_from(&self, host: &str, route: Route, claimed: Option<Identity>) -> bool {
+        let local = |i: Identity| self.runs_on(host, i);
         let world_here = local(Identity::World);
+        let anyone_remote = self.placed.iter().any(|h| h != host);
         match (route, claimed) {
             (Route::Sensors(n), Some(Identity::World)) => world_here && !local(Identity::Robot(n)),
             (Route::Actuation(n), Some(Identity::Robot(m))) => {
@@ -193,13 +223,11 @@ impl HostView {
                 local(Identity::Robot(m)) && !local(Identity::Robot(n))
             }
             (Route::Broadcast | Route::Heartbeat, Some(Identity::Robot(m))) => {
-                local(Identity::Robot(m)) && self.anyone_remote()
+                local(Identity::Robot(m)) && anyone_remote
             }
-            (Route::Stats, Some(Identity::Robot(m))) => {
-                local(Identity::Robot(m)) && self.anyone_remote()
-            }
+            (Route::Stats, Some(Identity::Robot(m))) => local(Identity::Robot(m)) && anyone_remote,
             (Route::Notes, None) => !world_here,
-            (Route::Status, Some(Identity::World)) => world_here && self.anyone_remote(),
+            (Route::Status, Some(Identity::World)) => world_here && anyone_remote,
             _ => false,
         }
     }
@@ -211,11 +239,7 @@ impl HostView {
             return false;
         }
         let on_sender = claimed.is_none_or(|c| self.host_of(c) == from);
-        let sent_from_there = HostView {
-            here: from.to_string(),
-            ..self.clone()
-        }
-        .exports(route, claimed);
+        let sent_from_there = self.exports_from(from, route, claimed);
         let needed_here = match route {
             Route::Sensors(n) | Route::Relay(n) => self.is_local(Identity::Robot(n)),
             Route::Actuation(_) | Route::Notes => self.is_local(Identity::World),
