@@ -92,17 +92,7 @@ impl HostLayout {
             origin: origin.to_string(),
             message: e.to_string(),
         })?;
-        layout.check(robots).map_err(|e| match e {
-            ConfigError::Invalid {
-                field, value, rule, ..
-            } => ConfigError::Invalid {
-                origin: origin.to_string(),
-                field,
-                value,
-                rule,
-            },
-            other => other,
-        })?;
+        layout.check(robots).map_err(|e| e.with_origin(origin))?;
         Ok(layout)
     }
 

@@ -95,6 +95,24 @@ pub enum ConfigError {
     },
 }
 
+impl ConfigError {
+    /// The same error, saying it came from `origin` (a rule is checked without knowing where
+    /// the values were read).
+    pub(crate) fn with_origin(self, origin: &str) -> Self {
+        match self {
+            ConfigError::Invalid {
+                field, value, rule, ..
+            } => ConfigError::Invalid {
+                origin: origin.to_string(),
+                field,
+                value,
+                rule,
+            },
+            other => other,
+        }
+    }
+}
+
 /// The whole configuration of a swarm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -187,17 +205,7 @@ impl SwarmConfig {
                     .unwrap_or("")
                     .to_string(),
             })?;
-        config.validate().map_err(|e| match e {
-            ConfigError::Invalid {
-                field, value, rule, ..
-            } => ConfigError::Invalid {
-                origin: origin.to_string(),
-                field,
-                value,
-                rule,
-            },
-            other => other,
-        })?;
+        config.validate().map_err(|e| e.with_origin(origin))?;
         Ok(config)
     }
 

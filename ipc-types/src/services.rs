@@ -369,21 +369,29 @@ pub fn wait_on_listener(listener: &WakeListener, timeout: Duration) -> Result<Wa
     }
     let readable = poll_readable(listener, timeout)
         .map_err(|e| IpcError::port("wait on", &listener.id().value().to_string(), e))?;
+    Ok(drained(std::slice::from_ref(listener), readable))
+}
+
+/// How a wait ended, once every listener of it is drained; `readable`: the poll saw a
+/// descriptor readable.
+fn drained(listeners: &[WakeListener], readable: bool) -> Wake {
+    use iceoryx2_bb_posix::signal::SignalHandler;
     let (mut fired, mut gone) = (readable, false);
-    let _ = listener.try_wait(|a| {
-        fired = true;
-        gone |= a.id == PEER_GONE;
-    });
-    if SignalHandler::termination_requested() {
-        return Ok(Wake::Stop);
+    for listener in listeners {
+        let _ = listener.try_wait(|a| {
+            fired = true;
+            gone |= a.id == PEER_GONE;
+        });
     }
-    Ok(if gone {
+    if SignalHandler::termination_requested() {
+        Wake::Stop
+    } else if gone {
         Wake::PeerGone
     } else if fired {
         Wake::Woken
     } else {
         Wake::TimedOut
-    })
+    }
 }
 
 /// Waits up to `timeout` on several wake events and one more descriptor (`also`, an eventfd
@@ -407,23 +415,7 @@ pub fn wait_on_listeners(
         .collect();
     let readable =
         poll_any(&mut fds, timeout).map_err(|e| IpcError::port("wait on", "wake events", e))?;
-    let (mut fired, mut gone) = (readable, false);
-    for listener in listeners {
-        let _ = listener.try_wait(|a| {
-            fired = true;
-            gone |= a.id == PEER_GONE;
-        });
-    }
-    if SignalHandler::termination_requested() {
-        return Ok(Wake::Stop);
-    }
-    Ok(if gone {
-        Wake::PeerGone
-    } else if fired {
-        Wake::Woken
-    } else {
-        Wake::TimedOut
-    })
+    Ok(drained(listeners, readable))
 }
 
 #[allow(unsafe_code)]
