@@ -516,6 +516,30 @@ impl StandIn {
     }
 }
 
+/// Hands the loop every change of the liveliness tokens of `keys`, as `arrival` reads them
+/// (a token's key, and whether it came or went), those already declared first.
+fn liveliness(
+    session: &zenoh::Session,
+    keys: String,
+    inbox: &Inbox,
+    arrival: impl Fn(&str, bool) -> Option<Arrival> + Send + Sync + 'static,
+) -> Result<(), GatewayError> {
+    let inbox = inbox.clone();
+    session
+        .liveliness()
+        .declare_subscriber(keys)
+        .history(true)
+        .callback(move |sample| {
+            let alive = sample.kind() == SampleKind::Put;
+            if let Some(a) = arrival(sample.key_expr().as_str(), alive) {
+                inbox.push(a);
+            }
+        })
+        .background()
+        .wait()
+        .map_err(zenoh_error)
+}
+
 fn subscribe(
     session: &zenoh::Session,
     swarm: &str,
@@ -536,34 +560,16 @@ fn subscribe(
         .background()
         .wait()
         .map_err(zenoh_error)?;
-    let (s, i) = (swarm.to_string(), inbox.clone());
-    session
-        .liveliness()
-        .declare_subscriber(alive_keys(swarm))
-        .history(true)
-        .callback(move |sample| {
-            if let Some((from, id)) = parse_alive_key(&s, sample.key_expr().as_str()) {
-                let alive = sample.kind() == SampleKind::Put;
-                i.push(Arrival::Alive { from, id, alive });
-            }
-        })
-        .background()
-        .wait()
-        .map_err(zenoh_error)?;
-    let (s, i) = (swarm.to_string(), inbox.clone());
-    session
-        .liveliness()
-        .declare_subscriber(gateway_keys(swarm))
-        .history(true)
-        .callback(move |sample| {
-            if let Some(host) = parse_gateway_key(&s, sample.key_expr().as_str()) {
-                let alive = sample.kind() == SampleKind::Put;
-                i.push(Arrival::Gateway { host, alive });
-            }
-        })
-        .background()
-        .wait()
-        .map_err(zenoh_error)?;
+    let s = swarm.to_string();
+    liveliness(session, alive_keys(swarm), inbox, move |key, alive| {
+        let (from, id) = parse_alive_key(&s, key)?;
+        Some(Arrival::Alive { from, id, alive })
+    })?;
+    let s = swarm.to_string();
+    liveliness(session, gateway_keys(swarm), inbox, move |key, alive| {
+        let host = parse_gateway_key(&s, key)?;
+        Some(Arrival::Gateway { host, alive })
+    })?;
     Ok(())
 }
 

@@ -323,18 +323,8 @@ fn host_part(options: &LaunchOptions, config: &SwarmConfig) -> anyhow::Result<Op
             names.join(", ")
         )
     })?;
-    let robots = entry
-        .robots
-        .iter()
-        .map(|&r| RobotId::new(r))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(Some(HostPart {
-        name: name.to_string(),
-        hosts: std::path::absolute(path)?,
-        world: entry.world,
-        robots,
-        netns: options.netns.clone(),
-    }))
+    let hosts = std::path::absolute(path)?;
+    Ok(Some(HostPart::of(entry, hosts, options.netns.clone())?))
 }
 
 /// Runs a swarm to its end (or to Ctrl-C) and writes the run directory. Every argument is

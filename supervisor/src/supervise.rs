@@ -185,6 +185,28 @@ pub struct HostPart {
     pub netns: Option<String>,
 }
 
+impl HostPart {
+    /// The part of host `entry` of the layout in file `hosts`, its processes in network
+    /// namespace `netns` if given.
+    pub fn of(
+        entry: &swarm_config::HostEntry,
+        hosts: PathBuf,
+        netns: Option<String>,
+    ) -> Result<Self, formation::RosterError> {
+        Ok(Self {
+            name: entry.name.clone(),
+            hosts,
+            world: entry.world,
+            robots: entry
+                .robots
+                .iter()
+                .map(|&r| RobotId::new(r))
+                .collect::<Result<_, _>>()?,
+            netns,
+        })
+    }
+}
+
 /// When to restart a robot that died, and when to stop trying.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RespawnPolicy {
@@ -505,11 +527,6 @@ impl RunningSwarm {
         })?;
         self.gateway = Some(child);
         Ok(())
-    }
-
-    /// The pid of this host's gateway, if it runs.
-    pub fn gateway_pid(&self) -> Option<u32> {
-        self.gateway.as_ref().map(Child::id)
     }
 
     /// Starts this host's gateway again if it died; how it had ended, if it had.

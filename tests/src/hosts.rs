@@ -1,12 +1,11 @@
 //! Several hosts on one machine: network namespaces joined by veth pairs, and a swarm laid
 //! out over them. Everything made here is removed when dropped, also when a test fails.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use anyhow::{Context, bail};
-use formation::RobotId;
 use supervisor::run_dir::RunDir;
 use supervisor::supervise::{HostPart, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::{HostLayout, SwarmConfig};
@@ -81,14 +80,8 @@ impl Hosts {
         ip(&["-n", ns, "link", "set", dev, "up"])
     }
 
-    /// How many hosts.
-    pub fn len(&self) -> usize {
+    fn count(&self) -> usize {
         self.names.len()
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.names.is_empty()
     }
 
     /// The network namespace of host `i` (0 is `a`).
@@ -123,7 +116,6 @@ impl Drop for Hosts {
 pub struct HostSwarm {
     // declared first, so that the processes end before the namespaces and the directory go
     hosts_running: Vec<RunningSwarm>,
-    layout: HostLayout,
     config: SwarmConfig,
     dir: Scratch,
     net: Hosts,
@@ -165,13 +157,10 @@ impl HostSwarm {
         let layout = HostLayout::from_toml(&text, "hosts.toml", config.swarm.robots)?;
         let swarm = unique_swarm_id(&tag[..tag.len().min(3)]);
         let mut hosts_running = Vec::new();
-        for (i, name) in NAMES[..net.len()].iter().copied().enumerate() {
+        for (i, name) in NAMES[..net.count()].iter().copied().enumerate() {
             let entry = layout.get(name).context("a host of the layout")?;
-            let robots = entry
-                .robots
-                .iter()
-                .map(|&r| RobotId::new(r))
-                .collect::<Result<_, _>>()?;
+            let netns = Some(net.netns(i).to_string());
+            let part = HostPart::of(entry, hosts_file.clone(), netns)?;
             let host_dir = run.path().join(format!("host-{name}"));
             let host_run = RunDir::at(&host_dir);
             host_run.prepare(&config)?;
@@ -180,13 +169,7 @@ impl HostSwarm {
                 env: vec![("RUST_LOG".to_string(), "info".to_string())],
                 record: entry.world.then(|| run.recording()),
                 report: entry.world.then(|| run.world_report()),
-                host: Some(HostPart {
-                    name: name.to_string(),
-                    hosts: hosts_file.clone(),
-                    world: entry.world,
-                    robots,
-                    netns: Some(net.netns(i).to_string()),
-                }),
+                host: Some(part),
                 ..base
             };
             hosts_running.push(RunningSwarm::join_hosts(
@@ -203,7 +186,6 @@ impl HostSwarm {
         }
         Ok(Self {
             hosts_running,
-            layout,
             config,
             dir,
             net,
@@ -213,11 +195,6 @@ impl HostSwarm {
     /// The processes of host `i` (0 is `a`).
     pub fn host(&mut self, i: usize) -> &mut RunningSwarm {
         &mut self.hosts_running[i]
-    }
-
-    /// The layout.
-    pub fn layout(&self) -> &HostLayout {
-        &self.layout
     }
 
     /// The configuration every process loaded.
@@ -230,11 +207,6 @@ impl HostSwarm {
         &self.net
     }
 
-    /// The run directory (the recording is written here by host `a`'s world).
-    pub fn dir(&self) -> &Path {
-        self.dir.path()
-    }
-
     /// The recording's path.
     pub fn recording(&self) -> PathBuf {
         RunDir::at(self.dir.path()).recording()
@@ -243,7 +215,7 @@ impl HostSwarm {
     /// Every log of both hosts, for failure messages.
     pub fn logs(&self) -> String {
         let mut out = String::new();
-        for host in &NAMES[..self.net.len()] {
+        for host in &NAMES[..self.net.count()] {
             let logs = RunDir::at(self.dir.path().join(format!("host-{host}"))).logs();
             let mut files: Vec<PathBuf> = std::fs::read_dir(&logs)
                 .into_iter()
