@@ -94,6 +94,23 @@ impl Hosts {
         &self.addresses[i]
     }
 
+    /// The layout of a swarm over these hosts: host `a` runs the world and the robots
+    /// `robots_on[0]`, host `b` `robots_on[1]`, and so on.
+    pub fn layout(&self, robots_on: &[Vec<u16>]) -> String {
+        robots_on
+            .iter()
+            .enumerate()
+            .map(|(i, robots)| {
+                let world = if i == 0 { "world = true\n" } else { "" };
+                format!(
+                    "[[host]]\nname = \"{}\"\naddress = \"{}\"\nrobots = {robots:?}\n{world}\n",
+                    NAMES[i],
+                    self.address(i)
+                )
+            })
+            .collect()
+    }
+
     /// Cuts host `i` off (`up = false`) or heals its link.
     pub fn set_link(&self, i: usize, up: bool) -> anyhow::Result<()> {
         let state = if up { "up" } else { "down" };
@@ -140,18 +157,7 @@ impl HostSwarm {
         let dir = Scratch::new(tag)?;
         let run = RunDir::at(dir.path());
         run.prepare(&config)?;
-        let text: String = robots_on
-            .iter()
-            .enumerate()
-            .map(|(i, robots)| {
-                let world = if i == 0 { "world = true\n" } else { "" };
-                format!(
-                    "[[host]]\nname = \"{}\"\naddress = \"{}\"\nrobots = {robots:?}\n{world}\n",
-                    NAMES[i],
-                    net.address(i)
-                )
-            })
-            .collect();
+        let text = net.layout(robots_on);
         let hosts_file = dir.path().join("hosts.toml");
         std::fs::write(&hosts_file, &text)?;
         let layout = HostLayout::from_toml(&text, "hosts.toml", config.swarm.robots)?;

@@ -142,43 +142,51 @@ fn until_roster(
     anyhow::bail!("no round over {roster:?} within {timeout:?}; the last broadcast: {last:?}")
 }
 
-#[test]
-fn a_robot_killed_on_another_host_is_found_and_taken_back_when_restarted() -> anyhow::Result<()> {
-    let mut two = HostSwarm::start("kill", REALTIME, &[1, 2])?;
+/// Runs a swarm over two hosts (robots 1 and 2 on host a, 3 on host b) until every robot
+/// decides, does `fault`, waits for the rest to decide without robot 3, does `heal`, and waits
+/// for all three again; how long the two waits took.
+fn fault_and_heal(
+    tag: &str,
+    fault: impl FnOnce(&mut HostSwarm) -> anyhow::Result<()>,
+    heal: impl FnOnce(&mut HostSwarm) -> anyhow::Result<()>,
+) -> anyhow::Result<(Duration, Duration)> {
+    let mut two = HostSwarm::start(tag, REALTIME, &[1, 2])?;
     let robots = two.config().swarm.robots;
     let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
-    let mut run = || -> anyhow::Result<(Duration, Duration)> {
+    let run = || -> anyhow::Result<(Duration, Duration)> {
         until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
-        two.host(1).kill_robot(robot_id(3))?;
-        let found = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
-        two.host(1).start_robot(robot_id(3))?;
-        let back = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
-        Ok((found, back))
+        fault(&mut two)?;
+        let without = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
+        heal(&mut two)?;
+        let again = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
+        Ok((without, again))
     };
     let outcome = run();
     let logs = two.logs();
-    let (found, back) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))
+}
+
+#[test]
+fn a_robot_killed_on_another_host_is_found_and_taken_back_when_restarted() -> anyhow::Result<()> {
+    let (found, back) = fault_and_heal(
+        "kill",
+        |two| Ok(two.host(1).kill_robot(robot_id(3)).map(|_| ())?),
+        |two| Ok(two.host(1).start_robot(robot_id(3))?),
+    )?;
     eprintln!("robot 3 killed on host b: found in {found:?}, back {back:?} after its restart");
     Ok(())
 }
 
 #[test]
 fn a_cut_off_host_is_left_behind_and_joins_again_when_the_link_heals() -> anyhow::Result<()> {
-    let mut two = HostSwarm::start("cut", REALTIME, &[1, 2])?;
-    let robots = two.config().swarm.robots;
-    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
-    let mut run = || -> anyhow::Result<(Duration, Duration)> {
-        until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
-        two.net().set_link(1, false)?;
-        let left = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
-        std::thread::sleep(Duration::from_secs(2));
-        two.net().set_link(1, true)?;
-        let joined = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
-        Ok((left, joined))
-    };
-    let outcome = run();
-    let logs = two.logs();
-    let (left, joined) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    let (left, joined) = fault_and_heal(
+        "cut",
+        |two| two.net().set_link(1, false),
+        |two| {
+            std::thread::sleep(Duration::from_secs(2));
+            two.net().set_link(1, true)
+        },
+    )?;
     eprintln!("host b cut off: the rest went on in {left:?}, one swarm {joined:?} after the heal");
     Ok(())
 }
@@ -201,14 +209,7 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
     let net = swarm_tests::hosts::Hosts::new(2)?;
     let dir = swarm_tests::Scratch::new("launch-hosts")?;
     let layout = dir.path().join("hosts.toml");
-    std::fs::write(
-        &layout,
-        format!(
-            "[[host]]\nname = \"a\"\naddress = \"{}\"\nrobots = [1]\nworld = true\n\n[[host]]\nname = \"b\"\naddress = \"{}\"\nrobots = [2, 3]\n",
-            net.address(0),
-            net.address(1)
-        ),
-    )?;
+    std::fs::write(&layout, net.layout(&[vec![1], vec![2, 3]]))?;
     let swarm = swarm_tests::unique_swarm_id("lh");
     let launch = |host: &str, netns: &str| -> anyhow::Result<swarm_tests::KilledOnDrop> {
         let child = swarm_tests::program("swarm")?
@@ -255,23 +256,20 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
 
 #[test]
 fn a_killed_gateway_is_restarted_and_its_host_rejoins() -> anyhow::Result<()> {
-    let mut two = HostSwarm::start("gwkill", REALTIME, &[1, 2])?;
-    let robots = two.config().swarm.robots;
-    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
-    let mut run = || -> anyhow::Result<(Duration, Duration)> {
-        until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
-        two.host(1).kill_gateway().context("host b's gateway")?;
-        let left = until_roster(&mut observer, &[1, 2], Duration::from_secs(10))?;
-        anyhow::ensure!(
-            two.host(1).restart_gateway_if_dead()?.is_some(),
-            "the dead gateway was not found"
-        );
-        let back = until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(20))?;
-        Ok((left, back))
-    };
-    let outcome = run();
-    let logs = two.logs();
-    let (left, back) = outcome.map_err(|e| anyhow::anyhow!("{e:#}\n{logs}"))?;
+    let (left, back) = fault_and_heal(
+        "gwkill",
+        |two| {
+            two.host(1)
+                .kill_gateway()
+                .map(|_| ())
+                .context("host b's gateway")
+        },
+        |two| {
+            let ended = two.host(1).restart_gateway_if_dead()?;
+            anyhow::ensure!(ended.is_some(), "the dead gateway was not found");
+            Ok(())
+        },
+    )?;
     eprintln!(
         "host b's gateway killed: the rest went on in {left:?}, one swarm {back:?} after its restart"
     );
