@@ -42,28 +42,29 @@ fn first_difference(a: &[Record], b: &[Record]) -> Option<String> {
     ))
 }
 
-#[test]
-fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::Result<()> {
-    let mut one = TestSwarm::start("onehost", LOCKSTEP)?;
+/// Runs the lockstep swarm on one host, then over hosts with `robots_on` (host `a` with the
+/// world first), and checks that both recordings are the same, record by record and byte for
+/// byte.
+fn records_as_one_host(tag: &str, robots_on: &[Vec<u16>]) -> anyhow::Result<()> {
+    let mut one = TestSwarm::start(&format!("one{tag}"), LOCKSTEP)?;
     one.wait_world(Duration::from_secs(120))?;
-    let alone = one.recording()?;
-    let alone_bytes = one.recording_bytes()?;
+    let (alone, alone_bytes) = (one.recording()?, one.recording_bytes()?);
     one.finish(Duration::from_secs(2))?;
 
-    let mut two = HostSwarm::start("two", LOCKSTEP, &[1, 2])?;
-    let ended = two.host(0).wait_world(Duration::from_secs(120));
-    let logs = two.logs();
+    let mut over = HostSwarm::start_over(tag, LOCKSTEP, robots_on)?;
+    let ended = over.host(0).wait_world(Duration::from_secs(120));
+    let logs = over.logs();
     assert!(
         ended.is_some_and(|s| s.success()),
         "the world on host a did not end well: {ended:?}\n{logs}"
     );
-    let across = read_recording(&two.recording())?;
+    let across = read_recording(&over.recording())?;
     if let Some(at) = first_difference(&alone, &across) {
-        panic!("robot 3 on host b: the recordings part at {at}\n{logs}");
+        panic!("robots on {robots_on:?}: the recordings part at {at}\n{logs}");
     }
     assert_eq!(alone.len(), across.len());
     assert_eq!(
-        std::fs::read(two.recording())?,
+        std::fs::read(over.recording())?,
         alone_bytes,
         "byte for byte"
     );
@@ -71,30 +72,14 @@ fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::R
 }
 
 #[test]
-fn a_lockstep_swarm_over_three_hosts_records_what_it_records_on_one() -> anyhow::Result<()> {
-    let mut one = TestSwarm::start("one3", LOCKSTEP)?;
-    one.wait_world(Duration::from_secs(120))?;
-    let (alone, alone_bytes) = (one.recording()?, one.recording_bytes()?);
-    one.finish(Duration::from_secs(2))?;
+fn a_lockstep_swarm_over_two_hosts_records_what_it_records_on_one() -> anyhow::Result<()> {
+    records_as_one_host("two", &[vec![1, 2], vec![3]])
+}
 
+#[test]
+fn a_lockstep_swarm_over_three_hosts_records_what_it_records_on_one() -> anyhow::Result<()> {
     // a robot on each host: every hop of the relay crosses between hosts
-    let mut three = HostSwarm::start_over("three", LOCKSTEP, &[vec![1], vec![2], vec![3]])?;
-    let ended = three.host(0).wait_world(Duration::from_secs(120));
-    let logs = three.logs();
-    assert!(
-        ended.is_some_and(|s| s.success()),
-        "the world on host a did not end well: {ended:?}\n{logs}"
-    );
-    let across = read_recording(&three.recording())?;
-    if let Some(at) = first_difference(&alone, &across) {
-        panic!("over three hosts the recordings part at {at}\n{logs}");
-    }
-    assert_eq!(
-        std::fs::read(three.recording())?,
-        alone_bytes,
-        "byte for byte"
-    );
-    Ok(())
+    records_as_one_host("three", &[vec![1], vec![2], vec![3]])
 }
 
 /// Real time, until stopped: faults land in wall time. At 20 Hz a round has the time for its
