@@ -52,11 +52,16 @@ fn default_port() -> u16 {
 }
 
 impl HostEntry {
-    /// The Zenoh endpoint of its gateway: `tcp/<address>:<port>`.
+    /// The Zenoh endpoint of its gateway over plain TCP: `tcp/<address>:<port>`.
     pub fn endpoint(&self) -> String {
+        self.endpoint_over("tcp")
+    }
+
+    /// The Zenoh endpoint of its gateway over `protocol` (`tcp`, `tls`).
+    pub fn endpoint_over(&self, protocol: &str) -> String {
         match self.address {
-            IpAddr::V4(a) => format!("tcp/{a}:{}", self.port),
-            IpAddr::V6(a) => format!("tcp/[{a}]:{}", self.port),
+            IpAddr::V4(a) => format!("{protocol}/{a}:{}", self.port),
+            IpAddr::V6(a) => format!("{protocol}/[{a}]:{}", self.port),
         }
     }
 

@@ -25,10 +25,12 @@ use zenoh::Wait;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::SampleKind;
 
+use crate::refusals::{LinkWarning, Refusals};
 use crate::routes::{
     HostView, Identity, PlanError, Route, alive_key, alive_keys, gateway_key, gateway_keys,
     parse_alive_key, parse_gateway_key, parse_sample_key, sample_key, sample_keys,
 };
+use crate::trust::{self, LinkSecurity};
 
 /// How often the gateway looks without being woken: heartbeats and reports wake nobody.
 const POLL: Duration = Duration::from_millis(2);
@@ -50,6 +52,10 @@ pub struct GatewayOptions {
     pub swarm: String,
     /// This host's name in the layout.
     pub host: String,
+    /// Who its links let in.
+    pub security: LinkSecurity,
+    /// Zenoh's refusals of peers, heard in the log.
+    pub refusals: Refusals,
 }
 
 /// Why a gateway could not run.
@@ -85,6 +91,8 @@ pub struct Carried {
     pub refused: u64,
     /// Local samples not sent: their publisher does not hold the identity they name.
     pub unverified: u64,
+    /// Peers turned away: they showed no certificate of the swarm's.
+    pub refused_peers: u64,
 }
 
 /// What the Zenoh side hands the loop.
@@ -355,27 +363,57 @@ fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError>
         .layout
         .get(&options.host)
         .ok_or_else(|| GatewayError::Zenoh(format!("no host `{}`", options.host)))?;
-    let others: Vec<String> = options
+    let protocol = options.security.protocol();
+    // each pair of hosts has one link, dialled by the later of the two in the layout: two
+    // dialling each other at once made two sessions, and the one Zenoh closed took samples
+    // with it (and a restarted host dials again, or is dialled again, all the same)
+    let earlier: Vec<String> = options
         .layout
         .host
         .iter()
-        .filter(|h| h.name != options.host)
-        .map(|h| format!("\"{}\"", h.endpoint()))
+        .take_while(|h| h.name != options.host)
+        .map(|h| format!("\"{}\"", h.endpoint_over(protocol)))
         .collect();
     // a lost peer is found within the robots' own liveness deadline
     let lease = options.config.liveness.deadline_ms.clamp(100, 10_000);
     let mut config = zenoh::Config::default();
-    for (key, value) in [
+    let base = [
         ("mode", "\"peer\"".to_string()),
-        ("listen/endpoints", format!("[\"{}\"]", here.endpoint())),
-        ("connect/endpoints", format!("[{}]", others.join(","))),
+        (
+            "listen/endpoints",
+            format!("[\"{}\"]", here.endpoint_over(protocol)),
+        ),
+        ("connect/endpoints", format!("[{}]", earlier.join(","))),
         ("scouting/multicast/enabled", "false".to_string()),
         ("scouting/gossip/enabled", "false".to_string()),
         ("transport/link/tx/lease", lease.to_string()),
-    ] {
-        config.insert_json5(key, &value).map_err(zenoh_error)?;
+    ]
+    .map(|(k, v)| (k.to_string(), v));
+    let trust = trust::settings(&options.swarm, &options.layout, &options.security);
+    for (key, value) in base.into_iter().chain(trust) {
+        config
+            .insert_json5(&key, &value)
+            .map_err(|e| GatewayError::Zenoh(format!("{key}: {e}")))?;
     }
     Ok(config)
+}
+
+/// Says, once each, which peers Zenoh turned away since the last look, and what else its
+/// links warned of.
+fn report_refusals(refusals: &Refusals, carried: &mut Carried) {
+    for warning in refusals.take() {
+        match warning {
+            LinkWarning::Refused(cause) => {
+                carried.refused_peers += 1;
+                warn!(
+                    %cause,
+                    refused_peers = carried.refused_peers,
+                    "refused a peer: it did not show the swarm's credentials"
+                );
+            }
+            LinkWarning::Other(what) => warn!(%what, "zenoh link"),
+        }
+    }
 }
 
 /// The gateway's hold on its host: the identities it stands in for, the nodes that show the
@@ -651,8 +689,12 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         .wait()
         .map_err(zenoh_error)?;
     stand_in.join_if_all_met(&ns, &options.layout, &options.host);
+    if options.security == LinkSecurity::Insecure {
+        warn!("links are plain TCP: any process that reaches this host's port may join");
+    }
     info!(
         host = %options.host,
+        links = options.security.protocol(),
         stands_in_for = ?view.stands_in_for().iter().map(|i| i.process()).collect::<Vec<_>>(),
         lanes = lanes.len(),
         "gateway up"
@@ -686,6 +728,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         if listed.elapsed() >= LIST_EVERY {
             listed = Instant::now();
             stand_in.announce(&ns, &view, &session, &options.swarm);
+            report_refusals(&options.refusals, &mut carried);
         }
     }
     info!(?carried, "gateway stops");

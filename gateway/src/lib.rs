@@ -8,7 +8,11 @@
 //! peer is local or remote.
 //!
 //! - [`routes`]: what crosses and who may send it, without I/O;
+//! - [`trust`]: who may join: mutual TLS with the swarm's credentials, access by host name;
+//! - [`refusals`]: the peers Zenoh turned away, taken from its log;
 //! - [`bridge`]: the process: its ports, its Zenoh session and its loop.
 
 pub mod bridge;
+pub mod refusals;
 pub mod routes;
+pub mod trust;

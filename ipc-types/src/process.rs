@@ -2,7 +2,9 @@
 
 use std::io::IsTerminal;
 
-use tracing_subscriber::EnvFilter;
+use tracing_subscriber::layer::{Layered, SubscriberExt};
+use tracing_subscriber::util::SubscriberInitExt;
+use tracing_subscriber::{EnvFilter, Layer, Registry};
 
 /// How a process writes its log to stderr.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -34,19 +36,41 @@ impl std::str::FromStr for LogFormat {
 ///
 /// Returns the guard of the span that names the process; keep it for the process's life.
 pub fn init_logging(name: &str, format: LogFormat) -> tracing::span::EnteredSpan {
+    init_logging_with(name, format, None, &[])
+}
+
+/// A layer a process adds to its log of its own, that sees every event whatever `RUST_LOG`
+/// says (the gateway hears Zenoh's refusals of peers with one).
+pub type ExtraLayer = Box<dyn Layer<Registry> + Send + Sync>;
+
+/// [`init_logging`], with `extra` beside the lines on stderr, and the `quiet` directives (such
+/// as `zenoh_link_tls=off`) laid over `RUST_LOG` for those lines: what `extra` reports in its
+/// own words is not printed twice.
+pub fn init_logging_with(
+    name: &str,
+    format: LogFormat,
+    extra: Option<ExtraLayer>,
+    quiet: &[&str],
+) -> tracing::span::EnteredSpan {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    let mut filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    for directive in quiet {
+        if let Ok(d) = directive.parse() {
+            filter = filter.add_directive(d);
+        }
+    }
+    let lines = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_target(false);
-    // a second initialisation (tests that run several processes' code) keeps the first
-    let _ = match format {
-        LogFormat::Human => builder
-            .with_ansi(std::io::stderr().is_terminal())
-            .try_init(),
-        LogFormat::Json => builder.json().try_init(),
+    let lines: Box<dyn Layer<Layered<Option<ExtraLayer>, Registry>> + Send + Sync> = match format {
+        LogFormat::Human => Box::new(lines.with_ansi(std::io::stderr().is_terminal())),
+        LogFormat::Json => Box::new(lines.json()),
     };
+    // a second initialisation (tests that run several processes' code) keeps the first
+    let _ = tracing_subscriber::registry()
+        .with(extra)
+        .with(lines.with_filter(filter))
+        .try_init();
     tracing::info_span!("process", name = %name).entered()
 }
 

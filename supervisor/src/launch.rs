@@ -60,6 +60,10 @@ pub struct LaunchOptions {
     pub host: Option<String>,
     /// The network namespace this host's processes run in (hosts that share a machine).
     pub netns: Option<String>,
+    /// The swarm's credentials (default: beside the layout, `hosts.credentials`).
+    pub credentials: Option<PathBuf>,
+    /// Plain TCP between the hosts' gateways: no credentials asked, none shown.
+    pub insecure: bool,
 }
 
 /// One process's resources.
@@ -324,7 +328,25 @@ fn host_part(options: &LaunchOptions, config: &SwarmConfig) -> anyhow::Result<Op
         )
     })?;
     let hosts = std::path::absolute(path)?;
-    Ok(Some(HostPart::of(entry, hosts, options.netns.clone())?))
+    let credentials = match options.insecure {
+        true => None,
+        false => {
+            let dir = match &options.credentials {
+                Some(dir) => std::path::absolute(dir)?,
+                None => swarm_credentials::default_dir(&hosts),
+            };
+            // checked here, so that a host without them stops before anything starts
+            swarm_credentials::HostCredentials::in_dir(&dir, name)
+                .with_context(|| format!("the credentials of host {name} (or --insecure)"))?;
+            Some(dir)
+        }
+    };
+    Ok(Some(HostPart::of(
+        entry,
+        hosts,
+        options.netns.clone(),
+        credentials,
+    )?))
 }
 
 /// Runs a swarm to its end (or to Ctrl-C) and writes the run directory. Every argument is

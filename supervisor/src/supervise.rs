@@ -183,15 +183,19 @@ pub struct HostPart {
     /// The network namespace its processes run in (`ip netns exec`), for hosts that share
     /// one machine.
     pub netns: Option<String>,
+    /// The directory of the swarm's credentials its gateway shows; `None`: plain TCP, any
+    /// process that reaches the port may join.
+    pub credentials: Option<PathBuf>,
 }
 
 impl HostPart {
     /// The part of host `entry` of the layout in file `hosts`, its processes in network
-    /// namespace `netns` if given.
+    /// namespace `netns` if given, its gateway showing the credentials in `credentials`.
     pub fn of(
         entry: &swarm_config::HostEntry,
         hosts: PathBuf,
         netns: Option<String>,
+        credentials: Option<PathBuf>,
     ) -> Result<Self, formation::RosterError> {
         Ok(Self {
             name: entry.name.clone(),
@@ -203,6 +207,7 @@ impl HostPart {
                 .map(|&r| RobotId::new(r))
                 .collect::<Result<_, _>>()?,
             netns,
+            credentials,
         })
     }
 }
@@ -521,6 +526,10 @@ impl RunningSwarm {
             .arg(&host.name)
             .arg("--hosts")
             .arg(&host.hosts);
+        match &host.credentials {
+            Some(dir) => cmd.arg("--credentials").arg(dir),
+            None => cmd.arg("--insecure"),
+        };
         let child = cmd.spawn().map_err(|cause| SuperviseError::Spawn {
             what: "swarm-gateway".to_string(),
             cause,

@@ -9,6 +9,7 @@ use anyhow::{Context, bail};
 use supervisor::run_dir::RunDir;
 use supervisor::supervise::{HostPart, Programs, RunningSwarm, SwarmSpec};
 use swarm_config::{HostLayout, SwarmConfig};
+use swarm_credentials::SwarmCredentials;
 
 use crate::{Scratch, bin_dir, unique_swarm_id};
 
@@ -134,6 +135,7 @@ pub struct HostSwarm {
     // declared first, so that the processes end before the namespaces and the directory go
     hosts_running: Vec<RunningSwarm>,
     config: SwarmConfig,
+    swarm: String,
     dir: Scratch,
     net: Hosts,
 }
@@ -161,18 +163,24 @@ impl HostSwarm {
         let hosts_file = dir.path().join("hosts.toml");
         std::fs::write(&hosts_file, &text)?;
         let layout = HostLayout::from_toml(&text, "hosts.toml", config.swarm.robots)?;
+        let credentials = dir.path().join("hosts.credentials");
+        // the authority's name shows which run made them
+        SwarmCredentials::make(tag, &layout)?.write(&credentials)?;
         let swarm = unique_swarm_id(&tag[..tag.len().min(3)]);
         let mut hosts_running = Vec::new();
         for (i, name) in NAMES[..net.count()].iter().copied().enumerate() {
             let entry = layout.get(name).context("a host of the layout")?;
             let netns = Some(net.netns(i).to_string());
-            let part = HostPart::of(entry, hosts_file.clone(), netns)?;
+            let part = HostPart::of(entry, hosts_file.clone(), netns, Some(credentials.clone()))?;
             let host_dir = run.path().join(format!("host-{name}"));
             let host_run = RunDir::at(&host_dir);
             host_run.prepare(&config)?;
             let base = host_run.spec(&swarm, config.swarm.robots, Some(run.state()));
             let spec = SwarmSpec {
-                env: vec![("RUST_LOG".to_string(), "info".to_string())],
+                env: vec![(
+                    "RUST_LOG".to_string(),
+                    std::env::var("HOST_TEST_LOG").unwrap_or("info".to_string()),
+                )],
                 record: entry.world.then(|| run.recording()),
                 report: entry.world.then(|| run.world_report()),
                 host: Some(part),
@@ -193,6 +201,7 @@ impl HostSwarm {
         Ok(Self {
             hosts_running,
             config,
+            swarm,
             dir,
             net,
         })
@@ -206,6 +215,22 @@ impl HostSwarm {
     /// The configuration every process loaded.
     pub fn config(&self) -> &SwarmConfig {
         &self.config
+    }
+
+    /// The swarm id, the same on every host.
+    pub fn swarm(&self) -> &str {
+        &self.swarm
+    }
+
+    /// The swarm's credentials, made for this run.
+    pub fn credentials(&self) -> PathBuf {
+        self.dir.path().join("hosts.credentials")
+    }
+
+    /// What process `process` of host `i` has logged so far.
+    pub fn log_of(&self, i: usize, process: &str) -> String {
+        let logs = RunDir::at(self.dir.path().join(format!("host-{}", NAMES[i]))).logs();
+        std::fs::read_to_string(logs.join(format!("{process}.log"))).unwrap_or_default()
     }
 
     /// The hosts.

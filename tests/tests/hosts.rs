@@ -209,6 +209,21 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
             .spawn()?;
         Ok(swarm_tests::KilledOnDrop(child))
     };
+    // without the swarm's credentials a host starts nothing, and says how to make them
+    let mut refused = launch("a", net.netns(0))?;
+    let status = refused.0.wait()?;
+    let said = output_of(&mut refused);
+    assert!(
+        !status.success()
+            && said.contains("hosts.credentials/ca.pem")
+            && said.contains("swarm credentials"),
+        "{status:?}: {said}"
+    );
+    let made = swarm_tests::program("swarm")?
+        .args(["credentials", "--hosts"])
+        .arg(&layout)
+        .output()?;
+    assert!(made.status.success(), "{made:?}");
     let mut a = launch("a", net.netns(0))?;
     let mut b = launch("b", net.netns(1))?;
     let end = Instant::now() + Duration::from_secs(120);
@@ -258,5 +273,103 @@ fn a_killed_gateway_is_restarted_and_its_host_rejoins() -> anyhow::Result<()> {
     eprintln!(
         "host b's gateway killed: the rest went on in {left:?}, one swarm {back:?} after its restart"
     );
+    Ok(())
+}
+
+/// What a foreign host got when it knocked on host `a`'s gateway from host `b`'s network,
+/// showing `credentials` (`--ca`, `--cert`, `--key` and files), over `protocol`, listening on
+/// the swarm's keys and putting on `put` for two seconds: (peers, samples).
+fn knock(
+    two: &HostSwarm,
+    protocol: &str,
+    credentials: &[(&str, std::path::PathBuf)],
+    put: &str,
+) -> anyhow::Result<(u64, u64)> {
+    let endpoint = format!("{protocol}/{}:7447", two.net().address(0));
+    let mut cmd = std::process::Command::new("ip");
+    cmd.args(["netns", "exec", two.net().netns(1)])
+        .arg(swarm_tests::bin_dir()?.join("foreign-host"))
+        .args(["--connect", &endpoint, "--for-ms", "2000"])
+        .args(["--listen", &format!("cirba/{}/**", two.swarm())])
+        .args(["--put", put]);
+    for (flag, file) in credentials {
+        cmd.arg(format!("--{flag}")).arg(file);
+    }
+    let out = cmd.output()?;
+    anyhow::ensure!(out.status.success(), "foreign-host: {out:?}");
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    Ok((
+        got["peers"].as_u64().unwrap_or(u64::MAX),
+        got["samples"].as_u64().unwrap_or(u64::MAX),
+    ))
+}
+
+#[test]
+fn a_host_without_the_swarms_credentials_is_refused_and_the_refusal_logged() -> anyhow::Result<()> {
+    let mut two = HostSwarm::start("trust", REALTIME, &[1, 2])?;
+    let robots = two.config().swarm.robots;
+    let mut observer = Observer::attach(two.host(0).namespace(), robots)?;
+    until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(30))?;
+    let own = two.credentials();
+    let scratch = swarm_tests::Scratch::new("strangers")?;
+    let layout = swarm_config::HostLayout::from_toml(
+        &two.net().layout(&[vec![1, 2], vec![3]]),
+        "hosts.toml",
+        robots,
+    )?;
+    let strangers = scratch.path().join("other");
+    swarm_credentials::SwarmCredentials::make("other", &layout)?.write(&strangers)?;
+    let (swarm, ca) = (two.swarm().to_string(), ("ca", own.join("ca.pem")));
+    let beat = |host: &str| format!("cirba/{swarm}/{host}/group/heartbeat");
+    let attempts = [
+        ("plain TCP", "tcp", vec![]),
+        ("no certificate", "quic", vec![ca.clone()]),
+        (
+            "another authority's certificate",
+            "quic",
+            vec![
+                ca.clone(),
+                ("cert", strangers.join("b.pem")),
+                ("key", strangers.join("b.key")),
+            ],
+        ),
+    ];
+    for (what, protocol, shown) in &attempts {
+        let got = knock(&two, protocol, shown, &beat("a"))?;
+        assert_eq!(got, (0, 0), "{what}: a session, or samples");
+    }
+    // the same foreign host with host b's own credentials is let in, and hears the swarm: so
+    // the refusals above were refusals; it may speak as host b, never as host a
+    let as_b = [ca, ("cert", own.join("b.pem")), ("key", own.join("b.key"))];
+    let (peers, samples) = knock(&two, "quic", &as_b, &beat("a"))?;
+    assert!(
+        peers >= 1 && samples > 0,
+        "with b's credentials: {peers} peers, {samples} samples"
+    );
+    knock(&two, "quic", &as_b, &beat("b"))?;
+    std::thread::sleep(Duration::from_millis(200));
+    let log = two.log_of(0, "gateway-a");
+    let refusals: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("refused a peer"))
+        .collect();
+    assert!(
+        refusals.len() >= 2,
+        "{} refusals logged:\n{log}",
+        refusals.len()
+    );
+    eprintln!("host a's gateway logged: {}", refusals[0]);
+    let forged = |from: &str| {
+        log.lines()
+            .filter(|l| l.contains("refused a sample") && l.contains(&format!("from={from}")))
+            .count()
+    };
+    assert_eq!(forged("a"), 0, "a put under host a's name crossed:\n{log}");
+    assert!(
+        forged("b") > 0,
+        "a put under host b's name was not seen:\n{log}"
+    );
+    // and the swarm went on deciding, all three
+    until_roster(&mut observer, &[1, 2, 3], Duration::from_secs(10))?;
     Ok(())
 }

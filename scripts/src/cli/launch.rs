@@ -53,6 +53,21 @@ pub struct LaunchArgs {
     /// one machine, as root).
     #[arg(long, value_name = "NS", requires = "hosts")]
     netns: Option<String>,
+    /// The swarm's credentials, made once by `swarm credentials --hosts FILE` and copied to
+    /// every host: `ca.pem`, and this host's `<host>.pem` and `<host>.key` (default: beside
+    /// the layout, `hosts.toml` → `hosts.credentials`). Gateways admit only a peer that shows
+    /// a certificate of the swarm's; a refused peer is logged.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "hosts",
+        conflicts_with = "insecure"
+    )]
+    credentials: Option<PathBuf>,
+    /// Plain TCP between the hosts' gateways, no credentials: any process that reaches a
+    /// gateway's port may join (a trusted network only).
+    #[arg(long, requires = "hosts")]
+    insecure: bool,
 }
 
 impl LaunchArgs {
@@ -70,6 +85,8 @@ impl LaunchArgs {
             hosts: self.hosts,
             host: self.host,
             netns: self.netns,
+            credentials: self.credentials,
+            insecure: self.insecure,
             ..self.swarm.options()
         };
         let (out, summary) = launch(&options)?;

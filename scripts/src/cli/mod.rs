@@ -2,6 +2,7 @@
 
 mod bench_launch;
 mod chaos;
+mod credentials;
 mod fault_bench;
 mod figures;
 mod inject;
@@ -18,6 +19,7 @@ use supervisor::launch::LaunchOptions;
 
 use bench_launch::BenchLaunchArgs;
 use chaos::ChaosArgs;
+use credentials::CredentialsArgs;
 use fault_bench::FaultBenchArgs;
 use figures::FiguresArgs;
 use inject::InjectArgs;
@@ -50,6 +52,7 @@ impl Cli {
             Command::Chaos(args) => args.run(),
             Command::BenchLaunch(args) => args.run(),
             Command::Figures(args) => args.run(),
+            Command::Credentials(args) => args.run(),
         }
     }
 }
@@ -125,4 +128,9 @@ enum Command {
     BenchLaunch(BenchLaunchArgs),
     /// Draw the paper's Figures 2, 3 and 4 from the model: PNG, SVG and CSV of each.
     Figures(FiguresArgs),
+    /// Make the credentials of a swarm that spans hosts: a certificate authority of its own
+    /// and, for every host of the layout, a certificate (named for the host) and a key. Each
+    /// host's gateway then admits only peers that show one, and lets each publish only as the
+    /// host its certificate names. Make them once and copy them to the hosts.
+    Credentials(CredentialsArgs),
 }
