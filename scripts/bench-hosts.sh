@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A swarm on one host against the same swarm over two hosts (network namespaces joined by a
 # veth pair, as root), run after run, side by side: the launch's real-time factor and the
-# round's end to end and relay p50/p99, from each run's summary.json.
+# round's end to end and relay p50/p99, from each run's summary.json. Over two hosts twice:
+# the gateways on QUIC with the swarm's credentials (the default), and on plain TCP.
 #   scripts/bench-hosts.sh [--runs N] [--duration SIM_SECONDS] [--realtime]
 # The namespaces are made here and removed at the end, also on failure or Ctrl-C.
 set -euo pipefail
@@ -42,6 +43,7 @@ name = "b"
 address = "10.250.0.2"
 robots = [3]
 EOF
+"$swarm" credentials --hosts "$out/hosts.toml" >/dev/null
 row() { # where, summary.json
   python3 - "$1" "$2" <<'PY'
 import json, sys
@@ -54,11 +56,14 @@ echo "where          RTF  rounds  e2e p50us e2e p99us relay p50 relay p99"
 for i in $(seq 1 "$runs"); do
   "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --out "$out/one-$i" >/dev/null
   row "one host" "$out/one-$i/summary.json"
-  sw="bh$id$i"
-  "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
-    --host b --netns "$b" --out "$out/b-$i" >/dev/null &
-  "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
-    --host a --netns "$a" --out "$out/a-$i" >/dev/null
-  wait
-  row "two hosts" "$out/a-$i/summary.json"
+  for links in quic tcp; do
+    sw="bh$id$i$links" insecure=()
+    [[ "$links" == tcp ]] && insecure=(--insecure)
+    "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
+      "${insecure[@]}" --host b --netns "$b" --out "$out/b-$i-$links" >/dev/null &
+    "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
+      "${insecure[@]}" --host a --netns "$a" --out "$out/a-$i-$links" >/dev/null
+    wait
+    row "two, $links" "$out/a-$i-$links/summary.json"
+  done
 done
