@@ -426,7 +426,7 @@ struct StandIn {
     tokens: HashMap<Identity, LivelinessToken>,
     /// The other hosts whose gateways are up.
     gateways: std::collections::BTreeSet<String>,
-    /// Made once every other host's gateway was met.
+    /// Held while every other host's gateway is met.
     joined: Option<Node<Transport>>,
 }
 
@@ -492,8 +492,8 @@ impl StandIn {
         }
     }
 
-    /// Host `host`'s gateway came up or went; once every other host's is up, the supervisor
-    /// here is told (by a node) that the hosts are joined.
+    /// Host `host`'s gateway came up or went; while every other host's is up, the supervisor
+    /// here is shown (by a node) that the hosts are joined.
     fn gateway(&mut self, ns: &Namespace, layout: &HostLayout, here: &str, host: String, up: bool) {
         if host == here || layout.get(&host).is_none() {
             return;
@@ -501,6 +501,8 @@ impl StandIn {
         if !up {
             warn!(host = %host, "its gateway is gone");
             self.gateways.remove(&host);
+            // the supervisor here tells a cut (the hosts apart) from a world that ended
+            self.joined = None;
             return;
         }
         info!(host = %host, "met its gateway");

@@ -7,12 +7,17 @@
 //! kill robot-2 at 12.5 s
 //! stop pivot at 20 s for 3 s
 //! kill random at 30 s
+//! cut host-b at 40 s for 5 s
 //! ```
 //!
 //! `at` is the swarm's simulated time, so that a fault lands at the same point of a run
 //! whatever its clock; `for` is wall-clock time, for a stopped process hangs in wall time (it
 //! is found by the heartbeat deadline). `random` draws from a generator seeded by the plan's
-//! seed; `pivot` is whoever leads when the fault is due.
+//! seed; `pivot` is whoever leads when the fault is due. `cut host-NAME` takes every link of a
+//! host of a swarm that spans hosts down (`ip link set DEV down`), and up again after `for`.
+//!
+//! Across hosts every host's launch may be given the same plan: each carries out what strikes
+//! its own host, a kill of one of its robots or a cut of its own links.
 
 use crate::observer::{Observer, from_its_pivot, from_its_robot, from_the_world};
 use std::collections::BTreeMap;
@@ -32,7 +37,7 @@ use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 
 /// Whom a fault strikes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Target {
     /// Robot `id`.
     Robot(RobotId),
@@ -40,6 +45,8 @@ pub enum Target {
     Pivot,
     /// A robot drawn at random.
     Random,
+    /// The host of this name, of a swarm that spans hosts.
+    Host(String),
 }
 
 /// What a fault does.
@@ -49,10 +56,12 @@ pub enum Action {
     Kill,
     /// SIGSTOP, then SIGCONT after this much wall time.
     Stop(Duration),
+    /// Every link of a host down, then up again after this much wall time.
+    Cut(Duration),
 }
 
 /// One line of a plan.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Fault {
     /// Its line in the plan, from 1.
     pub line: usize,
@@ -67,7 +76,7 @@ pub struct Fault {
 /// Why a plan was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "fault plan line {line}: {message} (expected e.g. `kill robot-2 at 12.5 s` or `stop pivot at 20 s for 3 s`)"
+    "fault plan line {line}: {message} (expected e.g. `kill robot-2 at 12.5 s`, `stop pivot at 20 s for 3 s` or `cut host-b at 30 s for 5 s`)"
 )]
 pub struct PlanError {
     /// The line, from 1.
@@ -98,6 +107,63 @@ fn seconds(
     }
 }
 
+/// Whom line `line` strikes: `word` is `robot-N`, `pivot`, `random` or `host-NAME`.
+fn target(word: Option<&str>, robots: u16, line: usize) -> Result<Target, PlanError> {
+    let err = |message: String| PlanError { line, message };
+    match word {
+        Some("pivot") => Ok(Target::Pivot),
+        Some("random") => Ok(Target::Random),
+        Some(t) if t.starts_with("host-") => {
+            let name = &t["host-".len()..];
+            let ok = !name.is_empty()
+                && name
+                    .bytes()
+                    .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit());
+            match ok {
+                true => Ok(Target::Host(name.to_string())),
+                false => Err(err(format!("`{t}` is not host-NAME (a-z, 0-9)"))),
+            }
+        }
+        Some(t) => {
+            let id: u16 = t
+                .strip_prefix("robot-")
+                .and_then(|n| n.parse().ok())
+                .ok_or_else(|| err(format!("`{t}` is not robot-N, pivot, random or host-NAME")))?;
+            match RobotId::new(id) {
+                Ok(id) if id.get() <= robots => Ok(Target::Robot(id)),
+                _ => Err(err(format!("robot-{id} is not in this swarm of {robots}"))),
+            }
+        }
+        None => Err(err("a target is missing".to_string())),
+    }
+}
+
+/// What line `line` does, from its words `w` (the target is `w[1]`).
+fn action(w: &[&str], target: &Target, line: usize) -> Result<Action, PlanError> {
+    let err = |message: &str| PlanError {
+        line,
+        message: message.to_string(),
+    };
+    let lasting = || -> Result<Duration, PlanError> {
+        if w.get(5) != Some(&"for") || w.len() != 8 {
+            return Err(err(&format!("a {} needs `for DURATION s`", w[0])));
+        }
+        let d = seconds(w.get(6).copied(), w.get(7).copied(), line, "the duration")?;
+        Ok(Duration::from_secs_f64(d))
+    };
+    let host = matches!(target, Target::Host(_));
+    match w.first().copied() {
+        Some("cut") if host => Ok(Action::Cut(lasting()?)),
+        Some("cut") => Err(err("only a host (host-NAME) can be cut")),
+        Some("kill" | "stop") if host => Err(err("a host can only be cut")),
+        Some("kill") if w.len() == 5 => Ok(Action::Kill),
+        Some("kill") => Err(err("a kill takes no more words after its time")),
+        Some("stop") => Ok(Action::Stop(lasting()?)),
+        Some(other) => Err(err(&format!("`{other}` is neither kill, stop nor cut"))),
+        None => Err(err("an action is missing")),
+    }
+}
+
 /// Reads a plan for a swarm of `robots`; faults come out in the order of their times.
 pub fn parse_plan(text: &str, robots: u16) -> Result<Vec<Fault>, PlanError> {
     let mut plan = Vec::new();
@@ -107,42 +173,16 @@ pub fn parse_plan(text: &str, robots: u16) -> Result<Vec<Fault>, PlanError> {
         if body.is_empty() {
             continue;
         }
-        let err = |message: String| PlanError { line, message };
         let w: Vec<&str> = body.split_whitespace().collect();
-        let target = match w.get(1).copied() {
-            Some("pivot") => Target::Pivot,
-            Some("random") => Target::Random,
-            Some(t) => {
-                let id: u16 = t
-                    .strip_prefix("robot-")
-                    .and_then(|n| n.parse().ok())
-                    .ok_or_else(|| err(format!("`{t}` is not robot-N, pivot or random")))?;
-                match RobotId::new(id) {
-                    Ok(id) if id.get() <= robots => Target::Robot(id),
-                    _ => return Err(err(format!("robot-{id} is not in this swarm of {robots}"))),
-                }
-            }
-            None => return Err(err("a target is missing".to_string())),
-        };
+        let target = target(w.get(1).copied(), robots, line)?;
         if w.get(2) != Some(&"at") {
-            return Err(err("`at` is missing".to_string()));
+            return Err(PlanError {
+                line,
+                message: "`at` is missing".to_string(),
+            });
         }
         let at = seconds(w.get(3).copied(), w.get(4).copied(), line, "the time")?;
-        let action = match w.first().copied() {
-            Some("kill") if w.len() == 5 => Action::Kill,
-            Some("kill") => {
-                return Err(err("a kill takes no more words after its time".to_string()));
-            }
-            Some("stop") => {
-                if w.get(5) != Some(&"for") || w.len() != 8 {
-                    return Err(err("a stop needs `for DURATION s`".to_string()));
-                }
-                let d = seconds(w.get(6).copied(), w.get(7).copied(), line, "the duration")?;
-                Action::Stop(Duration::from_secs_f64(d))
-            }
-            Some(other) => return Err(err(format!("`{other}` is neither kill nor stop"))),
-            None => continue,
-        };
+        let action = action(&w, &target, line)?;
         plan.push(Fault {
             line,
             action,
@@ -154,6 +194,74 @@ pub fn parse_plan(text: &str, robots: u16) -> Result<Vec<Fault>, PlanError> {
     Ok(plan)
 }
 
+/// The host an injector runs on, in a swarm that spans hosts: the faults that strike it are
+/// its to carry out.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ThisHost {
+    /// Its name in the layout.
+    pub name: String,
+    /// The network namespace whose links a cut takes down; a host that is a machine of its
+    /// own is never cut by its launch (it would cut the launch's user off too).
+    pub netns: Option<String>,
+}
+
+impl ThisHost {
+    /// Sets every link of the host but loopback down (`up = false`) or up; the links set.
+    fn set_links(&self, up: bool) -> anyhow::Result<Vec<String>> {
+        let Some(ns) = &self.netns else {
+            anyhow::bail!("host {} runs in no network namespace", self.name);
+        };
+        let out = std::process::Command::new("ip")
+            .args(["-n", ns, "-o", "link", "show"])
+            .output()
+            .context("running `ip` (iproute2)")?;
+        anyhow::ensure!(out.status.success(), "ip -n {ns} link show failed");
+        let devices: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter_map(|l| l.split(": ").nth(1))
+            .map(|d| d.split('@').next().unwrap_or(d).to_string())
+            .filter(|d| d != "lo")
+            .collect();
+        let state = if up { "up" } else { "down" };
+        for dev in &devices {
+            let done = std::process::Command::new("ip")
+                .args(["-n", ns, "link", "set", dev, state])
+                .status()
+                .context("running `ip` (iproute2)")?;
+            anyhow::ensure!(done.success(), "ip -n {ns} link set {dev} {state} failed");
+        }
+        Ok(devices)
+    }
+}
+
+/// Checks that `plan` can be carried out on a swarm over `hosts` (their names), from
+/// `here` (`None`: the swarm runs on one host).
+pub fn check_hosts(plan: &[Fault], hosts: &[&str], here: Option<&ThisHost>) -> anyhow::Result<()> {
+    for f in plan {
+        let Target::Host(name) = &f.target else {
+            continue;
+        };
+        let Some(here) = here else {
+            anyhow::bail!(
+                "fault plan line {}: host-{name}: this swarm runs on one host (cut needs --hosts)",
+                f.line
+            );
+        };
+        anyhow::ensure!(
+            hosts.contains(&name.as_str()),
+            "fault plan line {}: host-{name} is not in the layout ({})",
+            f.line,
+            hosts.join(", ")
+        );
+        anyhow::ensure!(
+            *name != here.name || here.netns.is_some(),
+            "fault plan line {}: host {name} runs in no network namespace (--netns): cutting a machine's own links would cut its user off too",
+            f.line
+        );
+    }
+    Ok(())
+}
+
 /// Carries a plan out as the swarm's simulated time passes.
 pub struct Injector {
     plan: Vec<Fault>,
@@ -161,6 +269,9 @@ pub struct Injector {
     rng: ChaCha8Rng,
     robots: u16,
     stopped: Vec<(RobotId, u32, Instant)>,
+    here: Option<ThisHost>,
+    /// When this host's cut links go up again.
+    cut_until: Option<Instant>,
 }
 
 impl Injector {
@@ -172,12 +283,38 @@ impl Injector {
             rng: ChaCha8Rng::seed_from_u64(seed),
             robots,
             stopped: Vec::new(),
+            here: None,
+            cut_until: None,
         }
     }
 
-    /// Whether every fault has been carried out and every stopped robot resumed.
+    /// The same, on host `here` of a swarm that spans hosts: it strikes only its own robots
+    /// and its own links.
+    pub fn on_host(self, here: ThisHost) -> Self {
+        Self {
+            here: Some(here),
+            ..self
+        }
+    }
+
+    /// Whether every fault has been carried out, every stopped robot resumed and every cut
+    /// link healed.
     pub fn done(&self) -> bool {
-        self.next >= self.plan.len() && self.stopped.is_empty()
+        self.next >= self.plan.len() && self.stopped.is_empty() && self.cut_until.is_none()
+    }
+
+    /// Heals this host's links if a cut is over (or `now` is `None`: at once); what it did.
+    fn heal(&mut self, now: Option<Instant>) -> Option<String> {
+        let until = self.cut_until?;
+        if now.is_some_and(|n| n < until) {
+            return None;
+        }
+        self.cut_until = None;
+        let here = self.here.as_ref()?;
+        Some(match here.set_links(true) {
+            Ok(devices) => format!("fault: heal host {} ({})", here.name, devices.join(", ")),
+            Err(e) => format!("fault: cannot heal host {}: {e:#}", here.name),
+        })
     }
 
     /// Carries out what is due at simulated time `sim_time`, with `pivot` leading and
@@ -205,17 +342,39 @@ impl Injector {
             note(format!("fault: resume {robot} (pid {pid})"));
             false
         });
-        while let Some(f) = self.plan.get(self.next).copied() {
+        if let Some(healed) = self.heal(Some(now)) {
+            note(healed);
+        }
+        while let Some(f) = self.plan.get(self.next).cloned() {
             if f.at > sim_time {
                 break;
             }
             self.next += 1;
-            note(self.strike(f, sim_time, pivot, &pid_of, now));
+            if let Some(text) = self.strike(f, sim_time, pivot, &pid_of, now) {
+                note(text);
+            }
         }
         did
     }
 
-    /// Carries out one fault of the plan; what was done, or why it could not be.
+    /// Cuts this host's links for `d`, if `host` is this host; what it did.
+    fn cut(&mut self, host: &str, d: Duration, sim_time: f64, now: Instant) -> Option<String> {
+        let here = self.here.as_ref().filter(|h| h.name == host)?;
+        let text = match here.set_links(false) {
+            Ok(devices) => format!(
+                "fault: cut host {host} ({}) for {:.2} s at {sim_time:.2} s",
+                devices.join(", "),
+                d.as_secs_f64()
+            ),
+            Err(e) => format!("fault: cannot cut host {host}: {e:#}"),
+        };
+        // healed even when it failed half-way: nothing is left down
+        self.cut_until = Some(now + d);
+        Some(text)
+    }
+
+    /// Carries out one fault of the plan; what was done, or why it could not be (nothing,
+    /// when it strikes another host).
     fn strike(
         &mut self,
         f: Fault,
@@ -223,30 +382,35 @@ impl Injector {
         pivot: Option<RobotId>,
         pid_of: impl Fn(RobotId) -> Option<u32>,
         now: Instant,
-    ) -> String {
-        let robot = match f.target {
-            Target::Robot(id) => Some(id),
-            Target::Pivot => pivot,
-            Target::Random => RobotId::new(self.rng.random_range(1..=self.robots)).ok(),
+    ) -> Option<String> {
+        let robot = match (&f.target, f.action) {
+            (Target::Host(host), Action::Cut(d)) => return self.cut(host, d, sim_time, now),
+            (Target::Host(_), _) => None,
+            (Target::Robot(id), _) => Some(*id),
+            (Target::Pivot, _) => pivot,
+            (Target::Random, _) => RobotId::new(self.rng.random_range(1..=self.robots)).ok(),
         };
         let Some(robot) = robot else {
-            return format!(
+            return Some(format!(
                 "fault (line {}): no pivot to strike at {sim_time:.2} s",
                 f.line
-            );
+            ));
         };
         let Some(pid) = pid_of(robot) else {
-            return format!(
-                "fault (line {}): {robot} has no process to strike at {sim_time:.2} s",
-                f.line
-            );
+            // across hosts, a robot without a process here is another host's to strike
+            return self.here.is_none().then(|| {
+                format!(
+                    "fault (line {}): {robot} has no process to strike at {sim_time:.2} s",
+                    f.line
+                )
+            });
         };
         let role = if pivot == Some(robot) {
             ", the pivot"
         } else {
             ""
         };
-        match f.action {
+        Some(match f.action {
             Action::Kill => {
                 let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
                 format!("fault: kill {robot} (pid {pid}{role}) at {sim_time:.2} s")
@@ -259,25 +423,53 @@ impl Injector {
                     d.as_secs_f64()
                 )
             }
-        }
+            Action::Cut(_) => return None,
+        })
     }
 
-    /// Resumes every robot still stopped (at the end of a run).
+    /// Resumes every robot still stopped and heals a cut (at the end of a run).
     pub fn resume_all(&mut self) {
         for (_, pid, _) in self.stopped.drain(..) {
             let _ = kill(Pid::from_raw(pid as i32), Signal::SIGCONT);
         }
+        self.heal(None);
     }
 }
 
+/// One host of a swarm that spans hosts, as `swarm inject` strikes it.
+#[derive(Debug, Clone)]
+pub struct InjectHost {
+    /// The host, and the namespace of its links.
+    pub here: ThisHost,
+    /// The robots it runs: only their processes are struck (a remote robot's heartbeat, as
+    /// the gateway republishes it, names a pid on another machine).
+    pub robots: Vec<RobotId>,
+    /// Every host of the layout.
+    pub hosts: Vec<String>,
+}
+
 /// `swarm inject`: carries out the plan in `plan_path` against the running swarm `swarm` of
-/// `robots`, until the plan is done, the world stops, or Ctrl-C (which resumes any robot
-/// the plan stopped).
-pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> anyhow::Result<()> {
+/// `robots` (on host `host` of it, when it spans hosts), until the plan is done, the world
+/// stops, or Ctrl-C (which resumes any robot the plan stopped, and heals a cut).
+pub fn inject_command(
+    swarm: &str,
+    robots: u16,
+    plan_path: &Path,
+    seed: u64,
+    host: Option<InjectHost>,
+) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(plan_path)
         .with_context(|| format!("reading the fault plan {}", plan_path.display()))?;
     let plan = parse_plan(&text, robots).with_context(|| format!("in {}", plan_path.display()))?;
-    let namespace = Namespace::new(swarm)?;
+    let names: Vec<&str> = host
+        .iter()
+        .flat_map(|h| h.hosts.iter().map(String::as_str))
+        .collect();
+    check_hosts(&plan, &names, host.as_ref().map(|h| &h.here))?;
+    let namespace = match &host {
+        Some(h) => Namespace::new(&ipc_types::host_namespace_id(swarm, &h.here.name))?,
+        None => Namespace::new(swarm)?,
+    };
     // a pid comes from a heartbeat only if the robot it names sent it: a forged one would
     // have the plan kill a process of the stranger's choosing
     let observer = Observer::attach(
@@ -290,6 +482,10 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
     let heartbeats = observer.heartbeats()?;
     let notes = observer.notes()?;
     let mut injector = Injector::new(plan, robots, seed);
+    if let Some(h) = &host {
+        injector = injector.on_host(h.here.clone());
+    }
+    let local = |r: &RobotId| host.as_ref().is_none_or(|h| h.robots.contains(r));
     let mut pids: BTreeMap<RobotId, u32> = BTreeMap::new();
     let mut sim_time: Option<f64> = None;
     let mut pivot = None;
@@ -304,7 +500,9 @@ pub fn inject_command(swarm: &str, robots: u16, plan_path: &Path, seed: u64) -> 
             pivot = RobotId::new(b.lead).ok();
         }
         for h in observer.take(&heartbeats, from_its_robot) {
-            if let Ok(id) = RobotId::new(h.robot_id) {
+            if let Ok(id) = RobotId::new(h.robot_id)
+                && local(&id)
+            {
                 pids.insert(id, h.pid);
             }
         }
@@ -370,6 +568,50 @@ mod tests {
     }
 
     #[test]
+    fn a_cut_reads_as_written_and_is_checked_against_the_layout() {
+        let plan = parse_plan("cut host-b at 10 s for 5 s\n", 3).unwrap();
+        assert_eq!(
+            plan[0],
+            Fault {
+                line: 1,
+                action: Action::Cut(Duration::from_secs(5)),
+                target: Target::Host("b".to_string()),
+                at: 10.0
+            }
+        );
+        let b = |netns: Option<&str>| ThisHost {
+            name: "b".to_string(),
+            netns: netns.map(str::to_string),
+        };
+        assert!(check_hosts(&plan, &["a", "b"], Some(&b(Some("ns-b")))).is_ok());
+        let refused = [
+            check_hosts(&plan, &["a", "b"], None),
+            check_hosts(&plan, &["a", "c"], Some(&b(Some("ns-b")))),
+            check_hosts(&plan, &["a", "b"], Some(&b(None))),
+        ];
+        for (r, says) in
+            refused
+                .iter()
+                .zip(["one host", "not in the layout", "no network namespace"])
+        {
+            let e = r.as_ref().expect_err(says).to_string();
+            assert!(e.contains(says), "{e}");
+        }
+    }
+
+    #[test]
+    fn across_hosts_a_host_strikes_only_what_is_its_own() {
+        let plan = parse_plan("kill robot-3 at 1 s\ncut host-b at 2 s for 1 s\n", 3).unwrap();
+        let here = ThisHost {
+            name: "a".to_string(),
+            netns: None,
+        };
+        let mut a = Injector::new(plan, 3, 1).on_host(here);
+        assert!(a.step(5.0, None, |_| None, None).is_empty());
+        assert!(a.done());
+    }
+
+    #[test]
     fn faults_come_out_in_time_order() {
         let plan = parse_plan("kill robot-1 at 9 s\nkill robot-2 at 3 s\n", 3).unwrap();
         assert_eq!(plan[0].at, 3.0);
@@ -384,7 +626,17 @@ mod tests {
             ("kill robot-1 at soon s", "`soon` is not a number"),
             ("kill robot-1 at 5 min", "must be followed by `s`"),
             ("stop robot-1 at 5 s", "a stop needs `for DURATION s`"),
-            ("pause robot-1 at 5 s", "`pause` is neither kill nor stop"),
+            (
+                "pause robot-1 at 5 s",
+                "`pause` is neither kill, stop nor cut",
+            ),
+            (
+                "cut robot-1 at 5 s for 1 s",
+                "only a host (host-NAME) can be cut",
+            ),
+            ("kill host-b at 5 s", "a host can only be cut"),
+            ("cut host-b at 5 s", "a cut needs `for DURATION s`"),
+            ("cut host-B at 5 s for 1 s", "`host-B` is not host-NAME"),
             ("kill robot-1 at -5 s", "must be a time of 0 s or more"),
         ] {
             let e = parse_plan(&format!("\n{text}\n"), 3).unwrap_err();

@@ -17,7 +17,7 @@ use swarm_config::{ClockMode, SwarmConfig};
 use world_engine::recording::{Record, read_recording_until_damage};
 use world_engine::stats::{RobotSummary, RunStats};
 
-use crate::faults::Injector;
+use crate::faults::{Injector, ThisHost};
 use crate::rounds::{Percentiles, RoundTracker};
 use crate::supervise::{Ending, HostPart, Programs, RespawnPolicy, RunningSwarm, SwarmSpec};
 use ipc_types::messages::Note;
@@ -295,10 +295,10 @@ fn prepare(
     config: &SwarmConfig,
     swarm: &str,
     options: &LaunchOptions,
+    host: Option<HostPart>,
 ) -> anyhow::Result<SwarmSpec> {
     out.prepare(config)?;
     let state = options.state.clone().unwrap_or_else(|| out.state());
-    let host = host_part(options, config)?;
     let world_here = host.as_ref().is_none_or(|h| h.world);
     let spec = out.spec(swarm, config.swarm.robots, Some(state));
     Ok(SwarmSpec {
@@ -307,6 +307,32 @@ fn prepare(
         host,
         ..spec
     })
+}
+
+/// The host a launch runs as, for its fault plan.
+fn this_host(host: &HostPart) -> ThisHost {
+    ThisHost {
+        name: host.name.clone(),
+        netns: host.netns.clone(),
+    }
+}
+
+/// Checks the plan's cuts against the layout and this host, before anything starts.
+fn check_plan_hosts(
+    plan: &[crate::faults::Fault],
+    options: &LaunchOptions,
+    config: &SwarmConfig,
+    host: Option<&HostPart>,
+) -> anyhow::Result<()> {
+    let layout = match &options.hosts {
+        Some(path) => Some(HostLayout::load(path, config.swarm.robots)?),
+        None => None,
+    };
+    let names: Vec<&str> = layout
+        .iter()
+        .flat_map(|l| l.host.iter().map(|h| h.name.as_str()))
+        .collect();
+    crate::faults::check_hosts(plan, &names, host.map(this_host).as_ref())
 }
 
 /// This host's part of a swarm that spans hosts, from `--hosts` and `--host`.
@@ -358,6 +384,8 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     if options.hosts.is_some() && options.swarm.is_none() {
         anyhow::bail!("--hosts needs --swarm: every host of the swarm must name the same id");
     }
+    let host = host_part(options, &config)?;
+    check_plan_hosts(&plan, options, &config, host.as_ref())?;
     let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
     let ns_id = match &options.host {
         Some(host) if options.hosts.is_some() => ipc_types::host_namespace_id(&swarm, host),
@@ -367,7 +395,7 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let cleared = ns.clear_if_abandoned()?;
     let out = RunDir::at(run_dir(options, &ns_id));
-    let spec = prepare(&out, &config, &swarm, options)?;
+    let spec = prepare(&out, &config, &swarm, options, host)?;
     let watched = watch(&ns, &config, options, plan, programs, spec)?;
     let summary = summarize(&out, &config, swarm, cleared, watched)?;
     let json = serde_json::to_string_pretty(&summary)?;
@@ -388,6 +416,9 @@ fn watch(
     let robots = config.swarm.robots;
     let mut observer = LaunchView::open(ns, robots)?;
     let mut injector = Injector::new(plan, robots, options.fault_seed);
+    if let Some(host) = &spec.host {
+        injector = injector.on_host(this_host(host));
+    }
     let policy = RespawnPolicy::default();
     let mut running = RunningSwarm::launch(programs, spec)?;
     let progress = Progress::new(config.swarm.duration, options.quiet);
@@ -422,7 +453,7 @@ fn watch(
             last_peaks = Instant::now();
             record_peaks(&mut w.peaks, &running);
             if !w.world_here {
-                observer.look_for_the_world(running.namespace());
+                observer.look_for_the_world(running.namespace(), &progress);
             }
         }
         if let Some(status) = running.world_exited() {
@@ -533,7 +564,12 @@ struct LaunchView {
     world_ended: bool,
     /// On a host without the world: its stand-in node was seen.
     world_seen: bool,
+    /// On a host without the world: since when its host has been out of reach.
+    world_unreachable: Option<Instant>,
 }
+
+/// How long a host without the world goes on while the world's host is out of reach.
+const WORLD_UNREACHABLE_PATIENCE: Duration = Duration::from_secs(60);
 
 impl LaunchView {
     fn open(ns: &ipc_types::Namespace, robots: u16) -> anyhow::Result<Self> {
@@ -549,19 +585,44 @@ impl LaunchView {
             lead: None,
             world_ended: false,
             world_seen: false,
+            world_unreachable: None,
         })
     }
 
     /// On a host without the world: the world's stand-in node shows it lives on its host;
-    /// once seen, its going ends the run here too (its last status may not come).
-    fn look_for_the_world(&mut self, ns: &ipc_types::Namespace) {
-        let alive = ns.nodes().is_ok_and(|nodes| {
+    /// once seen, its going while the hosts are joined ends the run here too (its last status
+    /// may not come). While the hosts are apart (a cut, a gateway restarting) the world may
+    /// come back, and the run goes on, for [`WORLD_UNREACHABLE_PATIENCE`] at most.
+    fn look_for_the_world(&mut self, ns: &ipc_types::Namespace, progress: &Progress) {
+        let Ok(nodes) = ns.nodes() else { return };
+        let alive = |name: &str| {
             nodes
                 .iter()
-                .any(|n| n.alive && n.name.as_deref() == Some(ipc_types::WORLD_PROCESS))
-        });
-        self.world_ended |= self.world_seen && !alive;
-        self.world_seen |= alive;
+                .any(|n| n.alive && n.name.as_deref() == Some(name))
+        };
+        let (world, joined) = (
+            alive(ipc_types::WORLD_PROCESS),
+            alive(ipc_types::GATEWAY_JOINED_NODE),
+        );
+        let gone = self.world_seen && !world;
+        match (gone, joined) {
+            (true, true) => self.world_ended = true,
+            (true, false) => {
+                let since = *self.world_unreachable.get_or_insert_with(|| {
+                    progress.say("the world's host is unreachable: going on until it is back");
+                    Instant::now()
+                });
+                if since.elapsed() >= WORLD_UNREACHABLE_PATIENCE {
+                    progress.say(&format!(
+                        "the world's host has been unreachable for {} s: stopping",
+                        WORLD_UNREACHABLE_PATIENCE.as_secs()
+                    ));
+                    self.world_ended = true;
+                }
+            }
+            (false, _) => self.world_unreachable = None,
+        }
+        self.world_seen |= world;
     }
 
     fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {

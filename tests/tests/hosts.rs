@@ -189,6 +189,55 @@ fn output_of(child: &mut swarm_tests::KilledOnDrop) -> String {
     text
 }
 
+/// `swarm launch` of host `host` (in network namespace `netns`) of the swarm `swarm` laid out
+/// in `layout`, with `extra` arguments, its run directory `out`.
+fn launch_host(
+    (swarm, layout, out): (&str, &std::path::Path, &std::path::Path),
+    host: &str,
+    netns: &str,
+    extra: &[&str],
+) -> anyhow::Result<swarm_tests::KilledOnDrop> {
+    let child = swarm_tests::program("swarm")?
+        .args(["launch", "--quiet", "--swarm", swarm])
+        .args(extra)
+        .arg("--hosts")
+        .arg(layout)
+        .args(["--host", host, "--netns", netns])
+        .arg("--out")
+        .arg(out.join(host))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
+    Ok(swarm_tests::KilledOnDrop(child))
+}
+
+/// Waits up to two minutes for both launches to end, and checks that both ended well; what
+/// each printed.
+fn both_end_well(
+    a: &mut swarm_tests::KilledOnDrop,
+    b: &mut swarm_tests::KilledOnDrop,
+) -> anyhow::Result<(String, String)> {
+    let end = Instant::now() + Duration::from_secs(120);
+    let (mut ended_a, mut ended_b) = (None, None);
+    while Instant::now() < end && (ended_a.is_none() || ended_b.is_none()) {
+        ended_a = ended_a.or(a.0.try_wait()?);
+        ended_b = ended_b.or(b.0.try_wait()?);
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (out_a, out_b) = (output_of(a), output_of(b));
+    assert!(
+        ended_a.is_some_and(|s| s.success()) && ended_b.is_some_and(|s| s.success()),
+        "host a: {ended_a:?}\n{out_a}\nhost b: {ended_b:?}\n{out_b}"
+    );
+    Ok((out_a, out_b))
+}
+
+fn summary_of(dir: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+    Ok(serde_json::from_str(&std::fs::read_to_string(
+        dir.join("summary.json"),
+    )?)?)
+}
+
 #[test]
 fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyhow::Result<()> {
     let net = swarm_tests::hosts::Hosts::new(2)?;
@@ -196,21 +245,10 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
     let layout = dir.path().join("hosts.toml");
     std::fs::write(&layout, net.layout(&[vec![1], vec![2, 3]]))?;
     let swarm = swarm_tests::unique_swarm_id("lh");
-    let launch = |host: &str, netns: &str| -> anyhow::Result<swarm_tests::KilledOnDrop> {
-        let child = swarm_tests::program("swarm")?
-            .args(["launch", "--quiet", "--duration", "5", "--swarm", &swarm])
-            .arg("--hosts")
-            .arg(&layout)
-            .args(["--host", host, "--netns", netns])
-            .arg("--out")
-            .arg(dir.path().join(host))
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()?;
-        Ok(swarm_tests::KilledOnDrop(child))
-    };
+    let run = (swarm.as_str(), layout.as_path(), dir.path());
+    let five = ["--duration", "5"];
     // without the swarm's credentials a host starts nothing, and says how to make them
-    let mut refused = launch("a", net.netns(0))?;
+    let mut refused = launch_host(run, "a", net.netns(0), &five)?;
     let status = refused.0.wait()?;
     let said = output_of(&mut refused);
     assert!(
@@ -224,22 +262,10 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
         .arg(&layout)
         .output()?;
     assert!(made.status.success(), "{made:?}");
-    let mut a = launch("a", net.netns(0))?;
-    let mut b = launch("b", net.netns(1))?;
-    let end = Instant::now() + Duration::from_secs(120);
-    let (mut ended_a, mut ended_b) = (None, None);
-    while Instant::now() < end && (ended_a.is_none() || ended_b.is_none()) {
-        ended_a = ended_a.or(a.0.try_wait()?);
-        ended_b = ended_b.or(b.0.try_wait()?);
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let (out_a, out_b) = (output_of(&mut a), output_of(&mut b));
-    assert!(
-        ended_a.is_some_and(|s| s.success()) && ended_b.is_some_and(|s| s.success()),
-        "host a: {ended_a:?}\n{out_a}\nhost b: {ended_b:?}\n{out_b}"
-    );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("a/summary.json"))?)?;
+    let mut a = launch_host(run, "a", net.netns(0), &five)?;
+    let mut b = launch_host(run, "b", net.netns(1), &five)?;
+    let (out_a, _) = both_end_well(&mut a, &mut b)?;
+    let summary = summary_of(&dir.path().join("a"))?;
     let complete = summary["rounds"]["complete"].as_u64().unwrap_or(0);
     let robots = summary["per_robot"].as_array().map_or(0, Vec::len);
     assert!(
@@ -250,6 +276,65 @@ fn a_launch_on_each_host_runs_one_swarm_and_the_world_host_reports_it() -> anyho
         dir.path().join("a/recording.bin").is_file()
             && !dir.path().join("b/recording.bin").exists(),
         "the world records on its host only"
+    );
+    Ok(())
+}
+
+#[test]
+fn the_same_fault_plan_on_every_host_cuts_a_host_off_and_heals_it() -> anyhow::Result<()> {
+    let net = swarm_tests::hosts::Hosts::new(2)?;
+    let dir = swarm_tests::Scratch::new("cut-plan")?;
+    let layout = dir.path().join("hosts.toml");
+    std::fs::write(&layout, net.layout(&[vec![1, 2], vec![3]]))?;
+    let plan = dir.path().join("plan.txt");
+    std::fs::write(&plan, "cut host-b at 2 s for 2 s\nkill robot-3 at 6 s\n")?;
+    let made = swarm_tests::program("swarm")?
+        .args(["credentials", "--hosts"])
+        .arg(&layout)
+        .output()?;
+    assert!(made.status.success(), "{made:?}");
+    let swarm = swarm_tests::unique_swarm_id("cp");
+    let run = (swarm.as_str(), layout.as_path(), dir.path());
+    let plan = plan.to_string_lossy().into_owned();
+    let args = [
+        "--realtime",
+        "--duration",
+        "9",
+        "--respawn",
+        "--faults",
+        &plan,
+    ];
+    let mut a = launch_host(run, "a", net.netns(0), &args)?;
+    let mut b = launch_host(run, "b", net.netns(1), &args)?;
+    let (out_a, out_b) = both_end_well(&mut a, &mut b)?;
+    let faults = |host: &str| -> anyhow::Result<Vec<String>> {
+        let s = summary_of(&dir.path().join(host))?;
+        Ok(s["faults"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|f| f.as_str().map(str::to_string))
+            .collect())
+    };
+    let (on_a, on_b) = (faults("a")?, faults("b")?);
+    // host b carries out both lines, its own cut and the kill of its robot; host a neither
+    let did = |all: &[String], what: &str| all.iter().any(|f| f.starts_with(what));
+    assert!(
+        did(&on_b, "fault: cut host b") && did(&on_b, "fault: heal host b"),
+        "{on_b:?}\n{out_b}"
+    );
+    assert!(did(&on_b, "fault: kill robot-3"), "{on_b:?}\n{out_b}");
+    assert!(
+        !on_a.iter().any(|f| f.starts_with("fault")),
+        "{on_a:?}\n{out_a}"
+    );
+    let link_up = std::process::Command::new("ip")
+        .args(["-n", net.netns(1), "-o", "link", "show", "up"])
+        .output()?;
+    let up = String::from_utf8_lossy(&link_up.stdout);
+    assert!(
+        up.lines().count() >= 2,
+        "host b's links after the run: {up}"
     );
     Ok(())
 }
