@@ -2,7 +2,9 @@
 # A swarm on one host against the same swarm over two hosts (network namespaces joined by a
 # veth pair, as root), run after run, side by side: the launch's real-time factor and the
 # round's end to end and relay p50/p99, from each run's summary.json. Over two hosts twice:
-# the gateways on QUIC with the swarm's credentials (the default), and on plain TCP.
+# the gateways on QUIC with the swarm's credentials (the default), and on plain TCP; for each,
+# every leg of the relay marked local or remote, beside Zenoh's own ping-pong between the same
+# two namespaces over the same link (one way, a relay frame's size), measured in the same run.
 #   scripts/bench-hosts.sh [--runs N] [--duration SIM_SECONDS] [--realtime]
 # The namespaces are made here and removed at the end, also on failure or Ctrl-C.
 set -euo pipefail
@@ -19,11 +21,15 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 cargo build --release --quiet --manifest-path "$root/Cargo.toml" \
-  -p world-proc -p robot-proc -p swarm-tools -p swarm-gateway --bins
+  -p world-proc -p robot-proc -p swarm-tools -p swarm-gateway -p swarm-tests --bins
 swarm="$target/release/swarm"
 id=$$ out="$(mktemp -d)"
 a="bh$id-a" b="bh$id-b"
-cleanup() { ip netns del "$a" 2>/dev/null || true; ip netns del "$b" 2>/dev/null || true; rm -rf "$out"; }
+pong=""
+cleanup() {
+  [[ -n "$pong" ]] && kill "$pong" 2>/dev/null || true
+  ip netns del "$a" 2>/dev/null || true; ip netns del "$b" 2>/dev/null || true; rm -rf "$out"
+}
 trap cleanup EXIT
 ip netns add "$a"; ip netns add "$b"
 ip link add "bva$id" type veth peer name "bvb$id"
@@ -52,6 +58,36 @@ r = s["rounds"]; e = r.get("end_to_end_us") or {}; l = r.get("relay_us") or {}
 print(f"{sys.argv[1]:<10} {s['real_time_factor']:>7.1f} {r['complete']:>7} {e.get('p50', 0):>9.0f} {e.get('p99', 0):>9.0f} {l.get('p50', 0):>9.0f} {l.get('p99', 0):>9.0f}")
 PY
 }
+legs() { # summary.json, floor.json: each leg local or remote (robots 1, 2 on a; 3 on b)
+  python3 - "$1" "$2" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1])); floor = json.load(open(sys.argv[2]))["one_way_us"]
+host = {1: "a", 2: "a", 3: "b"}
+out = []
+for leg in s["rounds"]["legs"]:
+    f, t, us = leg["from"], leg["to"], leg["us"] or {}
+    if t is None:
+        name, remote = f"broadcast {f}", any(h != host[f] for h in host.values())
+    else:
+        name, remote = f"{f}->{t}", host[f] != host[t]
+    if leg["rounds"] >= 10:
+        out.append(f"{name} {'remote' if remote else 'local'} {us.get('p50', 0):.0f}/{us.get('p99', 0):.0f}")
+print(f"             legs p50/p99 us: {', '.join(out)}; zenoh one way {floor['p50']:.0f}/{floor['p99']:.0f}")
+PY
+}
+floor() { # links, credentials of a, of b -> one-way JSON from a ping in b to a pong in a
+  local links="$1" port=7450 creds_a=() creds_b=()
+  if [[ "$links" == quic ]]; then
+    local c="$out/hosts.credentials"
+    creds_a=(--ca "$c/ca.pem" --cert "$c/a.pem" --key "$c/a.key")
+    creds_b=(--ca "$c/ca.pem" --cert "$c/b.pem" --key "$c/b.key")
+  fi
+  ip netns exec "$a" "$target/release/zenoh-pingpong" pong --listen "$links/10.250.0.1:$port" "${creds_a[@]}" >/dev/null 2>&1 &
+  pong=$!
+  ip netns exec "$b" "$target/release/zenoh-pingpong" ping --connect "$links/10.250.0.1:$port" \
+    "${creds_b[@]}" --count 2000 --rate 1000
+  kill "$pong" 2>/dev/null || true; wait "$pong" 2>/dev/null || true; pong=""
+}
 echo "where          RTF  rounds  e2e p50us e2e p99us relay p50 relay p99"
 for i in $(seq 1 "$runs"); do
   "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --out "$out/one-$i" >/dev/null
@@ -64,6 +100,8 @@ for i in $(seq 1 "$runs"); do
     "$swarm" launch --quiet --duration "$duration" "${clock[@]}" --swarm "$sw" --hosts "$out/hosts.toml" \
       "${insecure[@]}" --host a --netns "$a" --out "$out/a-$i-$links" >/dev/null
     wait
+    floor "$links" > "$out/floor-$i-$links.json"
     row "two, $links" "$out/a-$i-$links/summary.json"
+    legs "$out/a-$i-$links/summary.json" "$out/floor-$i-$links.json"
   done
 done

@@ -387,6 +387,12 @@ fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError>
         ("scouting/multicast/enabled", "false".to_string()),
         ("scouting/gossip/enabled", "false".to_string()),
         ("transport/link/tx/lease", lease.to_string()),
+        // a host back from a long cut is dialled again within half a second: Zenoh's own
+        // back-off grew to 4 s, and a 15 s cut took 3.7 to 4.7 s to heal
+        (
+            "connect/retry",
+            "{period_init_ms:100,period_max_ms:500,period_increase_factor:2}".to_string(),
+        ),
     ]
     .map(|(k, v)| (k.to_string(), v));
     let trust = trust::settings(&options.swarm, &options.layout, &options.security);
@@ -735,4 +741,42 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
     }
     info!(?carried, "gateway stops");
     Ok(carried)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zenoh_takes_a_gateways_whole_configuration() {
+        let layout = HostLayout::from_toml(
+            "[[host]]\nname = \"a\"\naddress = \"10.77.0.1\"\nrobots = [1, 2]\nworld = true\n\n[[host]]\nname = \"b\"\naddress = \"10.77.0.2\"\nrobots = [3]\n",
+            "hosts.toml",
+            3,
+        )
+        .unwrap();
+        for host in ["a", "b"] {
+            let options = GatewayOptions {
+                config: SwarmConfig::default(),
+                layout: layout.clone(),
+                swarm: "s1".to_string(),
+                host: host.to_string(),
+                security: LinkSecurity::Insecure,
+                refusals: Refusals::default(),
+            };
+            let config = zenoh_config(&options).unwrap();
+            let dials = config.get_json("connect/endpoints").unwrap();
+            // the later host dials the earlier, never both ways
+            let expected = if host == "b" {
+                "[\"tcp/10.77.0.1:7447\"]"
+            } else {
+                "[]"
+            };
+            assert_eq!(
+                dials.replace(' ', ""),
+                expected.replace(' ', ""),
+                "host {host}"
+            );
+        }
+    }
 }

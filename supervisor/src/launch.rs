@@ -142,6 +142,50 @@ pub struct RoundsSummary {
     pub end_to_end_us: Option<Percentiles>,
     /// From the first member's send to the pivot's broadcast, µs.
     pub relay_us: Option<Percentiles>,
+    /// Each leg of the relay, between the two robots that ran it, over every round that did.
+    pub legs: Vec<LegSummary>,
+}
+
+/// One leg of the relay between two robots, over every round that ran it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LegSummary {
+    /// The robot that sent: a member, or the pivot for the broadcast.
+    pub from: u16,
+    /// The robot the hop went to; `None`: the broadcast, to the last follower's receipt.
+    pub to: Option<u16>,
+    /// Rounds that ran it.
+    pub rounds: usize,
+    /// How long it took, µs.
+    pub us: Option<Percentiles>,
+}
+
+/// The legs of `rounds`, by the robots at either end (the broadcast by its pivot).
+pub fn legs_of(rounds: &[crate::rounds::RoundTiming]) -> Vec<LegSummary> {
+    let mut by: std::collections::BTreeMap<(u16, Option<u16>), Vec<f64>> = Default::default();
+    for r in rounds {
+        let Some(legs) = r.legs() else { continue };
+        let at = |k: usize| r.robots.get(k).copied().filter(|&id| id != 0);
+        for (k, &ns) in legs.hops.iter().enumerate() {
+            if let (Some(from), Some(to)) = (at(k), at(k + 1)) {
+                by.entry((from, Some(to)))
+                    .or_default()
+                    .push(ns as f64 / 1e3);
+            }
+        }
+        if let Some(pivot) = r.robots.len().checked_sub(1).and_then(at) {
+            by.entry((pivot, None))
+                .or_default()
+                .push(legs.broadcast as f64 / 1e3);
+        }
+    }
+    by.into_iter()
+        .map(|((from, to), v)| LegSummary {
+            from,
+            to,
+            rounds: v.len(),
+            us: Percentiles::of(&v),
+        })
+        .collect()
 }
 
 impl RoundsSummary {
@@ -160,6 +204,7 @@ impl RoundsSummary {
             incomplete: tracker.incomplete(),
             end_to_end_us: us(|r| r.end_to_end_ns()),
             relay_us: us(|r| r.relay_ns()),
+            legs: legs_of(tracker.complete()),
         }
     }
 }

@@ -25,6 +25,8 @@ pub struct RoundTiming {
     pub sent_ns: Vec<u64>,
     /// The last receipt of the broadcast by a member other than the pivot (0: none).
     pub followers_received_ns: u64,
+    /// The robot at each place in the relay (the pivot's last); 0 where unknown.
+    pub robots: Vec<u16>,
 }
 
 impl RoundTiming {
@@ -73,6 +75,7 @@ struct Partial {
     last_received_ns: u64,
     sent_ns: Vec<u64>,
     followers_received_ns: u64,
+    robots: Vec<u16>,
 }
 
 /// The legs of one round, nanoseconds: they add up to the round end to end.
@@ -133,6 +136,7 @@ impl RoundTracker {
             last_received_ns: 0,
             sent_ns: vec![0; usize::from(r.hops)],
             followers_received_ns: 0,
+            robots: vec![0; usize::from(r.hops)],
         });
         let bit = 1u64 << (r.robot_id - 1);
         if p.reported & bit != 0 {
@@ -143,6 +147,9 @@ impl RoundTracker {
         let place = usize::from(r.position);
         if let Some(s) = p.sent_ns.get_mut(place) {
             *s = r.sent_ns;
+        }
+        if let Some(robot) = p.robots.get_mut(place) {
+            *robot = r.robot_id;
         }
         if place + 1 < usize::from(p.hops) {
             p.followers_received_ns = p.followers_received_ns.max(r.received_ns);
@@ -160,6 +167,7 @@ impl RoundTracker {
                 last_received_ns: p.last_received_ns,
                 sent_ns: p.sent_ns,
                 followers_received_ns: p.followers_received_ns,
+                robots: p.robots,
             });
         }
     }

@@ -193,7 +193,8 @@ impl HostSwarm {
         }
         // every host's gateway up before any robot: as a launch on each host does
         for host in &mut hosts_running {
-            host.await_joined(std::time::Duration::from_secs(30))?;
+            host.await_joined(std::time::Duration::from_secs(30))
+                .map_err(|e| anyhow::anyhow!("{e}\n{}", logs_of_hosts(dir.path(), net.count())))?;
         }
         for host in &mut hosts_running {
             host.start_here()?;
@@ -245,21 +246,26 @@ impl HostSwarm {
 
     /// Every log of both hosts, for failure messages.
     pub fn logs(&self) -> String {
-        let mut out = String::new();
-        for host in &NAMES[..self.net.count()] {
-            let logs = RunDir::at(self.dir.path().join(format!("host-{host}"))).logs();
-            let mut files: Vec<PathBuf> = std::fs::read_dir(&logs)
-                .into_iter()
-                .flatten()
-                .flatten()
-                .map(|e| e.path())
-                .collect();
-            files.sort();
-            for f in files {
-                let text = std::fs::read_to_string(&f).unwrap_or_default();
-                out.push_str(&format!("--- host {host}: {}\n{text}", f.display()));
-            }
-        }
-        out
+        logs_of_hosts(self.dir.path(), self.net.count())
     }
+}
+
+/// Every log of the first `count` hosts of the run in `dir`.
+fn logs_of_hosts(dir: &std::path::Path, count: usize) -> String {
+    let mut out = String::new();
+    for host in &NAMES[..count] {
+        let logs = RunDir::at(dir.join(format!("host-{host}"))).logs();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&logs)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        files.sort();
+        for f in files {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            out.push_str(&format!("--- host {host}: {}\n{text}", f.display()));
+        }
+    }
+    out
 }
