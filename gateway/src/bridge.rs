@@ -387,8 +387,10 @@ fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError>
         ("scouting/multicast/enabled", "false".to_string()),
         ("scouting/gossip/enabled", "false".to_string()),
         ("transport/link/tx/lease", lease.to_string()),
-        // a host back from a long cut is dialled again within half a second: Zenoh's own
-        // back-off grew to 4 s, and a 15 s cut took 3.7 to 4.7 s to heal
+        // a host back from a long cut is dialled again within a second: Zenoh's own back-off
+        // grew to 4 s, and a dial begun during a cut waited out QUIC's handshake retries
+        // (seconds apart by then) for up to 10 s; a 15 s cut took 2.4 to 4.7 s to heal
+        ("transport/unicast/open_timeout", "500".to_string()),
         (
             "connect/retry",
             "{period_init_ms:100,period_max_ms:500,period_increase_factor:2}".to_string(),
@@ -669,6 +671,28 @@ fn take_in(
     }
 }
 
+/// The gateway's Zenoh session and what it declared on it.
+struct Link {
+    session: zenoh::Session,
+    _up: LivelinessToken,
+}
+
+impl Link {
+    /// Opens the session, subscribes and says this host's gateway is up.
+    fn open(options: &GatewayOptions, inbox: &Inbox) -> Result<Self, GatewayError> {
+        let session = zenoh::open(zenoh_config(options)?)
+            .wait()
+            .map_err(zenoh_error)?;
+        subscribe(&session, &options.swarm, options.config.swarm.robots, inbox)?;
+        let up = session
+            .liveliness()
+            .declare_token(gateway_key(&options.swarm, &options.host))
+            .wait()
+            .map_err(zenoh_error)?;
+        Ok(Self { session, _up: up })
+    }
+}
+
 /// Runs the gateway of host `options.host` until SIGINT or SIGTERM.
 pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
     let robots = options.config.swarm.robots;
@@ -687,15 +711,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         .collect();
     let mut holders = Holders::new(&ns, robots);
     let inbox = Inbox::new()?;
-    let session = zenoh::open(zenoh_config(options)?)
-        .wait()
-        .map_err(zenoh_error)?;
-    subscribe(&session, &options.swarm, robots, &inbox)?;
-    let _up = session
-        .liveliness()
-        .declare_token(gateway_key(&options.swarm, &options.host))
-        .wait()
-        .map_err(zenoh_error)?;
+    let link = Link::open(options, &inbox)?;
     stand_in.join_if_all_met(&ns, &options.layout, &options.host);
     if options.security == LinkSecurity::Insecure {
         warn!("links are plain TCP: any process that reaches this host's port may join");
@@ -720,7 +736,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
             holders: &mut holders,
             carried: &mut carried,
         };
-        send_out(&lanes, &mut out, &session, &options.swarm);
+        send_out(&lanes, &mut out, &link.session, &options.swarm);
         for arrival in inbox.take() {
             match arrival {
                 Arrival::Sample { from, route, bytes } => {
@@ -735,7 +751,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         }
         if listed.elapsed() >= LIST_EVERY {
             listed = Instant::now();
-            stand_in.announce(&ns, &view, &session, &options.swarm);
+            stand_in.announce(&ns, &view, &link.session, &options.swarm);
             report_refusals(&options.refusals, &mut carried);
         }
     }

@@ -5,7 +5,7 @@
 //! after the heal the swarm was one again; over the whole run, as both hosts saw it, whether
 //! any epoch had two pivots and whether any robot's learned records went back.
 //!
-//! `fault-bench-hosts [--cycles N] [--long-cuts N] [--out FILE.json]` (run by
+//! `fault-bench-hosts [--cycles N] [--long-cuts N] [--out FILE.json] [--logs]` (run by
 //! `scripts/fault-bench-hosts.sh`, which builds it).
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -230,7 +230,9 @@ fn report(cycles: &[Cycle], watch: &Watch, deadline_ms: u64) -> serde_json::Valu
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("fault-bench-hosts [--cycles N (5)] [--long-cuts N (2)] [--out FILE.json]");
+        println!(
+            "fault-bench-hosts [--cycles N (5)] [--long-cuts N (2)] [--out FILE.json] [--logs: print every process's log at the end]"
+        );
         return Ok(());
     }
     let faults = plan(arg(&args, "--cycles", 5)?, arg(&args, "--long-cuts", 2)?);
@@ -252,16 +254,20 @@ fn main() -> anyhow::Result<()> {
         let c = cycle(&mut two, &mut watch, fault)
             .with_context(|| format!("fault {} ({})\n{}", i + 1, fault.name(), two.logs()))?;
         eprintln!(
-            "[{}/{}] {}: the rest in {:.0} ms, one swarm {:.0} ms after the heal",
+            "[{}/{}] {}: the rest in {:.0} ms, one swarm {:.0} ms after the heal (at {:?})",
             i + 1,
             faults.len(),
             fault.name(),
             c.rest_decide_ms,
-            c.one_again_ms
+            c.one_again_ms,
+            std::time::SystemTime::now()
         );
         cycles.push(c);
     }
     let json = report(&cycles, &watch, deadline_ms);
+    if args.iter().any(|a| a == "--logs") {
+        eprintln!("{}", two.logs());
+    }
     if let Some(i) = args.iter().position(|a| a == "--out") {
         let path = args.get(i + 1).context("--out needs a file")?;
         std::fs::write(path, serde_json::to_string_pretty(&json)?)?;
