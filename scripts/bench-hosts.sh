@@ -4,7 +4,8 @@
 # round's end to end and relay p50/p99, from each run's summary.json. Over two hosts twice:
 # the gateways on QUIC with the swarm's credentials (the default), and on plain TCP; for each,
 # every leg of the relay marked local or remote, beside Zenoh's own ping-pong between the same
-# two namespaces over the same link (one way, a relay frame's size), measured in the same run.
+# two namespaces over the same link (one way, a relay frame's size), and (QUIC) a bare relay of
+# the same topology through the same gateways (bare-relay-hosts), measured in the same run.
 #   scripts/bench-hosts.sh [--runs N] [--duration SIM_SECONDS] [--realtime]
 # The namespaces are made here and removed at the end, also on failure or Ctrl-C.
 set -euo pipefail
@@ -58,10 +59,11 @@ r = s["rounds"]; e = r.get("end_to_end_us") or {}; l = r.get("relay_us") or {}
 print(f"{sys.argv[1]:<10} {s['real_time_factor']:>7.1f} {r['complete']:>7} {e.get('p50', 0):>9.0f} {e.get('p99', 0):>9.0f} {l.get('p50', 0):>9.0f} {l.get('p99', 0):>9.0f}")
 PY
 }
-legs() { # summary.json, floor.json: each leg local or remote (robots 1, 2 on a; 3 on b)
-  python3 - "$1" "$2" <<'PY'
+legs() { # summary.json, floor.json [bare.json]: each leg local or remote (1, 2 on a; 3 on b)
+  python3 - "$@" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1])); floor = json.load(open(sys.argv[2]))["one_way_us"]
+bare = {m["robot"]: m for m in json.load(open(sys.argv[3]))} if len(sys.argv) > 3 else None
 host = {1: "a", 2: "a", 3: "b"}
 out = []
 for leg in s["rounds"]["legs"]:
@@ -73,6 +75,11 @@ for leg in s["rounds"]["legs"]:
     if leg["rounds"] >= 10:
         out.append(f"{name} {'remote' if remote else 'local'} {us.get('p50', 0):.0f}/{us.get('p99', 0):.0f}")
 print(f"             legs p50/p99 us: {', '.join(out)}; zenoh one way {floor['p50']:.0f}/{floor['p99']:.0f}")
+if bare:
+    leg = lambda m, k: bare[m][k] or {"p50": 0, "p99": 0}
+    cast = max((leg(m, "broadcast_in_us") for m in (1, 2)), key=lambda x: x["p50"])
+    hops = [("1->2", leg(2, "relay_in_us")), ("2->3", leg(3, "relay_in_us")), ("broadcast 3", cast)]
+    print("             bare relay through the gateways: " + ", ".join(f"{n} {v['p50']:.0f}/{v['p99']:.0f}" for n, v in hops))
 PY
 }
 floor() { # links, credentials of a, of b -> one-way JSON from a ping in b to a pong in a
@@ -101,7 +108,12 @@ for i in $(seq 1 "$runs"); do
       "${insecure[@]}" --host a --netns "$a" --out "$out/a-$i-$links" >/dev/null
     wait
     floor "$links" > "$out/floor-$i-$links.json"
+    bare=()
+    if [[ "$links" == quic ]]; then
+      "$target/release/bare-relay-hosts" --rounds 2000 --rate 500 > "$out/bare-$i.json"
+      bare=("$out/bare-$i.json")
+    fi
     row "two, $links" "$out/a-$i-$links/summary.json"
-    legs "$out/a-$i-$links/summary.json" "$out/floor-$i-$links.json"
+    legs "$out/a-$i-$links/summary.json" "$out/floor-$i-$links.json" "${bare[@]}"
   done
 done

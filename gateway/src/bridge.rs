@@ -388,8 +388,8 @@ fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError>
         ("scouting/gossip/enabled", "false".to_string()),
         ("transport/link/tx/lease", lease.to_string()),
         // a host back from a long cut is dialled again within a second: Zenoh's own back-off
-        // grew to 4 s, and a dial begun during a cut waited out QUIC's handshake retries
-        // (seconds apart by then) for up to 10 s; a 15 s cut took 2.4 to 4.7 s to heal
+        // grows to seconds, and a dial begun during a cut waits out QUIC's handshake retries
+        // (seconds apart by then) for Zenoh's whole open timeout (docs/PERFORMANCE.md)
         ("transport/unicast/open_timeout", "500".to_string()),
         (
             "connect/retry",

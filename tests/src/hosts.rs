@@ -154,6 +154,16 @@ impl HostSwarm {
     /// Starts a swarm of `overlay` over one new host per entry of `robots_on`: host `a` runs
     /// the world and the robots `robots_on[0]`, host `b` `robots_on[1]`, and so on.
     pub fn start_over(tag: &str, overlay: &str, robots_on: &[Vec<u16>]) -> anyhow::Result<Self> {
+        let mut swarm = Self::join_over(tag, overlay, robots_on)?;
+        for host in &mut swarm.hosts_running {
+            host.start_here()?;
+        }
+        Ok(swarm)
+    }
+
+    /// The hosts of [`HostSwarm::start_over`] with their gateways joined, and no world and no
+    /// robot started: for processes of the caller's own that stand in the robots' places.
+    pub fn join_over(tag: &str, overlay: &str, robots_on: &[Vec<u16>]) -> anyhow::Result<Self> {
         let config = SwarmConfig::from_toml(overlay, "the test's configuration")?;
         let net = Hosts::new(robots_on.len())?;
         let dir = Scratch::new(tag)?;
@@ -195,9 +205,6 @@ impl HostSwarm {
         for host in &mut hosts_running {
             host.await_joined(std::time::Duration::from_secs(30))
                 .map_err(|e| anyhow::anyhow!("{e}\n{}", logs_of_hosts(dir.path(), net.count())))?;
-        }
-        for host in &mut hosts_running {
-            host.start_here()?;
         }
         Ok(Self {
             hosts_running,

@@ -418,3 +418,18 @@ pub fn lock_holder(ns: &Namespace, name: &str) -> Option<u32> {
     let text = std::fs::read_to_string(ns.lock_path(name)).ok()?;
     ipc_types::parse_holding(&text).map(|(pid, _)| pid)
 }
+
+/// The `--name value` pairs of a fixture program's command line.
+pub fn parse_flags(
+    args: impl Iterator<Item = String>,
+) -> Result<std::collections::HashMap<String, String>, String> {
+    let mut flags = std::collections::HashMap::new();
+    let mut it = args;
+    while let Some(flag) = it.next() {
+        let (Some(name), Some(value)) = (flag.strip_prefix("--"), it.next()) else {
+            return Err(format!("`{flag}` is not `--name value`"));
+        };
+        flags.insert(name.to_string(), value);
+    }
+    Ok(flags)
+}

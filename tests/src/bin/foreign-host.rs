@@ -81,15 +81,13 @@ fn knock(args: &HashMap<String, String>) -> Result<(usize, u64), String> {
 }
 
 fn main() -> ExitCode {
-    let mut args = HashMap::new();
-    let mut it = std::env::args().skip(1);
-    while let Some(flag) = it.next() {
-        let (Some(name), Some(value)) = (flag.strip_prefix("--"), it.next()) else {
-            eprintln!("foreign-host: `{flag}` is not `--name value`");
+    let args = match swarm_tests::parse_flags(std::env::args().skip(1)) {
+        Ok(args) => args,
+        Err(e) => {
+            eprintln!("foreign-host: {e}");
             return ExitCode::from(2);
-        };
-        args.insert(name.to_string(), value);
-    }
+        }
+    };
     match knock(&args) {
         Ok((peers, samples)) => {
             println!("{{\"peers\":{peers},\"samples\":{samples}}}");

@@ -143,14 +143,13 @@ fn ping(args: &HashMap<String, String>) -> Result<String, String> {
 fn main() -> ExitCode {
     let mut it = std::env::args().skip(1);
     let role = it.next().unwrap_or_default();
-    let mut args = HashMap::new();
-    while let Some(flag) = it.next() {
-        let (Some(name), Some(value)) = (flag.strip_prefix("--"), it.next()) else {
-            eprintln!("zenoh-pingpong: `{flag}` is not `--name value`");
+    let args = match swarm_tests::parse_flags(it) {
+        Ok(args) => args,
+        Err(e) => {
+            eprintln!("zenoh-pingpong: {e}");
             return ExitCode::from(2);
-        };
-        args.insert(name.to_string(), value);
-    }
+        }
+    };
     let done = match role.as_str() {
         "pong" => pong(&args).map(|()| String::new()),
         "ping" => ping(&args),
