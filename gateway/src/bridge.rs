@@ -73,6 +73,9 @@ pub enum GatewayError {
     /// The descriptor that wakes it on a Zenoh arrival could not be made.
     #[error("cannot make the gateway's eventfd")]
     EventFd(#[source] std::io::Error),
+    /// The thread that lists the host's nodes could not be started.
+    #[error("cannot start the gateway's listing thread")]
+    Thread(#[source] std::io::Error),
 }
 
 fn zenoh_error(e: impl std::fmt::Display) -> GatewayError {
@@ -535,15 +538,14 @@ impl StandIn {
         }
     }
 
-    /// Tells the other hosts which of this host's identities live.
-    fn announce(&mut self, ns: &Namespace, view: &HostView, session: &zenoh::Session, swarm: &str) {
-        let Ok(nodes) = ns.nodes() else { return };
-        let alive: Vec<Identity> = nodes
-            .iter()
-            .filter(|n| n.alive)
-            .filter_map(|n| n.name.as_deref().and_then(Identity::of_process))
-            .filter(|&i| view.is_local(i))
-            .collect();
+    /// Tells the other hosts which of this host's identities live: `alive`, as listed.
+    fn announce(
+        &mut self,
+        alive: Vec<Identity>,
+        view: &HostView,
+        session: &zenoh::Session,
+        swarm: &str,
+    ) {
         self.tokens.retain(|id, _| alive.contains(id));
         for id in alive {
             if self.tokens.contains_key(&id) {
@@ -557,10 +559,61 @@ impl StandIn {
                 Err(e) => warn!(identity = %id.process(), "cannot announce: {e}"),
             }
         }
-        // with no world here, the gateway is its host's cleaner of dead nodes
-        if !view.is_local(Identity::World) && nodes.iter().any(|n| !n.alive) {
-            let _ = ns.remove_dead_nodes();
-        }
+    }
+}
+
+/// This host's identities whose nodes are alive, listed every [`LIST_EVERY`] in a thread of
+/// its own: a listing reads a few files per node, about a millisecond, and in the loop it held
+/// every sample crossing up that long (the p99 of a hop between hosts). With no world here,
+/// the thread is also its host's cleaner of dead nodes.
+struct LocalListing {
+    newest: Arc<Mutex<Option<Vec<Identity>>>>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl LocalListing {
+    fn spawn(ns: Namespace, view: &HostView) -> Result<Self, GatewayError> {
+        let local: Vec<Identity> = view.identities().filter(|&i| view.is_local(i)).collect();
+        let cleans = !view.is_local(Identity::World);
+        let listing = Self {
+            newest: Arc::default(),
+            stop: Arc::default(),
+        };
+        let (newest, stop) = (listing.newest.clone(), listing.stop.clone());
+        std::thread::Builder::new()
+            .name("listing".into())
+            .spawn(move || {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    if let Ok(nodes) = ns.nodes() {
+                        let alive = nodes
+                            .iter()
+                            .filter(|n| n.alive)
+                            .filter_map(|n| n.name.as_deref().and_then(Identity::of_process))
+                            .filter(|i| local.contains(i))
+                            .collect();
+                        if let Ok(mut slot) = newest.lock() {
+                            *slot = Some(alive);
+                        }
+                        if cleans && nodes.iter().any(|n| !n.alive) {
+                            let _ = ns.remove_dead_nodes();
+                        }
+                    }
+                    std::thread::sleep(LIST_EVERY);
+                }
+            })
+            .map_err(GatewayError::Thread)?;
+        Ok(listing)
+    }
+
+    /// The newest listing not yet taken.
+    fn take(&self) -> Option<Vec<Identity>> {
+        self.newest.try_lock().ok()?.take()
+    }
+}
+
+impl Drop for LocalListing {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
     }
 }
 
@@ -724,7 +777,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
         "gateway up"
     );
     let mut carried = Carried::default();
-    let mut listed = Instant::now() - LIST_EVERY;
+    let listing = LocalListing::spawn(ns.clone(), &view)?;
     loop {
         let woke =
             services::wait_on_listeners(&stand_in.listeners, Some(inbox.bell.as_fd()), POLL)?;
@@ -749,9 +802,8 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
                 }
             }
         }
-        if listed.elapsed() >= LIST_EVERY {
-            listed = Instant::now();
-            stand_in.announce(&ns, &view, &link.session, &options.swarm);
+        if let Some(alive) = listing.take() {
+            stand_in.announce(alive, &view, &link.session, &options.swarm);
             report_refusals(&options.refusals, &mut carried);
         }
     }
