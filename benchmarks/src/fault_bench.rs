@@ -8,7 +8,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use supervisor::observer::{Observer, from_its_pivot, from_its_robot};
+use supervisor::observer::Observer;
 use supervisor::run_dir::RunDir;
 use supervisor::say;
 
@@ -337,14 +337,14 @@ struct Watch {
 
 impl Watch {
     fn pump(&mut self, observer: &Observer, running: &mut RunningSwarm, policy: &RespawnPolicy) {
-        for b in observer.take(&self.broadcasts, from_its_pivot) {
+        for b in observer.take(&self.broadcasts) {
             if b.kind == 0 {
                 self.rounds.insert(b.round);
             }
             self.recent.push(b);
             self.last = Some(b);
         }
-        for h in observer.take(&self.heartbeats, from_its_robot) {
+        for h in observer.take(&self.heartbeats) {
             if let Ok(id) = RobotId::new(h.robot_id) {
                 self.beats.insert(id, h);
             }

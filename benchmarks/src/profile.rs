@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use supervisor::observer::{Observer, from_its_member};
+use supervisor::observer::Observer;
 use supervisor::run_dir::RunDir;
 
 use anyhow::{Context, bail};
@@ -495,7 +495,7 @@ fn observe_rounds(
     let end = Instant::now() + limit;
     let mut watch = RoundWatch::new(options);
     while (watch.measured.len() as u64) < options.rounds {
-        for r in observer.take(stats, from_its_member) {
+        for r in observer.take(stats) {
             watch.report(&r);
         }
         watch.take_complete(running)?;

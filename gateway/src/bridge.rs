@@ -16,7 +16,7 @@ use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier,
 };
 use ipc_types::{
-    GATEWAY_JOINED_NODE, Holders, IpcError, Namespace, Origin, ProcessLock, Transport,
+    Claimed, GATEWAY_JOINED_NODE, Holders, IpcError, Namespace, Origin, ProcessLock, Transport,
     host_namespace_id,
 };
 use swarm_config::{HostLayout, SwarmConfig};
@@ -197,21 +197,27 @@ trait Lane {
     fn take_in(&self, view: &HostView, from: &str, bytes: &[u8]) -> bool;
 }
 
-struct TypedLane<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> {
+/// What a lane carries: a message of the swarm's, with the identity it claims.
+trait Message: std::fmt::Debug + ZeroCopySend + WireBytes + Claimed + 'static {}
+
+impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + Claimed + 'static> Message for T {}
+
+struct TypedLane<T: Message> {
     route: Route,
     rx: Option<Receiver<T>>,
     tx: Option<Sender<T>>,
-    claim: fn(&T) -> Option<Identity>,
 }
 
-fn origin(id: Identity) -> Origin {
-    match id {
-        Identity::World => Origin::World,
-        Identity::Robot(r) => Origin::Robot(r.get()),
+/// The identity of the swarm's that `origin` names, if it names one.
+fn identity_of(origin: Origin) -> Option<Identity> {
+    match origin {
+        Origin::World => Some(Identity::World),
+        Origin::Robot(n) => formation::RobotId::new(n).ok().map(Identity::Robot),
+        Origin::Unknown => None,
     }
 }
 
-impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> Lane for TypedLane<T> {
+impl<T: Message> Lane for TypedLane<T> {
     fn route(&self) -> Route {
         self.route
     }
@@ -225,14 +231,13 @@ impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> Lane for TypedLane
             };
             let (message, publisher) = (*sample, sample.origin());
             drop(sample);
-            let claimed = (self.claim)(&message);
-            let verified =
-                claimed.is_none_or(|c| out.holders.origin_of(publisher, origin(c)) == origin(c));
+            let claim = message.claimed();
+            let verified = claim.is_none_or(|c| out.holders.origin_of(publisher, c) == c);
             if !verified {
                 out.carried.unverified += 1;
                 continue;
             }
-            if out.view.exports(self.route, claimed) {
+            if out.view.exports(self.route, claim.and_then(identity_of)) {
                 taken.push(message.as_wire_bytes().to_vec());
             }
         }
@@ -243,29 +248,23 @@ impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static> Lane for TypedLane
         let (Some(tx), Some(message)) = (&self.tx, T::from_wire_bytes(bytes)) else {
             return false;
         };
-        if !view.imports(from, self.route, (self.claim)(&message)) {
+        if !view.imports(from, self.route, message.claimed().and_then(identity_of)) {
             return false;
         }
         tx.send_copy(message).is_ok()
     }
 }
 
-fn lane<T: std::fmt::Debug + ZeroCopySend + WireBytes + 'static>(
+fn lane<T: Message>(
     route: Route,
     service: &services::PubSub<T>,
     (takes_out, brings_in): (bool, bool),
-    claim: fn(&T) -> Option<Identity>,
 ) -> Result<Box<dyn Lane>, IpcError> {
     Ok(Box::new(TypedLane {
         route,
         rx: takes_out.then(|| services::receiver(service)).transpose()?,
         tx: brings_in.then(|| services::sender(service)).transpose()?,
-        claim,
     }))
-}
-
-fn robot_claim(n: u16) -> Option<Identity> {
-    formation::RobotId::new(n).ok().map(Identity::Robot)
 }
 
 /// Whether any sample on `route` could go out from here, or come in: a port is opened only
@@ -316,44 +315,25 @@ fn open_lanes(
             continue;
         }
         let lane = match route {
-            Route::Sensors(id) => lane::<SensorFrame>(
-                route,
-                &services::sensors(node, limits, id.get())?,
-                dirs,
-                |_| Some(Identity::World),
-            )?,
-            Route::Actuation(id) => lane::<ActuationFrame>(
-                route,
-                &services::actuation(node, limits, id.get())?,
-                dirs,
-                |a| robot_claim(a.robot_id),
-            )?,
-            Route::Relay(id) => lane::<RelayFrame>(
-                route,
-                &services::relay(node, limits, id.get())?,
-                dirs,
-                |r| robot_claim(r.from),
-            )?,
+            Route::Sensors(id) => {
+                lane::<SensorFrame>(route, &services::sensors(node, limits, id.get())?, dirs)?
+            }
+            Route::Actuation(id) => {
+                lane::<ActuationFrame>(route, &services::actuation(node, limits, id.get())?, dirs)?
+            }
+            Route::Relay(id) => {
+                lane::<RelayFrame>(route, &services::relay(node, limits, id.get())?, dirs)?
+            }
             Route::Broadcast => {
-                lane::<GroupBroadcast>(route, &services::broadcast(node, limits)?, dirs, |b| {
-                    robot_claim(b.pivot)
-                })?
+                lane::<GroupBroadcast>(route, &services::broadcast(node, limits)?, dirs)?
             }
             Route::Heartbeat => {
-                lane::<Heartbeat>(route, &services::heartbeat(node, limits)?, dirs, |h| {
-                    robot_claim(h.robot_id)
-                })?
+                lane::<Heartbeat>(route, &services::heartbeat(node, limits)?, dirs)?
             }
-            Route::Stats => {
-                lane::<RoundReport>(route, &services::stats(node, limits)?, dirs, |r| {
-                    robot_claim(r.robot_id)
-                })?
-            }
-            Route::Notes => lane::<Note>(route, &services::notes(node, limits)?, dirs, |_| None)?,
+            Route::Stats => lane::<RoundReport>(route, &services::stats(node, limits)?, dirs)?,
+            Route::Notes => lane::<Note>(route, &services::notes(node, limits)?, dirs)?,
             Route::Status => {
-                lane::<WorldStatus>(route, &services::world_status(node, limits)?, dirs, |_| {
-                    Some(Identity::World)
-                })?
+                lane::<WorldStatus>(route, &services::world_status(node, limits)?, dirs)?
             }
         };
         lanes.push(lane);

@@ -111,6 +111,16 @@ impl Holders {
         self.origin_of_pid(publisher_pid(id), claimed)
     }
 
+    /// Who published `message`, whose publisher is `id`: the identity it claims
+    /// ([`crate::Claimed`]) when the publisher holds it, else [`Origin::Unknown`] (also for a
+    /// message that claims none).
+    pub fn sender_of<M: crate::Claimed>(&mut self, id: UniquePublisherId, message: &M) -> Origin {
+        match message.claimed() {
+            Some(claimed) => self.origin_of(id, claimed),
+            None => Origin::Unknown,
+        }
+    }
+
     /// Whether process `pid` holds the identity `claimed`: `claimed` if so, else `Unknown`.
     pub fn origin_of_pid(&mut self, pid: u32, claimed: Origin) -> Origin {
         // the world is holder 0 and robot n holder n: no search on every sample

@@ -39,7 +39,7 @@ pub use namespace::{
     GATEWAY_JOINED_NODE, MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop,
     Transport, WORLD_PROCESS, host_namespace_id, live_robots, robot_of_process, robot_process,
 };
-pub use origin::Origin;
+pub use origin::{Claimed, Origin};
 
 /// What went wrong at the process boundary.
 #[cfg(feature = "shm")]

@@ -20,7 +20,7 @@ use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
 use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_on_listener,
 };
-use ipc_types::{Holders, IpcError, Namespace, Origin, Transport, WORLD_PROCESS, robot_process};
+use ipc_types::{Holders, IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
 use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
@@ -347,9 +347,7 @@ impl<'n> Ports<'n> {
             // received when taken from the service, as the bare relays stamp theirs: decoding
             // and checking it is this member's own work, after the receipt
             let received_ns = monotonic_ns();
-            let from = self
-                .holders
-                .origin_of(sample.origin(), Origin::Robot(sample.pivot));
+            let from = self.holders.sender_of(sample.origin(), &*sample);
             // the pivot's own broadcast comes back to it through the service: nobody waits
             if sample.pivot != self.me.get() {
                 self.let_the_others_take_it();
@@ -363,9 +361,7 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.relay_in.receive() else {
                 break;
             };
-            let from = self
-                .holders
-                .origin_of(sample.origin(), Origin::Robot(sample.from));
+            let from = self.holders.sender_of(sample.origin(), &*sample);
             let dropped = member.handle_relay(&sample, from, monotonic_ns())?;
             drop(sample);
             report_drop(member, dropped, "relay");
@@ -375,7 +371,7 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.sensors.receive() else {
                 break;
             };
-            let from = self.holders.origin_of(sample.origin(), Origin::World);
+            let from = self.holders.sender_of(sample.origin(), &*sample);
             let frame = *sample;
             drop(sample);
             let dropped = member.handle_frame(&frame, from, monotonic_ns())?;
@@ -391,9 +387,7 @@ impl<'n> Ports<'n> {
             let Ok(Some(sample)) = self.heartbeat_in.receive() else {
                 break;
             };
-            let from = self
-                .holders
-                .origin_of(sample.origin(), Origin::Robot(sample.robot_id));
+            let from = self.holders.sender_of(sample.origin(), &*sample);
             let dropped = member.handle_heartbeat(&sample, from, monotonic_ns());
             drop(sample);
             report_drop(member, dropped, "heartbeat");

@@ -19,7 +19,7 @@
 //! Across hosts every host's launch may be given the same plan: each carries out what strikes
 //! its own host, a kill of one of its robots or a cut of its own links.
 
-use crate::observer::{Observer, from_its_pivot, from_its_robot, from_the_world};
+use crate::observer::Observer;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -492,14 +492,14 @@ pub fn inject_command(
     let started = Instant::now();
     let outcome = loop {
         let mut world_stopped = false;
-        for s in observer.take(&status, from_the_world) {
+        for s in observer.take(&status) {
             sim_time = Some(s.sim_time);
             world_stopped |= !ipc_types::messages::is_set(s.running);
         }
-        for b in observer.take(&broadcasts, from_its_pivot) {
+        for b in observer.take(&broadcasts) {
             pivot = RobotId::new(b.lead).ok();
         }
-        for h in observer.take(&heartbeats, from_its_robot) {
+        for h in observer.take(&heartbeats) {
             if let Ok(id) = RobotId::new(h.robot_id)
                 && local(&id)
             {

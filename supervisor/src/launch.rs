@@ -1,7 +1,7 @@
 //! `swarm launch`: runs a swarm of real processes in a fresh namespace, shows its progress,
 //! ends it cleanly, and writes what it did into a run directory.
 
-use crate::observer::{Observer, from_its_member, from_its_pivot, from_the_world};
+use crate::observer::Observer;
 use crate::run_dir::RunDir;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -671,16 +671,16 @@ impl LaunchView {
     }
 
     fn take(&mut self, tracker: &mut RoundTracker, progress: &Progress) {
-        for s in self.observer.take(&self.status, from_the_world) {
+        for s in self.observer.take(&self.status) {
             self.sim_time = s.sim_time;
             self.tick = s.tick;
             self.world_ended |= s.tick > 0 && !ipc_types::messages::is_set(s.running);
             progress.show(s.sim_time, s.robots_present);
         }
-        for r in self.observer.take(&self.stats, from_its_member) {
+        for r in self.observer.take(&self.stats) {
             tracker.observe(&r);
         }
-        if let Some(b) = self.observer.take(&self.broadcasts, from_its_pivot).last() {
+        if let Some(b) = self.observer.take(&self.broadcasts).last() {
             self.lead = RobotId::new(b.lead).ok();
         }
     }

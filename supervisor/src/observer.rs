@@ -9,7 +9,7 @@ use std::cell::RefCell;
 use iceoryx2::node::Node;
 use ipc_types::messages::{GroupBroadcast, Heartbeat, Note, RoundReport, WorldStatus};
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
-use ipc_types::{Holders, IpcError, Namespace, Origin, Transport};
+use ipc_types::{Claimed, Holders, IpcError, Namespace, Transport};
 
 /// Most samples taken from one service in one look: a flood does not hold the observer up.
 const SAMPLES_PER_LOOK: usize = 1024;
@@ -67,11 +67,11 @@ impl Observer {
         services::sender(&services::notes(&self.node, &self.limits)?)
     }
 
-    /// The samples waiting in `rx` that the identity each claims (`claimed`) published, in
+    /// The samples waiting in `rx` that the identity each claims ([`Claimed`]) published, in
     /// order; the others are dropped.
-    pub fn take<T>(&self, rx: &Receiver<T>, claimed: impl Fn(&T) -> Origin) -> Vec<T>
+    pub fn take<T>(&self, rx: &Receiver<T>) -> Vec<T>
     where
-        T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static,
+        T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Claimed + 'static,
     {
         let mut out = Vec::new();
         let mut holders = self.holders.borrow_mut();
@@ -79,31 +79,13 @@ impl Observer {
             let Ok(Some(sample)) = rx.receive() else {
                 break;
             };
-            let claim = claimed(&sample);
-            if holders.origin_of(sample.origin(), claim) == claim {
+            let verified = sample
+                .claimed()
+                .is_none_or(|claim| holders.origin_of(sample.origin(), claim) == claim);
+            if verified {
                 out.push(*sample);
             }
         }
         out
     }
-}
-
-/// Who a world status claims to come from.
-pub fn from_the_world(_: &WorldStatus) -> Origin {
-    Origin::World
-}
-
-/// Who a broadcast claims to come from: its pivot.
-pub fn from_its_pivot(b: &GroupBroadcast) -> Origin {
-    Origin::Robot(b.pivot)
-}
-
-/// Who a heartbeat claims to come from: the robot it names.
-pub fn from_its_robot(h: &Heartbeat) -> Origin {
-    Origin::Robot(h.robot_id)
-}
-
-/// Who a round report claims to come from: the member that applied the round.
-pub fn from_its_member(r: &RoundReport) -> Origin {
-    Origin::Robot(r.robot_id)
 }

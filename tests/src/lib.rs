@@ -276,8 +276,7 @@ impl Observer {
     /// The broadcasts that arrived since the last call (a subscriber keeps only the newest
     /// few) from the robot each names as its pivot: not those a foreign process forged.
     pub fn broadcasts(&mut self) -> Vec<GroupBroadcast> {
-        self.tap
-            .take(&self.broadcasts, supervisor::observer::from_its_pivot)
+        self.tap.take(&self.broadcasts)
     }
 
     /// Publishes `hb` on the heartbeat service, as a foreign process would.
@@ -324,8 +323,7 @@ impl Observer {
 
     /// The heartbeats that arrived since the last call, from the robots they name.
     pub fn heartbeats(&mut self) -> Vec<Heartbeat> {
-        self.tap
-            .take(&self.heartbeats, supervisor::observer::from_its_robot)
+        self.tap.take(&self.heartbeats)
     }
 
     /// Sends `frame` on robot `to`'s relay service and wakes it, as its predecessor would.
@@ -369,9 +367,7 @@ impl Observer {
 
     /// The newest status seen.
     pub fn latest(&mut self) -> Option<WorldStatus> {
-        let seen = self
-            .tap
-            .take(&self.status, supervisor::observer::from_the_world);
+        let seen = self.tap.take(&self.status);
         if let Some(s) = seen.last() {
             self.last = Some(*s);
         }

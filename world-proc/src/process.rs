@@ -480,18 +480,19 @@ struct Inbox {
 }
 
 impl Inbox {
-    fn verified_as(
+    /// Whether `message`'s publisher holds the identity it claims ([`ipc_types::Claimed`]);
+    /// a message that fails is counted, and the first few said.
+    fn verified<M: ipc_types::Claimed>(
         &mut self,
         origin: iceoryx2::identifiers::UniquePublisherId,
-        robot: u16,
+        message: &M,
     ) -> bool {
-        let claimed = Origin::Robot(robot);
-        let verified = self.holders.origin_of(origin, claimed) == claimed;
+        let verified = self.holders.sender_of(origin, message) != Origin::Unknown;
         if !verified {
             self.unverified += 1;
             if self.unverified <= 10 || self.unverified.is_power_of_two() {
                 warn!(
-                    claimed = robot,
+                    claimed = %message.claimed().map_or("nobody".to_string(), |c| c.to_string()),
                     dropped = self.unverified,
                     "dropped a sample whose publisher does not hold the robot's identity"
                 );
@@ -518,7 +519,7 @@ impl Inbox {
             };
             let (hb, origin) = (*sample, sample.origin());
             drop(sample);
-            if hb.protocol != PROTOCOL_VERSION || !self.verified_as(origin, hb.robot_id) {
+            if hb.protocol != PROTOCOL_VERSION || !self.verified(origin, &hb) {
                 continue;
             }
             let Ok(id) = RobotId::new(hb.robot_id) else {
@@ -547,7 +548,7 @@ impl Inbox {
                 };
                 let (a, origin) = (*sample, sample.origin());
                 drop(sample);
-                if a.robot_id != l.id.get() || !self.verified_as(origin, l.id.get()) {
+                if a.robot_id != l.id.get() || !self.verified(origin, &a) {
                     continue;
                 }
                 match runner.answer(&a, lockstep) {
