@@ -230,6 +230,11 @@ impl HostSwarm {
         &self.swarm
     }
 
+    /// The layout every host's gateway reads.
+    pub fn layout_file(&self) -> PathBuf {
+        self.dir.path().join("hosts.toml")
+    }
+
     /// The swarm's credentials, made for this run.
     pub fn credentials(&self) -> PathBuf {
         self.dir.path().join("hosts.credentials")

@@ -176,6 +176,46 @@ fn a_cut_off_host_is_left_behind_and_joins_again_when_the_link_heals() -> anyhow
     Ok(())
 }
 
+#[test]
+fn a_host_cut_by_swarm_inject_is_left_behind_and_joins_again() -> anyhow::Result<()> {
+    let plan = swarm_tests::Scratch::new("inject-cut")?;
+    let plan_file = plan.path().join("plan.txt");
+    std::fs::write(&plan_file, "cut host-b at 0 s for 2 s\n")?;
+    let injector = std::cell::RefCell::new(None);
+    let (left, joined) = fault_and_heal(
+        "icut",
+        |two| {
+            let child = swarm_tests::program("swarm")?
+                .args(["inject", "--swarm", two.swarm(), "--plan"])
+                .arg(&plan_file)
+                .arg("--hosts")
+                .arg(two.layout_file())
+                .args(["--host", "b", "--netns", two.net().netns(1)])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()?;
+            *injector.borrow_mut() = Some(swarm_tests::KilledOnDrop(child));
+            Ok(())
+        },
+        |_| {
+            // the injector heals the link itself and ends once the plan is done
+            let mut child = injector.borrow_mut().take().context("the injector")?;
+            let status = child.0.wait()?;
+            let said = output_of(&mut child);
+            anyhow::ensure!(status.success(), "swarm inject: {status:?}\n{said}");
+            anyhow::ensure!(
+                said.contains("fault: cut host b") && said.contains("fault: heal host b"),
+                "swarm inject said: {said}"
+            );
+            Ok(())
+        },
+    )?;
+    eprintln!(
+        "host b cut by swarm inject: the rest went on in {left:?}, one swarm {joined:?} after the heal"
+    );
+    Ok(())
+}
+
 /// What an ended child printed, on stdout then stderr.
 fn output_of(child: &mut swarm_tests::KilledOnDrop) -> String {
     use std::io::Read as _;
