@@ -5,7 +5,7 @@
 #   scripts/launch-swarm.sh [--robots N] [--seed S] [--duration SIM_SECONDS] [--config FILE]
 #                           [--realtime] [--out DIR] [--respawn] [--faults PLAN]
 #                           [--hosts FILE --host NAME --swarm ID [--netns NS]]
-# Writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into DIR
+# Writes summary.json, recording.bin, trajectory.png, config.toml, config/iceoryx2.toml and logs/ into DIR
 # (default runs/<unix time>-<swarm id>). `--help` lists every option.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -201,6 +201,25 @@ impl Namespace {
             .map_err(|e| IpcError::port("create node", name, e))
     }
 
+    /// Writes this namespace's iceoryx2 configuration to `path` (its directory made if
+    /// missing), for tools nobody here wrote: iceoryx2's own `iox2`, run where
+    /// `config/iceoryx2.toml` is `path`, sees this swarm's nodes and services.
+    pub fn write_config(&self, path: &Path) -> Result<(), IpcError> {
+        let text = toml::to_string(&self.config).map_err(|e| IpcError::Namespace {
+            id: self.id.clone(),
+            detail: e.to_string(),
+        })?;
+        let io = |source| IpcError::Io {
+            action: "write",
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        std::fs::write(path, text).map_err(io)
+    }
+
     /// Makes this namespace the process's global iceoryx2 configuration. iceoryx2 falls back
     /// on the global one to clean up a dead node whose details it cannot read (a process
     /// killed while its node was being made): without this, such a node's files would stay

@@ -441,6 +441,13 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     let cleared = ns.clear_if_abandoned()?;
     let out = RunDir::at(run_dir(options, &ns_id));
     let spec = prepare(&out, &config, &swarm, options, host)?;
+    ns.write_config(&out.iceoryx2_config())?;
+    if !options.quiet {
+        crate::say!(
+            "swarm {swarm} (iceoryx2 namespace {ns_id}): look in with iceoryx2's own tools, `cd {} && iox2 service list`",
+            out.path().display()
+        );
+    }
     let watched = watch(&ns, &config, options, plan, programs, spec)?;
     let summary = summarize(&out, &config, swarm, cleared, watched)?;
     let json = serde_json::to_string_pretty(&summary)?;

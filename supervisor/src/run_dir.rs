@@ -54,6 +54,12 @@ impl RunDir {
         self.root.join("summary.json")
     }
 
+    /// The swarm's iceoryx2 configuration, where iceoryx2's own tools look for it when run in
+    /// the run directory (`cd RUN && iox2 service list`).
+    pub fn iceoryx2_config(&self) -> PathBuf {
+        self.root.join("config").join("iceoryx2.toml")
+    }
+
     /// The picture of the robots' paths.
     pub fn trajectory(&self) -> PathBuf {
         self.root.join("trajectory.png")

@@ -215,3 +215,54 @@ fn a_swarm_id_that_could_leave_runs_is_refused_before_anything_is_made() -> anyh
     }
     Ok(())
 }
+
+#[test]
+fn a_run_directory_holds_the_config_that_lets_iceoryx2s_own_tools_look_in() -> anyhow::Result<()> {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::*;
+    let scratch = Scratch::new("iox2-config")?;
+    let swarm = unique_swarm_id("ic");
+    let out = scratch.path().join("run");
+    let mut launch = KilledOnDrop(
+        program("swarm")?
+            .args(["launch", "--duration", "600", "--swarm", &swarm, "--out"])
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()?,
+    );
+    let ns = Namespace::new(&swarm)?;
+    let _files = RemovedOnDrop(ns.clone());
+    running_world(&ns, 5)?;
+    // read as a tool nobody here wrote reads it: the file alone, through iceoryx2's own loader
+    let path = out.join("config/iceoryx2.toml");
+    let file =
+        FilePath::new(path.to_string_lossy().as_bytes()).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let config =
+        iceoryx2::config::Config::from_file(&file).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let mut names = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(v) = state
+            && let Some(d) = v.details()
+        {
+            names.push(d.name().to_string());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    assert!(
+        names.iter().any(|n| n == "world"),
+        "nodes seen through the file: {names:?}"
+    );
+    let _ = launch.0.kill();
+    let _ = launch.0.wait();
+    let mut said = String::new();
+    if let Some(mut stdout) = launch.0.stdout.take() {
+        stdout.read_to_string(&mut said)?;
+    }
+    assert!(
+        said.contains(&format!("swarm {swarm}")) && said.contains("iox2 service list"),
+        "the launch said: {said}"
+    );
+    Ok(())
+}

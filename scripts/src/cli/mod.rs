@@ -90,7 +90,8 @@ impl SwarmArgs {
 enum Command {
     /// Launch a swarm: the world and N robots as processes in a fresh namespace. Shows progress,
     /// ends everything cleanly at the end or on Ctrl-C, removes the shared-memory files, and
-    /// writes summary.json, recording.bin, trajectory.png, config.toml and logs/ into the run
+    /// writes summary.json, recording.bin, trajectory.png, config.toml, config/iceoryx2.toml
+    /// (for iceoryx2's own tools: `cd RUN && iox2 service list`) and logs/ into the run
     /// directory. Exit codes: 0 the run went to its end (or Ctrl-C); 1 it could not start or
     /// an argument is wrong; 3 the world process died; 4 the supervisor gave up on a robot; 5 a
     /// swarm of two or more robots decided no round.
