@@ -187,9 +187,11 @@ impl HostSwarm {
             host_run.prepare(&config)?;
             let base = host_run.spec(&swarm, config.swarm.robots, Some(run.state()));
             let spec = SwarmSpec {
+                // HOST_TEST_LOG, when set, is every process's RUST_LOG (to see Zenoh's own
+                // debug lines, say)
                 env: vec![(
                     "RUST_LOG".to_string(),
-                    std::env::var("HOST_TEST_LOG").unwrap_or("info".to_string()),
+                    std::env::var("HOST_TEST_LOG").unwrap_or_else(|_| "info".to_string()),
                 )],
                 record: entry.world.then(|| run.recording()),
                 report: entry.world.then(|| run.world_report()),
