@@ -362,17 +362,13 @@ fn this_host(host: &HostPart) -> ThisHost {
     }
 }
 
-/// Checks the plan's cuts against the layout and this host, before anything starts.
+/// Checks the plan's cuts against the layout (`None`: one host) and this host, before
+/// anything starts.
 fn check_plan_hosts(
     plan: &[crate::faults::Fault],
-    options: &LaunchOptions,
-    config: &SwarmConfig,
+    layout: Option<&HostLayout>,
     host: Option<&HostPart>,
 ) -> anyhow::Result<()> {
-    let layout = match &options.hosts {
-        Some(path) => Some(HostLayout::load(path, config.swarm.robots)?),
-        None => None,
-    };
     let names: Vec<&str> = layout
         .iter()
         .flat_map(|l| l.host.iter().map(|h| h.name.as_str()))
@@ -380,12 +376,26 @@ fn check_plan_hosts(
     crate::faults::check_hosts(plan, &names, host.map(this_host).as_ref())
 }
 
-/// This host's part of a swarm that spans hosts, from `--hosts` and `--host`.
-fn host_part(options: &LaunchOptions, config: &SwarmConfig) -> anyhow::Result<Option<HostPart>> {
-    let Some(path) = &options.hosts else {
+/// The layout of `--hosts`, if given.
+fn read_layout(
+    options: &LaunchOptions,
+    config: &SwarmConfig,
+) -> anyhow::Result<Option<HostLayout>> {
+    match &options.hosts {
+        Some(path) => Ok(Some(HostLayout::load(path, config.swarm.robots)?)),
+        None => Ok(None),
+    }
+}
+
+/// This host's part of a swarm that spans hosts, from `--hosts` (read into `layout`) and
+/// `--host`.
+fn host_part(
+    options: &LaunchOptions,
+    layout: Option<&HostLayout>,
+) -> anyhow::Result<Option<HostPart>> {
+    let (Some(path), Some(layout)) = (&options.hosts, layout) else {
         return Ok(None);
     };
-    let layout = HostLayout::load(path, config.swarm.robots)?;
     let names: Vec<&str> = layout.host.iter().map(|h| h.name.as_str()).collect();
     let name = options
         .host
@@ -429,13 +439,11 @@ pub fn launch(options: &LaunchOptions) -> anyhow::Result<(PathBuf, LaunchSummary
     if options.hosts.is_some() && options.swarm.is_none() {
         anyhow::bail!("--hosts needs --swarm: every host of the swarm must name the same id");
     }
-    let host = host_part(options, &config)?;
-    check_plan_hosts(&plan, options, &config, host.as_ref())?;
+    let layout = read_layout(options, &config)?;
+    let host = host_part(options, layout.as_ref())?;
+    check_plan_hosts(&plan, layout.as_ref(), host.as_ref())?;
     let swarm = options.swarm.clone().unwrap_or_else(fresh_swarm_id);
-    let ns_id = match &options.host {
-        Some(host) if options.hosts.is_some() => ipc_types::host_namespace_id(&swarm, host),
-        _ => swarm.clone(),
-    };
+    let ns_id = crate::supervise::namespace_id(&swarm, host.as_ref());
     let ns = ipc_types::Namespace::new(&ns_id).context("--swarm (and --host)")?;
     let programs = Programs::in_dir_or_beside(options.programs.as_deref())?;
     let cleared = ns.clear_if_abandoned()?;

@@ -149,10 +149,7 @@ impl SwarmSpec {
     /// The namespace of this host's processes: the swarm's, or on a host of a swarm that
     /// spans hosts, the host's own.
     pub fn namespace_id(&self) -> String {
-        match &self.host {
-            Some(h) => host_namespace_id(&self.swarm, &h.name),
-            None => self.swarm.clone(),
-        }
+        namespace_id(&self.swarm, self.host.as_ref())
     }
 
     /// Whether the world runs here.
@@ -166,6 +163,15 @@ impl SwarmSpec {
             Some(h) => h.robots.clone(),
             None => RobotId::all(self.robots).collect(),
         }
+    }
+}
+
+/// The namespace of swarm `swarm`'s processes on this host: the swarm's, or on host `host` of
+/// a swarm that spans hosts, the host's own.
+pub fn namespace_id(swarm: &str, host: Option<&HostPart>) -> String {
+    match host {
+        Some(h) => host_namespace_id(swarm, &h.name),
+        None => swarm.to_string(),
     }
 }
 
