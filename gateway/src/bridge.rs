@@ -28,7 +28,7 @@ use zenoh::sample::SampleKind;
 use crate::refusals::{LinkWarning, Refusals};
 use crate::routes::{
     HostView, Identity, PlanError, Route, alive_key, alive_keys, gateway_key, gateway_keys,
-    parse_alive_key, parse_gateway_key, parse_sample_key, sample_key, sample_keys,
+    parse_alive_key, parse_gateway_key, parse_sample_key, sample_key, sample_keys, sample_prefix,
 };
 use crate::trust::{self, LinkSecurity};
 
@@ -167,16 +167,16 @@ struct Out<'a> {
 /// published them across services: the lanes are read against the causal order (a sample
 /// seen on a later lane was published after any it may follow, which the earlier lanes, read
 /// after it, then hold) and sent along it.
-fn send_out(lanes: &[Box<dyn Lane>], out: &mut Out<'_>, session: &zenoh::Session, swarm: &str) {
+fn send_out(lanes: &[Box<dyn Lane>], out: &mut Out<'_>, session: &zenoh::Session) {
     let mut batches: Vec<Vec<Vec<u8>>> = lanes.iter().rev().map(|l| l.take_out(out)).collect();
     batches.reverse();
     for (lane, batch) in lanes.iter().zip(batches) {
-        let key = sample_key(swarm, out.view.here(), lane.route());
+        let key = lane.key();
         for bytes in batch {
             // blocked, never dropped: a lockstep world waits for every answer, and a member for
             // every hop of its round
             let sent = session
-                .put(&key, bytes)
+                .put(key, bytes)
                 .express(true)
                 .priority(zenoh::qos::Priority::RealTime)
                 .congestion_control(zenoh::qos::CongestionControl::Block)
@@ -191,6 +191,8 @@ fn send_out(lanes: &[Box<dyn Lane>], out: &mut Out<'_>, session: &zenoh::Session
 /// One service's ports, typed by what it carries.
 trait Lane {
     fn route(&self) -> Route;
+    /// The Zenoh key its samples leave this host on, spelled once when the lane opens.
+    fn key(&self) -> &str;
     /// Takes every local sample that a peer elsewhere needs, as the bytes to send.
     fn take_out(&self, out: &mut Out<'_>) -> Vec<Vec<u8>>;
     /// Publishes `bytes` from host `from`; whether the rules let them in.
@@ -204,6 +206,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + WireBytes + Claimed + 'static> Message 
 
 struct TypedLane<T: Message> {
     route: Route,
+    key: String,
     rx: Option<Receiver<T>>,
     tx: Option<Sender<T>>,
 }
@@ -220,6 +223,10 @@ fn identity_of(origin: Origin) -> Option<Identity> {
 impl<T: Message> Lane for TypedLane<T> {
     fn route(&self) -> Route {
         self.route
+    }
+
+    fn key(&self) -> &str {
+        &self.key
     }
 
     fn take_out(&self, out: &mut Out<'_>) -> Vec<Vec<u8>> {
@@ -256,12 +263,13 @@ impl<T: Message> Lane for TypedLane<T> {
 }
 
 fn lane<T: Message>(
-    route: Route,
+    (route, key): (Route, String),
     service: &services::PubSub<T>,
     (takes_out, brings_in): (bool, bool),
 ) -> Result<Box<dyn Lane>, IpcError> {
     Ok(Box::new(TypedLane {
         route,
+        key,
         rx: takes_out.then(|| services::receiver(service)).transpose()?,
         tx: brings_in.then(|| services::sender(service)).transpose()?,
     }))
@@ -305,6 +313,7 @@ fn open_lanes(
     node: &Node<Transport>,
     limits: &ServiceLimits,
     view: &HostView,
+    swarm: &str,
 ) -> Result<Vec<Box<dyn Lane>>, IpcError> {
     let mut lanes = Vec::new();
     let mut routes = Route::all(view.robots());
@@ -314,26 +323,29 @@ fn open_lanes(
         if dirs == (false, false) {
             continue;
         }
+        let route_key = (route, sample_key(swarm, view.here(), route));
         let lane = match route {
             Route::Sensors(id) => {
-                lane::<SensorFrame>(route, &services::sensors(node, limits, id.get())?, dirs)?
+                lane::<SensorFrame>(route_key, &services::sensors(node, limits, id.get())?, dirs)?
             }
-            Route::Actuation(id) => {
-                lane::<ActuationFrame>(route, &services::actuation(node, limits, id.get())?, dirs)?
-            }
+            Route::Actuation(id) => lane::<ActuationFrame>(
+                route_key,
+                &services::actuation(node, limits, id.get())?,
+                dirs,
+            )?,
             Route::Relay(id) => {
-                lane::<RelayFrame>(route, &services::relay(node, limits, id.get())?, dirs)?
+                lane::<RelayFrame>(route_key, &services::relay(node, limits, id.get())?, dirs)?
             }
             Route::Broadcast => {
-                lane::<GroupBroadcast>(route, &services::broadcast(node, limits)?, dirs)?
+                lane::<GroupBroadcast>(route_key, &services::broadcast(node, limits)?, dirs)?
             }
             Route::Heartbeat => {
-                lane::<Heartbeat>(route, &services::heartbeat(node, limits)?, dirs)?
+                lane::<Heartbeat>(route_key, &services::heartbeat(node, limits)?, dirs)?
             }
-            Route::Stats => lane::<RoundReport>(route, &services::stats(node, limits)?, dirs)?,
-            Route::Notes => lane::<Note>(route, &services::notes(node, limits)?, dirs)?,
+            Route::Stats => lane::<RoundReport>(route_key, &services::stats(node, limits)?, dirs)?,
+            Route::Notes => lane::<Note>(route_key, &services::notes(node, limits)?, dirs)?,
             Route::Status => {
-                lane::<WorldStatus>(route, &services::world_status(node, limits)?, dirs)?
+                lane::<WorldStatus>(route_key, &services::world_status(node, limits)?, dirs)?
             }
         };
         lanes.push(lane);
@@ -627,13 +639,15 @@ fn subscribe(
     robots: u16,
     inbox: &Inbox,
 ) -> Result<(), GatewayError> {
-    let (s, i) = (swarm.to_string(), inbox.clone());
+    let (prefix, i) = (sample_prefix(swarm), inbox.clone());
     session
         .declare_subscriber(sample_keys(swarm))
         // what this gateway sends is for the others
         .allowed_origin(zenoh::sample::Locality::Remote)
         .callback(move |sample| {
-            if let Some((from, route)) = parse_sample_key(&s, sample.key_expr().as_str(), robots) {
+            if let Some((from, route)) =
+                parse_sample_key(&prefix, sample.key_expr().as_str(), robots)
+            {
                 let bytes = sample.payload().to_bytes().into_owned();
                 i.push(Arrival::Sample { from, route, bytes });
             }
@@ -736,7 +750,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
     let node = ns.create_node("gateway")?;
     let limits = ServiceLimits::for_swarm(robots);
     let mut stand_in = StandIn::take(&ns, &node, &limits, &view)?;
-    let lanes = open_lanes(&node, &limits, &view)?;
+    let lanes = open_lanes(&node, &limits, &view, &options.swarm)?;
     let by_route: HashMap<Route, usize> = lanes
         .iter()
         .enumerate()
@@ -769,7 +783,7 @@ pub fn run(options: &GatewayOptions) -> Result<Carried, GatewayError> {
             holders: &mut holders,
             carried: &mut carried,
         };
-        send_out(&lanes, &mut out, &link.session, &options.swarm);
+        send_out(&lanes, &mut out, &link.session);
         for arrival in inbox.take() {
             match arrival {
                 Arrival::Sample { from, route, bytes } => {

@@ -92,34 +92,38 @@ impl Route {
     }
 
     /// The route of service `name` in a swarm of `robots`: read from the name, once per
-    /// sample that comes in, so without spelling every route's name.
+    /// sample that comes in, so without spelling any route's name.
     pub fn of_service(name: &str, robots: u16) -> Option<Route> {
-        let fixed = [
-            Route::Broadcast,
-            Route::Heartbeat,
-            Route::Stats,
-            Route::Notes,
-            Route::Status,
-        ];
-        if let Some(r) = fixed.into_iter().find(|r| r.service() == name) {
-            return Some(r);
+        let fixed = match name {
+            names::BROADCAST_SERVICE => Some(Route::Broadcast),
+            names::HEARTBEAT_SERVICE => Some(Route::Heartbeat),
+            names::STATS_SERVICE => Some(Route::Stats),
+            names::NOTES_SERVICE => Some(Route::Notes),
+            names::WORLD_STATUS_SERVICE => Some(Route::Status),
+            _ => None,
+        };
+        if fixed.is_some() {
+            return fixed;
         }
+        // only the number as the swarm spells it (no `+3` or `03`)
         let id = |n: &str| {
-            n.parse()
-                .ok()
+            let canonical = n.bytes().all(|b| b.is_ascii_digit()) && !n.starts_with('0');
+            canonical
+                .then(|| n.parse().ok())
+                .flatten()
                 .and_then(|n| RobotId::new(n).ok())
                 .filter(|id| id.get() <= robots.min(MAX_ROBOTS))
         };
-        let route = if let Some(n) = name.strip_prefix("world/sensors/") {
-            Route::Sensors(id(n)?)
-        } else if let Some(n) = name.strip_prefix("group/relay/") {
-            Route::Relay(id(n)?)
+        if let Some(n) = name.strip_prefix(names::SENSORS_PREFIX) {
+            Some(Route::Sensors(id(n)?))
+        } else if let Some(n) = name.strip_prefix(names::RELAY_PREFIX) {
+            Some(Route::Relay(id(n)?))
         } else {
-            let n = name.strip_prefix("robot/")?.strip_suffix("/actuation")?;
-            Route::Actuation(id(n)?)
-        };
-        // only the name as the swarm spells it (no `+3` or `03`)
-        (route.service() == name).then_some(route)
+            let n = name
+                .strip_prefix(names::ACTUATION_PREFIX)?
+                .strip_suffix(names::ACTUATION_SUFFIX)?;
+            Some(Route::Actuation(id(n)?))
+        }
     }
 }
 
@@ -276,9 +280,16 @@ pub fn sample_keys(swarm: &str) -> String {
     format!("cirba/{swarm}/**")
 }
 
-/// The sending host and the route of sample key `key` of `swarm`.
-pub fn parse_sample_key(swarm: &str, key: &str, robots: u16) -> Option<(String, Route)> {
-    let rest = key.strip_prefix(&format!("cirba/{swarm}/"))?;
+/// What every sample key of `swarm` begins with, for [`parse_sample_key`]: spelled once, not
+/// once per sample.
+pub fn sample_prefix(swarm: &str) -> String {
+    format!("cirba/{swarm}/")
+}
+
+/// The sending host and the route of sample key `key`, of the swarm whose keys begin with
+/// `prefix` ([`sample_prefix`]).
+pub fn parse_sample_key(prefix: &str, key: &str, robots: u16) -> Option<(String, Route)> {
+    let rest = key.strip_prefix(prefix)?;
     let (host, service) = rest.split_once('/')?;
     Some((host.to_string(), Route::of_service(service, robots)?))
 }
@@ -408,11 +419,18 @@ mod tests {
         let key = sample_key("s1", "b", Route::Relay(id(2)));
         assert_eq!(key, "cirba/s1/b/group/relay/2");
         assert_eq!(
-            parse_sample_key("s1", &key, 3),
+            parse_sample_key(&sample_prefix("s1"), &key, 3),
             Some(("b".to_string(), Route::Relay(id(2))))
         );
-        assert_eq!(parse_sample_key("s2", &key, 3), None, "another swarm");
-        assert_eq!(parse_sample_key("s1", "cirba/s1/b/group/relay/9", 3), None);
+        assert_eq!(
+            parse_sample_key(&sample_prefix("s2"), &key, 3),
+            None,
+            "another swarm"
+        );
+        assert_eq!(
+            parse_sample_key(&sample_prefix("s1"), "cirba/s1/b/group/relay/9", 3),
+            None
+        );
         let alive = alive_key("s1", "a", Identity::World);
         assert_eq!(
             parse_alive_key("s1", &alive),
@@ -424,6 +442,16 @@ mod tests {
         assert_eq!(parse_gateway_key("s1", "cirba-gateway/s1/"), None);
         for route in Route::all(3) {
             assert_eq!(Route::of_service(&route.service(), 3), Some(route));
+        }
+        for odd in [
+            "group/relay/03",
+            "group/relay/+3",
+            "group/relay/",
+            "world/sensors/4",
+            "robot/0/actuation",
+            "robot/3/actuations",
+        ] {
+            assert_eq!(Route::of_service(odd, 3), None, "{odd}");
         }
     }
 

@@ -122,19 +122,28 @@ impl IpcError {
 
 /// The service names of a swarm, spelled once.
 pub mod names {
+    /// What comes before the robot's id in [`sensors_service`].
+    pub const SENSORS_PREFIX: &str = "world/sensors/";
+    /// What comes before the robot's id in [`actuation_service`].
+    pub const ACTUATION_PREFIX: &str = "robot/";
+    /// What comes after the robot's id in [`actuation_service`].
+    pub const ACTUATION_SUFFIX: &str = "/actuation";
+    /// What comes before the robot's id in [`relay_service`].
+    pub const RELAY_PREFIX: &str = "group/relay/";
+
     /// `world/sensors/<id>`: the world's sensor frames for robot `id`.
     pub fn sensors_service(robot: u16) -> String {
-        format!("world/sensors/{robot}")
+        format!("{SENSORS_PREFIX}{robot}")
     }
 
     /// `robot/<id>/actuation`: robot `id`'s commands to the world.
     pub fn actuation_service(robot: u16) -> String {
-        format!("robot/{robot}/actuation")
+        format!("{ACTUATION_PREFIX}{robot}{ACTUATION_SUFFIX}")
     }
 
     /// `group/relay/<id>`: a round's contributions, from robot `id`'s predecessor.
     pub fn relay_service(robot: u16) -> String {
-        format!("group/relay/{robot}")
+        format!("{RELAY_PREFIX}{robot}")
     }
 
     /// `group/broadcast`: the pivot's group gains and decisions, to every member.
