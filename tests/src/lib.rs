@@ -429,3 +429,11 @@ pub fn parse_flags(
     }
     Ok(flags)
 }
+
+/// Whether broadcast `b` is a decision over exactly `roster` (ascending), every member of it
+/// counted.
+pub fn decides_over(b: &ipc_types::messages::GroupBroadcast, roster: &[u16]) -> bool {
+    let mut members = b.roster_in_use().to_vec();
+    members.sort_unstable();
+    b.kind == 0 && members == roster && usize::from(b.count) == roster.len()
+}

@@ -5,7 +5,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 
-use ipc_types::messages::GroupBroadcast;
 use swarm_tests::hosts::HostSwarm;
 use swarm_tests::{Observer, TestSwarm, robot_id};
 use world_engine::recording::{Record, read_recording};
@@ -100,15 +99,7 @@ fn until_roster(
     let mut last = None;
     while start.elapsed() < timeout {
         let seen = observer.broadcasts();
-        let over = |b: &GroupBroadcast| {
-            let mut members = b.roster_in_use().to_vec();
-            members.sort_unstable();
-            members == roster
-        };
-        if seen
-            .iter()
-            .any(|b| b.kind == 0 && over(b) && usize::from(b.count) == roster.len())
-        {
+        if seen.iter().any(|b| swarm_tests::decides_over(b, roster)) {
             return Ok(start.elapsed());
         }
         last = seen.last().copied().or(last);

@@ -78,12 +78,11 @@ impl Watch {
     fn until_roster(&mut self, roster: &[u16], timeout: Duration) -> anyhow::Result<Duration> {
         let start = Instant::now();
         while start.elapsed() < timeout {
-            let over = |b: &GroupBroadcast| {
-                let mut members = b.roster_in_use().to_vec();
-                members.sort_unstable();
-                b.kind == 0 && members == roster && usize::from(b.count) == roster.len()
-            };
-            if self.pump().iter().any(over) {
+            if self
+                .pump()
+                .iter()
+                .any(|b| swarm_tests::decides_over(b, roster))
+            {
                 return Ok(start.elapsed());
             }
             std::thread::sleep(Duration::from_millis(1));
