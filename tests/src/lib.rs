@@ -437,3 +437,50 @@ pub fn decides_over(b: &ipc_types::messages::GroupBroadcast, roster: &[u16]) -> 
     members.sort_unstable();
     b.kind == 0 && members == roster && usize::from(b.count) == roster.len()
 }
+
+/// The Zenoh configuration of a fixture peer (a foreign host, a ping-pong end) from its flags:
+/// peer mode, no scouting, `--listen ENDPOINT` (`listen`) or `--connect ENDPOINT`, and TLS from
+/// `--ca`, `--cert` and `--key` when given (mutual, with a certificate).
+pub fn fixture_peer(
+    args: &std::collections::HashMap<String, String>,
+    listen: bool,
+) -> Result<zenoh::Config, String> {
+    let (key, flag) = match listen {
+        true => ("listen/endpoints", "listen"),
+        false => ("connect/endpoints", "connect"),
+    };
+    let endpoint = args.get(flag).ok_or(format!("--{flag} ENDPOINT"))?;
+    let mut set = vec![
+        ("mode".to_string(), "\"peer\"".to_string()),
+        (key.to_string(), format!("[\"{endpoint}\"]")),
+        (
+            "scouting/multicast/enabled".to_string(),
+            "false".to_string(),
+        ),
+    ];
+    if !listen {
+        set.push(("listen/endpoints".to_string(), "[]".to_string()));
+    }
+    let side = if listen { "listen" } else { "connect" };
+    for (arg, name) in [
+        ("cert", format!("{side}_certificate")),
+        ("key", format!("{side}_private_key")),
+        ("ca", "root_ca_certificate".to_string()),
+    ] {
+        if let Some(file) = args.get(arg) {
+            set.push((format!("transport/link/tls/{name}"), format!("\"{file}\"")));
+        }
+    }
+    if args.contains_key("cert") {
+        set.push((
+            "transport/link/tls/enable_mtls".to_string(),
+            "true".to_string(),
+        ));
+    }
+    let mut c = zenoh::Config::default();
+    for (key, value) in set {
+        c.insert_json5(&key, &value)
+            .map_err(|e| format!("{key}: {e}"))?;
+    }
+    Ok(c)
+}

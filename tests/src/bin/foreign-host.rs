@@ -13,41 +13,6 @@ use std::time::{Duration, Instant};
 
 use zenoh::Wait;
 
-fn config(args: &HashMap<String, String>) -> Result<zenoh::Config, String> {
-    let connect = args.get("connect").ok_or("--connect ENDPOINT")?;
-    let mut c = zenoh::Config::default();
-    let mut set = vec![
-        ("mode".to_string(), "\"peer\"".to_string()),
-        ("connect/endpoints".to_string(), format!("[\"{connect}\"]")),
-        ("listen/endpoints".to_string(), "[]".to_string()),
-        (
-            "scouting/multicast/enabled".to_string(),
-            "false".to_string(),
-        ),
-    ];
-    let tls = [
-        ("ca", "root_ca_certificate"),
-        ("cert", "connect_certificate"),
-        ("key", "connect_private_key"),
-    ];
-    for (arg, key) in tls {
-        if let Some(file) = args.get(arg) {
-            set.push((format!("transport/link/tls/{key}"), format!("\"{file}\"")));
-        }
-    }
-    if args.contains_key("cert") {
-        set.push((
-            "transport/link/tls/enable_mtls".to_string(),
-            "true".to_string(),
-        ));
-    }
-    for (key, value) in set {
-        c.insert_json5(&key, &value)
-            .map_err(|e| format!("{key}: {e}"))?;
-    }
-    Ok(c)
-}
-
 fn knock(args: &HashMap<String, String>) -> Result<(usize, u64), String> {
     let listen = args.get("listen").ok_or("--listen KEYEXPR")?.clone();
     let put = args.get("put").ok_or("--put KEY")?.clone();
@@ -55,7 +20,7 @@ fn knock(args: &HashMap<String, String>) -> Result<(usize, u64), String> {
         .get("for-ms")
         .and_then(|m| m.parse().ok())
         .ok_or("--for-ms MS")?;
-    let session = zenoh::open(config(args)?)
+    let session = zenoh::open(swarm_tests::fixture_peer(args, false)?)
         .wait()
         .map_err(|e| e.to_string())?;
     let samples = Arc::new(AtomicU64::new(0));

@@ -19,47 +19,6 @@ use zenoh::qos::{CongestionControl, Priority};
 const PING: &str = "cirba-floor/ping";
 const PONG: &str = "cirba-floor/pong";
 
-fn config(args: &HashMap<String, String>, listen: bool) -> Result<zenoh::Config, String> {
-    let (key, flag) = match listen {
-        true => ("listen/endpoints", "listen"),
-        false => ("connect/endpoints", "connect"),
-    };
-    let endpoint = args.get(flag).ok_or(format!("--{flag} ENDPOINT"))?;
-    let mut set = vec![
-        ("mode".to_string(), "\"peer\"".to_string()),
-        (key.to_string(), format!("[\"{endpoint}\"]")),
-        (
-            "scouting/multicast/enabled".to_string(),
-            "false".to_string(),
-        ),
-    ];
-    if !listen {
-        set.push(("listen/endpoints".to_string(), "[]".to_string()));
-    }
-    let side = if listen { "listen" } else { "connect" };
-    for (arg, name) in [
-        ("cert", format!("{side}_certificate")),
-        ("key", format!("{side}_private_key")),
-        ("ca", "root_ca_certificate".to_string()),
-    ] {
-        if let Some(file) = args.get(arg) {
-            set.push((format!("transport/link/tls/{name}"), format!("\"{file}\"")));
-        }
-    }
-    if args.contains_key("cert") {
-        set.push((
-            "transport/link/tls/enable_mtls".to_string(),
-            "true".to_string(),
-        ));
-    }
-    let mut c = zenoh::Config::default();
-    for (key, value) in set {
-        c.insert_json5(&key, &value)
-            .map_err(|e| format!("{key}: {e}"))?;
-    }
-    Ok(c)
-}
-
 fn put(session: &zenoh::Session, key: &str, bytes: Vec<u8>) {
     let _ = session
         .put(key, bytes)
@@ -70,7 +29,7 @@ fn put(session: &zenoh::Session, key: &str, bytes: Vec<u8>) {
 }
 
 fn pong(args: &HashMap<String, String>) -> Result<(), String> {
-    let session = zenoh::open(config(args, true)?)
+    let session = zenoh::open(swarm_tests::fixture_peer(args, true)?)
         .wait()
         .map_err(|e| e.to_string())?;
     let answers = session.clone();
@@ -94,7 +53,7 @@ fn ping(args: &HashMap<String, String>) -> Result<String, String> {
         .get("rate")
         .and_then(|r| r.parse().ok())
         .unwrap_or(100.0);
-    let session = zenoh::open(config(args, false)?)
+    let session = zenoh::open(swarm_tests::fixture_peer(args, false)?)
         .wait()
         .map_err(|e| e.to_string())?;
     let pongs = session
