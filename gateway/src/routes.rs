@@ -7,8 +7,8 @@
 //! another host needs it, and takes one in only from the host the layout puts that identity on.
 
 use formation::RobotId;
-use ipc_types::messages::MAX_ROBOTS;
-use ipc_types::{WORLD_PROCESS, names, robot_of_process, robot_process};
+use ipc_types::names::Service;
+use ipc_types::{WORLD_PROCESS, robot_of_process, robot_process};
 use swarm_config::HostLayout;
 
 /// Whom a sample speaks for.
@@ -64,66 +64,46 @@ pub enum Route {
 impl Route {
     /// Every route of a swarm of `robots`.
     pub fn all(robots: u16) -> Vec<Route> {
-        let mut all: Vec<Route> = RobotId::all(robots)
-            .flat_map(|id| [Route::Sensors(id), Route::Actuation(id), Route::Relay(id)])
-            .collect();
-        all.extend([
-            Route::Broadcast,
-            Route::Heartbeat,
-            Route::Stats,
-            Route::Notes,
-            Route::Status,
-        ]);
-        all
+        Service::all(robots)
+            .into_iter()
+            .filter_map(Route::of)
+            .collect()
     }
 
-    /// Its service name, as [`names`] spells it.
+    /// The route of a service of the swarm.
+    fn of(service: Service) -> Option<Route> {
+        let id = |n: u16| RobotId::new(n).ok();
+        Some(match service {
+            Service::Sensors(n) => Route::Sensors(id(n)?),
+            Service::Actuation(n) => Route::Actuation(id(n)?),
+            Service::Relay(n) => Route::Relay(id(n)?),
+            Service::Broadcast => Route::Broadcast,
+            Service::Heartbeat => Route::Heartbeat,
+            Service::Stats => Route::Stats,
+            Service::Notes => Route::Notes,
+            Service::Status => Route::Status,
+        })
+    }
+
+    /// Its service name, as [`ipc_types::names`] spells it.
     pub fn service(self) -> String {
-        match self {
-            Route::Sensors(id) => names::sensors_service(id.get()),
-            Route::Actuation(id) => names::actuation_service(id.get()),
-            Route::Relay(id) => names::relay_service(id.get()),
-            Route::Broadcast => names::BROADCAST_SERVICE.to_string(),
-            Route::Heartbeat => names::HEARTBEAT_SERVICE.to_string(),
-            Route::Stats => names::STATS_SERVICE.to_string(),
-            Route::Notes => names::NOTES_SERVICE.to_string(),
-            Route::Status => names::WORLD_STATUS_SERVICE.to_string(),
-        }
+        let service = match self {
+            Route::Sensors(id) => Service::Sensors(id.get()),
+            Route::Actuation(id) => Service::Actuation(id.get()),
+            Route::Relay(id) => Service::Relay(id.get()),
+            Route::Broadcast => Service::Broadcast,
+            Route::Heartbeat => Service::Heartbeat,
+            Route::Stats => Service::Stats,
+            Route::Notes => Service::Notes,
+            Route::Status => Service::Status,
+        };
+        service.name()
     }
 
     /// The route of service `name` in a swarm of `robots`: read from the name, once per
     /// sample that comes in, so without spelling any route's name.
     pub fn of_service(name: &str, robots: u16) -> Option<Route> {
-        let fixed = match name {
-            names::BROADCAST_SERVICE => Some(Route::Broadcast),
-            names::HEARTBEAT_SERVICE => Some(Route::Heartbeat),
-            names::STATS_SERVICE => Some(Route::Stats),
-            names::NOTES_SERVICE => Some(Route::Notes),
-            names::WORLD_STATUS_SERVICE => Some(Route::Status),
-            _ => None,
-        };
-        if fixed.is_some() {
-            return fixed;
-        }
-        // only the number as the swarm spells it (no `+3` or `03`)
-        let id = |n: &str| {
-            let canonical = n.bytes().all(|b| b.is_ascii_digit()) && !n.starts_with('0');
-            canonical
-                .then(|| n.parse().ok())
-                .flatten()
-                .and_then(|n| RobotId::new(n).ok())
-                .filter(|id| id.get() <= robots.min(MAX_ROBOTS))
-        };
-        if let Some(n) = name.strip_prefix(names::SENSORS_PREFIX) {
-            Some(Route::Sensors(id(n)?))
-        } else if let Some(n) = name.strip_prefix(names::RELAY_PREFIX) {
-            Some(Route::Relay(id(n)?))
-        } else {
-            let n = name
-                .strip_prefix(names::ACTUATION_PREFIX)?
-                .strip_suffix(names::ACTUATION_SUFFIX)?;
-            Some(Route::Actuation(id(n)?))
-        }
+        Service::parse(name, robots).and_then(Route::of)
     }
 }
 

@@ -38,6 +38,7 @@ pub use messages::{MAX_NEIGHBOURS, MAX_ROBOTS, PROTOCOL_VERSION, ROBOT_SLOTS};
 pub use namespace::{
     GATEWAY_JOINED_NODE, MAX_SWARM_ID_LEN, Namespace, NodeEntry, ProcessLock, RemovedOnDrop,
     Transport, WORLD_PROCESS, host_namespace_id, live_robots, robot_of_process, robot_process,
+    running_swarms,
 };
 pub use origin::{Claimed, Origin};
 
@@ -164,6 +165,97 @@ pub mod names {
     /// `<process>/wake`: the one event service a process waits on.
     pub fn wake_service(process: &str) -> String {
         format!("{process}/wake")
+    }
+
+    /// A publish-subscribe service of a swarm, as its name says.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+    pub enum Service {
+        /// `world/sensors/<id>`.
+        Sensors(u16),
+        /// `robot/<id>/actuation`.
+        Actuation(u16),
+        /// `group/relay/<id>`.
+        Relay(u16),
+        /// `group/broadcast`.
+        Broadcast,
+        /// `group/heartbeat`.
+        Heartbeat,
+        /// `group/stats`.
+        Stats,
+        /// `world/notes`.
+        Notes,
+        /// `world/status`.
+        Status,
+    }
+
+    impl Service {
+        /// Every service of a swarm of `robots`, those of each robot first.
+        pub fn all(robots: u16) -> Vec<Service> {
+            let mut all: Vec<Service> = (1..=robots)
+                .flat_map(|id| {
+                    [
+                        Service::Sensors(id),
+                        Service::Actuation(id),
+                        Service::Relay(id),
+                    ]
+                })
+                .collect();
+            all.extend([
+                Service::Broadcast,
+                Service::Heartbeat,
+                Service::Stats,
+                Service::Notes,
+                Service::Status,
+            ]);
+            all
+        }
+
+        /// Its name.
+        pub fn name(self) -> String {
+            match self {
+                Service::Sensors(id) => sensors_service(id),
+                Service::Actuation(id) => actuation_service(id),
+                Service::Relay(id) => relay_service(id),
+                Service::Broadcast => BROADCAST_SERVICE.to_string(),
+                Service::Heartbeat => HEARTBEAT_SERVICE.to_string(),
+                Service::Stats => STATS_SERVICE.to_string(),
+                Service::Notes => NOTES_SERVICE.to_string(),
+                Service::Status => WORLD_STATUS_SERVICE.to_string(),
+            }
+        }
+
+        /// The service called `name` in a swarm of `robots`; robot ids only as the swarm
+        /// spells them (no `+3` or `03`), and within the swarm.
+        pub fn parse(name: &str, robots: u16) -> Option<Service> {
+            let fixed = match name {
+                BROADCAST_SERVICE => Some(Service::Broadcast),
+                HEARTBEAT_SERVICE => Some(Service::Heartbeat),
+                STATS_SERVICE => Some(Service::Stats),
+                NOTES_SERVICE => Some(Service::Notes),
+                WORLD_STATUS_SERVICE => Some(Service::Status),
+                _ => None,
+            };
+            if fixed.is_some() {
+                return fixed;
+            }
+            let id = |n: &str| {
+                let canonical = n.bytes().all(|b| b.is_ascii_digit()) && !n.starts_with('0');
+                canonical
+                    .then(|| n.parse::<u16>().ok())
+                    .flatten()
+                    .filter(|&id| id >= 1 && id <= robots.min(crate::messages::MAX_ROBOTS))
+            };
+            if let Some(n) = name.strip_prefix(SENSORS_PREFIX) {
+                Some(Service::Sensors(id(n)?))
+            } else if let Some(n) = name.strip_prefix(RELAY_PREFIX) {
+                Some(Service::Relay(id(n)?))
+            } else {
+                let n = name
+                    .strip_prefix(ACTUATION_PREFIX)?
+                    .strip_suffix(ACTUATION_SUFFIX)?;
+                Some(Service::Actuation(id(n)?))
+            }
+        }
     }
 
     #[cfg(test)]

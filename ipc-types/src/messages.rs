@@ -73,6 +73,18 @@ pub trait WireBytes: sealed::PlainBytes {
         }
     }
 
+    /// The message whose bytes start with `bytes`, the rest zero; `None` when they are
+    /// longer than one message. What [`InUse::wire_bytes_in_use`] kept reads back this way.
+    fn from_wire_prefix(bytes: &[u8]) -> Option<Self> {
+        let mut whole = [0u8; 8192];
+        let size = size_of::<Self>();
+        if bytes.len() > size || size > whole.len() {
+            return None;
+        }
+        whole[..bytes.len()].copy_from_slice(bytes);
+        Self::from_wire_bytes(&whole[..size])
+    }
+
     /// The message of `bytes`, or `None` when they are not exactly one message long.
     fn from_wire_bytes(bytes: &[u8]) -> Option<Self> {
         if bytes.len() != size_of::<Self>() {
@@ -82,6 +94,41 @@ pub trait WireBytes: sealed::PlainBytes {
         // of every field (integers and floats only)
         #[allow(unsafe_code)]
         Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
+}
+
+/// A message with arrays whose entries past their count no receiver reads: its bytes up to
+/// the last entry in use are all that can matter to what a receiver does.
+pub trait InUse: WireBytes {
+    /// The length of the bytes that can matter.
+    fn used_len(&self) -> usize;
+
+    /// The bytes that can matter: a recording keeps these, and reads them back with
+    /// [`WireBytes::from_wire_prefix`].
+    fn wire_bytes_in_use(&self) -> &[u8] {
+        &self.as_wire_bytes()[..self.used_len().min(size_of::<Self>())]
+    }
+}
+
+impl InUse for SensorFrame {
+    fn used_len(&self) -> usize {
+        let used = usize::from(self.neighbour_count).min(MAX_NEIGHBOURS);
+        core::mem::offset_of!(SensorFrame, neighbours) + used * size_of::<NeighbourEntry>()
+    }
+}
+
+impl InUse for RelayFrame {
+    fn used_len(&self) -> usize {
+        let used = usize::from(self.count).min(ROBOT_SLOTS);
+        core::mem::offset_of!(RelayFrame, contributions) + used * size_of::<ContributionEntry>()
+    }
+}
+
+impl InUse for GroupBroadcast {
+    fn used_len(&self) -> usize {
+        // the roster and succession stand before the contributions, whole
+        let used = usize::from(self.count).min(ROBOT_SLOTS);
+        core::mem::offset_of!(GroupBroadcast, contributions) + used * size_of::<ContributionEntry>()
     }
 }
 
@@ -519,7 +566,7 @@ impl GroupBroadcast {
 wire_message! {
     /// `world/status`: the world's progress, for observers such as the launcher.
     #[derive(Debug, Clone, Copy, PartialEq, Default)]
-    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.WorldStatus.2"))]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.WorldStatus.4"))]
     pub struct WorldStatus {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -537,6 +584,16 @@ wire_message! {
         pub duration: f64,
         /// CLOCK_MONOTONIC when sent, nanoseconds.
         pub sent_ns: u64,
+        /// Real-time ticks that started late so far (0 in lockstep).
+        pub late_ticks: u64,
+        /// Ticks so far whose every asked robot answered.
+        pub answered_ticks: u64,
+        /// Over those ticks, the median time from the world's first frame of the tick to its
+        /// last answer (sense to act: taken in lockstep, published in real time),
+        /// nanoseconds; refreshed every tenth of a second.
+        pub sense_to_act_p50_ns: u64,
+        /// The same, 99th percentile.
+        pub sense_to_act_p99_ns: u64,
     }
 }
 
@@ -630,6 +687,81 @@ impl Note {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `(name, size, alignment)` of every wire message.
+    fn wire_messages() -> Vec<(&'static str, usize, usize)> {
+        macro_rules! of {
+            ($($t:ty),*) => { vec![$((stringify!($t), size_of::<$t>(), align_of::<$t>())),*] };
+        }
+        of!(
+            NeighbourEntry,
+            SensorFrame,
+            ActuationFrame,
+            Heartbeat,
+            ContributionEntry,
+            RelayFrame,
+            GroupBroadcast,
+            WorldStatus,
+            RoundReport,
+            Note
+        )
+    }
+
+    #[test]
+    fn the_outside_clients_page_gives_every_messages_true_size_type_name_and_layout() {
+        let page = include_str!("../../docs/CLIENTS.md");
+        let source = include_str!("messages.rs");
+        for (name, size, align) in wire_messages() {
+            let row = page
+                .lines()
+                .find(|l| l.starts_with(&format!("| `{name}` |")))
+                .unwrap_or_else(|| panic!("docs/CLIENTS.md has no row for {name}"));
+            let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+            let type_name = cells[2].trim_matches('`');
+            assert_eq!(cells[3], size.to_string(), "{name}'s size");
+            assert_eq!(cells[4], align.to_string(), "{name}'s alignment");
+            assert!(
+                source.contains(&format!("type_name(\"{type_name}\")")),
+                "{name}'s type name {type_name}"
+            );
+            // the layout's last field ends where the message does
+            let layout = page
+                .split(&format!("### {name}\n"))
+                .nth(1)
+                .unwrap_or_else(|| panic!("docs/CLIENTS.md has no layout of {name}"));
+            let offsets: Vec<usize> = layout
+                .lines()
+                .skip(3)
+                .take_while(|l| l.starts_with("| "))
+                .filter_map(|l| l.split('|').nth(1)?.trim().parse().ok())
+                .collect();
+            assert!(offsets.windows(2).all(|w| w[0] < w[1]), "{name}'s offsets");
+            assert!(
+                offsets.last().is_some_and(|&o| o < size),
+                "{name}'s last offset"
+            );
+        }
+    }
+
+    #[test]
+    fn the_bytes_in_use_read_back_as_the_message() {
+        let mut relay = RelayFrame {
+            count: 2,
+            ..RelayFrame::default()
+        };
+        relay.contributions[1].kp = 2.5;
+        let kept = relay.wire_bytes_in_use();
+        assert_eq!(kept.len(), 32 + 2 * 64);
+        assert_eq!(RelayFrame::from_wire_prefix(kept), Some(relay));
+        relay.count = 999;
+        assert_eq!(relay.wire_bytes_in_use().len(), size_of::<RelayFrame>());
+        let frame = SensorFrame {
+            neighbour_count: 40,
+            ..SensorFrame::default()
+        };
+        assert_eq!(frame.wire_bytes_in_use().len(), size_of::<SensorFrame>());
+        assert!(SensorFrame::from_wire_prefix(&[0; 700]).is_none());
+    }
 
     #[test]
     fn notes_keep_their_text_and_cut_long_ones_at_a_character() {

@@ -103,6 +103,28 @@ fn write_holding(file: &mut File) -> std::io::Result<()> {
     file.flush()
 }
 
+/// The swarms running on this host: those whose world (or, on a host of a swarm that spans
+/// hosts, the gateway standing in for it) is alive. Sorted by id.
+pub fn running_swarms() -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir("/tmp") else {
+        return Vec::new();
+    };
+    let mut ids: Vec<String> = entries
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()?
+                .strip_prefix("cirba_")
+                .map(str::to_string)
+        })
+        .filter(|id| {
+            Namespace::new(id).is_ok_and(|ns| ns.holder_alive(crate::WORLD_PROCESS).is_some())
+        })
+        .collect();
+    ids.sort();
+    ids
+}
+
 /// The iceoryx2 namespace of one swarm.
 #[derive(Debug, Clone)]
 pub struct Namespace {
@@ -266,6 +288,26 @@ impl Namespace {
     /// The lock file of process name `name`.
     pub fn lock_path(&self, name: &str) -> PathBuf {
         self.root().join(format!("{name}.lock"))
+    }
+
+    /// The process whose pid `name`'s lock file names, if that process runs. Read without
+    /// touching the lock, so that a look never stands in the way of a process taking it.
+    pub fn holder_alive(&self, name: &str) -> Option<u32> {
+        let text = std::fs::read_to_string(self.lock_path(name)).ok()?;
+        let (pid, _) = crate::identity::parse_holding(&text)?;
+        Path::new("/proc")
+            .join(pid.to_string())
+            .exists()
+            .then_some(pid)
+    }
+
+    /// The robots of this swarm as far as their lock files tell: the highest id that ever
+    /// ran, 0 when none has.
+    pub fn robots_seen(&self) -> u16 {
+        (1..=crate::messages::MAX_ROBOTS)
+            .rev()
+            .find(|&n| self.lock_path(&robot_process(n)).exists())
+            .unwrap_or(0)
     }
 
     /// Claims process name `name` in this swarm, or says who holds it.

@@ -83,6 +83,15 @@ pub fn monotonic_ns() -> u64 {
     }
 }
 
+/// CPU this process has used so far, user and system, in seconds: what it says when it stops,
+/// so that a benchmark reads each process's own cost rather than sampling it from outside.
+pub fn cpu_seconds() -> f64 {
+    use nix::sys::resource::{UsageWho, getrusage};
+    let seconds = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+    getrusage(UsageWho::RUSAGE_SELF)
+        .map_or(0.0, |u| seconds(u.user_time()) + seconds(u.system_time()))
+}
+
 /// Set for good once SIGINT or SIGTERM asked this process to stop: iceoryx2 forgets the
 /// request as soon as it has been looked at once.
 static STOP_ASKED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
