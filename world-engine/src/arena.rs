@@ -3,6 +3,8 @@
 use nalgebra::Vector2;
 use swarm_config::{LightSource, Obstacle, SwarmConfig};
 
+use crate::grid::Grid;
+
 /// Walls, obstacles and lights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arena {
@@ -112,45 +114,151 @@ fn push_out_of_obstacle(o: &Obstacle, p: &mut Vector2<f64>, radius: f64) -> bool
     }
 }
 
-/// Separates overlapping discs of equal `radius`. Bodies with `movable[i] == false` hold still
-/// (a robot that has gone keeps its place); returns, per body, whether it touched another.
+/// Pushes overlapping bodies apart, every pair in index order (a body that cannot move, not
+/// present, pushes without being pushed). Returns, per body, whether it touched another. This
+/// looks at every pair, and is the reference [`Contacts::separate`] (the same over the pairs a
+/// grid finds) is held to in tests and benchmarks.
 pub fn separate_bodies(positions: &mut [Vector2<f64>], movable: &[bool], radius: f64) -> Vec<bool> {
-    let n = positions.len();
-    let mut touched = vec![false; n];
-    let min = 2.0 * radius;
-    for i in 0..n {
-        for j in i + 1..n {
-            let d = positions[j] - positions[i];
-            let dist = d.norm();
-            if dist >= min {
-                continue;
-            }
-            touched[i] = true;
-            touched[j] = true;
-            let normal = if dist > 1e-12 {
-                d / dist
-            } else {
-                // coincident bodies: separate along x, lower index to the left
-                Vector2::new(1.0, 0.0)
-            };
-            let overlap = min - dist;
-            match (movable[i], movable[j]) {
-                (true, true) => {
-                    positions[i] -= normal * (overlap / 2.0);
-                    positions[j] += normal * (overlap / 2.0);
-                }
-                (true, false) => positions[i] -= normal * overlap,
-                (false, true) => positions[j] += normal * overlap,
-                (false, false) => {}
-            }
+    let mut touched = vec![false; positions.len()];
+    push_every_pair_apart(positions, movable, 2.0 * radius, &mut touched);
+    touched
+}
+
+/// [`push_apart`] over every pair, in index order.
+fn push_every_pair_apart(
+    positions: &mut [Vector2<f64>],
+    movable: &[bool],
+    min: f64,
+    touched: &mut [bool],
+) {
+    for i in 0..positions.len() {
+        for j in i + 1..positions.len() {
+            push_apart(positions, movable, (i, j), min, touched);
         }
     }
-    touched
+}
+
+/// Pushes bodies `i` and `j` apart if they are closer than `min`.
+fn push_apart(
+    positions: &mut [Vector2<f64>],
+    movable: &[bool],
+    (i, j): (usize, usize),
+    min: f64,
+    touched: &mut [bool],
+) {
+    let d = positions[j] - positions[i];
+    let dist = d.norm();
+    if dist >= min {
+        return;
+    }
+    touched[i] = true;
+    touched[j] = true;
+    let normal = if dist > 1e-12 {
+        d / dist
+    } else {
+        // coincident bodies: separate along x, lower index to the left
+        Vector2::new(1.0, 0.0)
+    };
+    let overlap = min - dist;
+    match (movable[i], movable[j]) {
+        (true, true) => {
+            positions[i] -= normal * (overlap / 2.0);
+            positions[j] += normal * (overlap / 2.0);
+        }
+        (true, false) => positions[i] -= normal * overlap,
+        (false, true) => positions[j] += normal * overlap,
+        (false, false) => {}
+    }
+}
+
+/// Up to this many bodies the pass looks at every pair: fewer pairs than a grid costs to build
+/// (`cargo bench -p world-engine --bench world_tick`).
+const EVERY_PAIR_UP_TO: usize = 40;
+
+/// The contact pass and the space it works in, kept from tick to tick so that it allocates
+/// nothing once the swarm has run a tick.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Contacts {
+    grid: Grid,
+    points: Vec<(f64, f64)>,
+    pairs: Vec<(usize, usize)>,
+    touched: Vec<bool>,
+}
+
+impl Contacts {
+    /// Pushes overlapping bodies apart, pair by pair in index order as a pass over every pair
+    /// would, looking only at the pairs a grid finds within a radius of touching when the pass
+    /// starts (a substep moves a body far less than that); a small swarm's, at every pair.
+    /// Returns, per body, whether it touched another.
+    pub fn separate(
+        &mut self,
+        positions: &mut [Vector2<f64>],
+        movable: &[bool],
+        radius: f64,
+    ) -> &[bool] {
+        let min = 2.0 * radius;
+        self.touched.clear();
+        self.touched.resize(positions.len(), false);
+        if positions.len() <= EVERY_PAIR_UP_TO {
+            push_every_pair_apart(positions, movable, min, &mut self.touched);
+            return &self.touched;
+        }
+        let reach = min + radius;
+        self.points.clear();
+        self.points.extend(positions.iter().map(|p| (p.x, p.y)));
+        self.grid.rebuild(&self.points, reach);
+        self.pairs.clear();
+        for (i, &(x, y)) in self.points.iter().enumerate() {
+            for j in self.grid.after(i, &self.points) {
+                let (xj, yj) = self.points[j];
+                // a NaN distance is looked at too, as the pass over every pair does
+                let squared = (xj - x).powi(2) + (yj - y).powi(2);
+                if squared < reach * reach || squared.is_nan() {
+                    self.pairs.push((i, j));
+                }
+            }
+        }
+        self.pairs.sort_unstable();
+        for &pair in &self.pairs {
+            push_apart(positions, movable, pair, min, &mut self.touched);
+        }
+        &self.touched
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Bodies on a lattice with room between them, each nudged by up to a fifth of a
+        /// radius (what a substep moves a body, and more), some packed tight: the grid's pass
+        /// pushes exactly as the pass over every pair.
+        #[test]
+        fn the_grids_contact_pass_is_the_pass_over_every_pair(
+            nudges in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, any::<bool>()), 2..200),
+            pitch in 0.19f64..0.4,
+        ) {
+            let radius = 0.1;
+            let cols = (nudges.len() as f64).sqrt().ceil() as usize;
+            let mut positions: Vec<Vector2<f64>> = nudges
+                .iter()
+                .enumerate()
+                .map(|(i, &(dx, dy, _))| Vector2::new(
+                    (i % cols) as f64 * pitch + dx * radius / 5.0,
+                    (i / cols) as f64 * pitch + dy * radius / 5.0,
+                ))
+                .collect();
+            let movable: Vec<bool> = nudges.iter().map(|n| n.2).collect();
+            let mut every_pair = positions.clone();
+            let touched_every = separate_bodies(&mut every_pair, &movable, radius);
+            let mut contacts = Contacts::default();
+            let touched = contacts.separate(&mut positions, &movable, radius).to_vec();
+            prop_assert_eq!(touched, touched_every);
+            prop_assert_eq!(positions, every_pair);
+        }
+    }
 
     fn arena() -> Arena {
         Arena::from_config(&SwarmConfig::default())

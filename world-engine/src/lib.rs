@@ -8,9 +8,12 @@
 
 pub mod arena;
 pub mod attendance;
+pub mod grid;
+pub mod latency;
 pub mod pacing;
 pub mod plant;
 pub mod recording;
+pub mod replay;
 pub mod runner;
 pub mod stats;
 pub mod world;

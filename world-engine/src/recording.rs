@@ -16,7 +16,7 @@ use crate::world::WorldEvent;
 /// The first bytes of a recording.
 pub const MAGIC: &[u8; 8] = b"CIRBAREC";
 /// Version of the recording format.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 /// Largest record a reader accepts: a guard against reading garbage as a length.
 const MAX_RECORD: u32 = 64 << 20;
 
@@ -111,6 +111,8 @@ pub struct TickRecord {
     pub actuations: Vec<ActuationRecord>,
     /// What the world did when advancing from this tick.
     pub events: Vec<WorldEvent>,
+    /// The robots present when it advanced (a robot found dead during the tick is not).
+    pub present: Vec<u16>,
 }
 
 /// One record of the file.
@@ -369,6 +371,7 @@ mod tests {
             frames: vec![],
             actuations: vec![],
             events: vec![WorldEvent::CallRaised { call: 1 }],
+            present: vec![1, 3],
         });
         let mut r = Recorder::create(&path).unwrap();
         for rec in [
@@ -410,6 +413,7 @@ mod tests {
             frames: vec![],
             actuations: vec![],
             events: vec![],
+            present: vec![],
         })
     }
 

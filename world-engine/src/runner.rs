@@ -269,9 +269,19 @@ impl WorldRunner {
         self.asked.get(id.index()).copied().unwrap_or(false)
     }
 
+    /// The robots present now, by id.
+    fn present_ids(&self) -> Vec<u16> {
+        let robots = u16::try_from(self.world.bodies().len()).unwrap_or(u16::MAX);
+        RobotId::all(robots)
+            .filter(|&id| self.present(id))
+            .map(RobotId::get)
+            .collect()
+    }
+
     /// Ends the tick: physics, feeding, calls; returns its record (also counted in the stats).
     pub fn advance(&mut self) -> TickRecord {
         let tick = self.world.tick();
+        let present = self.present_ids();
         let events = self.world.advance(&mut self.rng);
         let mut actuations = std::mem::take(&mut self.actuations);
         actuations.sort_by_key(|a| a.robot);
@@ -281,6 +291,7 @@ impl WorldRunner {
             frames: std::mem::take(&mut self.frames),
             actuations,
             events,
+            present,
         };
         self.stats.observe(&record);
         record

@@ -63,8 +63,29 @@ pub struct WorldReport {
     pub stopped_by_signal: bool,
     /// Real-time ticks that started more than half a period late (0 in lockstep).
     pub late_ticks: u64,
+    /// From the world's first frame of a tick to its last answer, over the ticks every asked
+    /// robot answered (those it had to go on without are not in it): to when the world took
+    /// it in lockstep, to when it was published in real time (the world looks for answers
+    /// only now and then).
+    #[serde(default)]
+    pub sense_to_act: Option<SenseToActReport>,
     /// Per robot, by id.
     pub robots: Vec<RobotSummary>,
+}
+
+/// Sense to act over a run, µs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SenseToActReport {
+    /// Ticks every asked robot answered.
+    pub answered_ticks: u64,
+    /// Ticks the world went on without some answer (held, late, or, in real time, due).
+    pub unanswered_ticks: u64,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
 }
 
 impl WorldReport {
@@ -277,6 +298,7 @@ mod tests {
                 frames: vec![f],
                 actuations: vec![a],
                 events: vec![],
+                present: vec![1],
             });
         }
         let r = &s.summary().robots[0];

@@ -3,6 +3,7 @@
 //! [`World`] decides nothing for a robot: it integrates the commands it is given, feeds whoever
 //! is in the light or rewarded at home, raises home calls on schedule, and reports readings.
 
+use ipc_types::messages::MAX_NEIGHBOURS;
 use nalgebra::Vector2;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -10,7 +11,8 @@ use swarm_config::{
     CallParams, EnergyParams, HomeBase, LightMove, PlantParams, SenseParams, SwarmConfig,
 };
 
-use crate::arena::{Arena, separate_bodies};
+use crate::arena::{Arena, Contacts};
+use crate::grid::Grid;
 use crate::plant::{BodyState, rk4_substep};
 
 /// What a robot commands for one tick.
@@ -81,7 +83,8 @@ pub struct Reading {
     pub call: Option<u32>,
     /// The outcome of coming home, once.
     pub outcome: Option<(u32, bool)>,
-    /// Robots in range, nearest first.
+    /// The robots in range, nearest first (ties by index), at most the
+    /// [`MAX_NEIGHBOURS`] a sensor frame carries.
     pub neighbours: Vec<Proximity>,
 }
 
@@ -189,6 +192,20 @@ pub struct World {
     tick: u64,
     bodies: Vec<Body>,
     light_moves: Vec<LightMove>,
+    /// The bodies by where they are, for sensing: rebuilt whenever they move.
+    sensing: Grid,
+    /// The space each tick works in, kept so that a tick allocates nothing.
+    scratch: TickScratch,
+}
+
+/// What a tick's physics works in, kept from tick to tick.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct TickScratch {
+    contacts: Contacts,
+    positions: Vec<Vector2<f64>>,
+    points: Vec<(f64, f64)>,
+    movable: Vec<bool>,
+    bumped: Vec<bool>,
 }
 
 impl World {
@@ -208,7 +225,7 @@ impl World {
                 evaluated_call: 0,
             })
             .collect();
-        Self {
+        let mut world = Self {
             arena: Arena::from_config(config),
             plant: config.plant,
             senses: config.senses,
@@ -225,7 +242,19 @@ impl World {
                 moves.sort_by(|a, b| a.at.total_cmp(&b.at));
                 moves
             },
-        }
+            sensing: Grid::default(),
+            scratch: TickScratch::default(),
+        };
+        world.reindex();
+        world
+    }
+
+    /// Sorts the bodies into the sensing grid again, after they moved.
+    fn reindex(&mut self) {
+        let points = &mut self.scratch.points;
+        points.clear();
+        points.extend(self.bodies.iter().map(|b| (b.state.x, b.state.y)));
+        self.sensing.rebuild(points, self.senses.sense_range);
     }
 
     /// The current tick.
@@ -291,26 +320,37 @@ impl World {
             left = (left + self.senses.light_noise_std * n1).max(0.0);
             right = (right + self.senses.light_noise_std * n2).max(0.0);
         }
+        let (x, y) = (body.state.x, body.state.y);
+        let range = self.senses.sense_range;
+        // squared distances order the robots as distances do, without a square root each
+        let reach = range * range;
+        let squared = |p: &Proximity| p.dx * p.dx + p.dy * p.dy;
         let mut neighbours: Vec<Proximity> = self
-            .bodies
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != index)
-            .filter_map(|(j, other)| {
-                let (dx, dy) = (other.state.x - body.state.x, other.state.y - body.state.y);
-                (dx.hypot(dy) <= self.senses.sense_range).then_some(Proximity {
+            .sensing
+            .near(x, y)
+            .filter(|&j| j != index)
+            .map(|j| {
+                let other = &self.bodies[j].state;
+                Proximity {
                     index: j,
-                    dx,
-                    dy,
-                    theta: other.state.theta,
-                })
+                    dx: other.x - x,
+                    dy: other.y - y,
+                    theta: other.theta,
+                }
             })
+            .filter(|p| squared(p) <= reach)
             .collect();
-        neighbours.sort_by(|a, b| {
-            a.dx.hypot(a.dy)
-                .total_cmp(&b.dx.hypot(b.dy))
+        let nearer = |a: &Proximity, b: &Proximity| {
+            squared(a)
+                .total_cmp(&squared(b))
                 .then(a.index.cmp(&b.index))
-        });
+        };
+        // in a crowd only the nearest count: pick them, then sort them alone
+        if neighbours.len() > MAX_NEIGHBOURS {
+            neighbours.select_nth_unstable_by(MAX_NEIGHBOURS - 1, nearer);
+            neighbours.truncate(MAX_NEIGHBOURS);
+        }
+        neighbours.sort_unstable_by(nearer);
         Some(Reading {
             tick: self.tick,
             time: self.time(),
@@ -329,8 +369,8 @@ impl World {
     /// Advances one control tick: physics in RK4 substeps with contacts, then energy, feeding,
     /// home rewards (drawn from `rng`) and the call schedule.
     pub fn advance(&mut self, rng: &mut impl Rng) -> Vec<WorldEvent> {
-        let bumped = self.integrate();
-        self.feed_by_light(bumped);
+        self.integrate();
+        self.feed_by_light();
         self.tick += 1;
         let mut events = Vec::new();
         let raised = self.raise_calls_and_move_lights(&mut events);
@@ -339,50 +379,55 @@ impl World {
     }
 
     /// The tick's physics: RK4 substeps of every present body, each followed by contacts.
-    /// Returns, per body, whether it touched a wall, an obstacle or another body.
-    fn integrate(&mut self) -> Vec<bool> {
+    /// Leaves, per body, whether it touched a wall, an obstacle or another body.
+    fn integrate(&mut self) {
         let dt = 1.0 / self.control_hz / f64::from(self.substeps);
         let radius = self.plant.radius;
-        let movable: Vec<bool> = self.bodies.iter().map(|b| b.present).collect();
-        let mut bumped = vec![false; self.bodies.len()];
+        let TickScratch {
+            contacts,
+            positions,
+            movable,
+            bumped,
+            ..
+        } = &mut self.scratch;
+        movable.clear();
+        movable.extend(self.bodies.iter().map(|b| b.present));
+        bumped.clear();
+        bumped.resize(self.bodies.len(), false);
         for _ in 0..self.substeps {
             for b in self.bodies.iter_mut().filter(|b| b.present) {
                 let speed = b.command.speed.clamp(-self.max_speed, self.max_speed);
                 b.state = rk4_substep(&self.plant, b.state, b.command.torque, speed, dt);
             }
-            let mut positions: Vec<Vector2<f64>> = self
-                .bodies
-                .iter()
-                .map(|b| Vector2::new(b.state.x, b.state.y))
-                .collect();
-            let touched = separate_bodies(&mut positions, &movable, radius);
-            for (i, (b, mut p)) in self.bodies.iter_mut().zip(positions).enumerate() {
+            positions.clear();
+            positions.extend(
+                self.bodies
+                    .iter()
+                    .map(|b| Vector2::new(b.state.x, b.state.y)),
+            );
+            let touched = contacts.separate(positions, movable, radius);
+            for (i, (b, p)) in self.bodies.iter_mut().zip(positions.iter_mut()).enumerate() {
                 if !b.present {
                     continue;
                 }
-                let walls = self.arena.push_out(&mut p, radius);
+                let walls = self.arena.push_out(p, radius);
                 bumped[i] |= walls || touched[i];
                 b.state.x = p.x;
                 b.state.y = p.y;
             }
         }
-        bumped
+        self.reindex();
     }
 
     /// Bump sensors, and energy: decay, and feeding while the light exceeds `L_h`.
-    fn feed_by_light(&mut self, bumped: Vec<bool>) {
+    fn feed_by_light(&mut self) {
         let tick_dt = 1.0 / self.control_hz;
         let threshold = self.senses.happiness_threshold;
-        let lights: Vec<f64> = self
-            .bodies
-            .iter()
-            .map(|b| {
-                let (l, r) = self.eye_lights(&b.state);
-                0.5 * (l + r)
-            })
-            .collect();
-        for ((b, bump), light) in self.bodies.iter_mut().zip(bumped).zip(lights) {
-            b.bump = bump;
+        for i in 0..self.bodies.len() {
+            let (l, r) = self.eye_lights(&self.bodies[i].state);
+            let light = 0.5 * (l + r);
+            let b = &mut self.bodies[i];
+            b.bump = self.scratch.bumped[i];
             b.outcome = None;
             if !b.present {
                 b.fed_by_light = false;
@@ -565,6 +610,7 @@ mod tests {
         let mut w = present_world("[swarm]\nrobots = 2\n[energy]\ninitial = 0.5\n");
         w.bodies[0].state.x = 8.0;
         w.bodies[0].state.y = 7.0;
+        w.reindex();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         for _ in 0..100 {
             w.advance(&mut rng);
@@ -639,6 +685,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         w.bodies[3].state.x = 9.0;
         w.bodies[3].state.y = 9.0;
+        w.reindex();
         let r = w.sense(0, &mut rng).unwrap();
         let ids: Vec<usize> = r.neighbours.iter().map(|n| n.index).collect();
         assert_eq!(ids.len(), 2, "robot 4 is out of range: {ids:?}");
@@ -652,10 +699,44 @@ mod tests {
     }
 
     #[test]
+    fn in_a_crowd_a_robot_senses_the_nearest_a_frame_carries_as_a_look_at_everyone_finds() {
+        let mut w = present_world("[swarm]\nrobots = 64\n");
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for b in &mut w.bodies {
+            b.state.x = rng.random_range(2.0..6.0);
+            b.state.y = rng.random_range(2.0..6.0);
+        }
+        w.reindex();
+        for i in 0..w.bodies.len() {
+            let me = w.bodies[i].state;
+            let mut everyone: Vec<(f64, usize)> = (0..w.bodies.len())
+                .filter(|&j| j != i)
+                .map(|j| {
+                    let o = w.bodies[j].state;
+                    ((o.x - me.x).powi(2) + (o.y - me.y).powi(2), j)
+                })
+                .filter(|&(d, _)| d <= w.senses.sense_range.powi(2))
+                .collect();
+            everyone.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            everyone.truncate(MAX_NEIGHBOURS);
+            let sensed: Vec<usize> = w
+                .sense(i, &mut rng)
+                .unwrap()
+                .neighbours
+                .iter()
+                .map(|n| n.index)
+                .collect();
+            let expected: Vec<usize> = everyone.iter().map(|&(_, j)| j).collect();
+            assert_eq!(sensed, expected, "robot {i}");
+        }
+    }
+
+    #[test]
     fn colliding_robots_bump() {
         let mut w = present_world("[swarm]\nrobots = 2\n");
         w.bodies[1].state.x = w.bodies[0].state.x + 0.15;
         w.bodies[1].state.y = w.bodies[0].state.y;
+        w.reindex();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         w.advance(&mut rng);
         assert!(w.bodies()[0].bump && w.bodies()[1].bump);

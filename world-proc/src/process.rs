@@ -31,6 +31,7 @@ use swarm_config::{ClockMode, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
 use world_engine::attendance::{Attendance, Held};
+use world_engine::latency::{SenseToAct, SenseToActFigures};
 use world_engine::pacing::TickClock;
 use world_engine::recording::{Record, Recorder, RecordingError};
 use world_engine::runner::WorldRunner;
@@ -125,7 +126,13 @@ impl WorldPorts {
         })
     }
 
-    fn publish_status(&self, runner: &WorldRunner, duration: f64, running: bool) {
+    fn publish_status(
+        &self,
+        runner: &WorldRunner,
+        duration: f64,
+        running: bool,
+        (late_ticks, sense_to_act): (u64, SenseToActFigures),
+    ) {
         let world = runner.world();
         let _ = self.status.send_copy(WorldStatus {
             protocol: PROTOCOL_VERSION,
@@ -136,6 +143,10 @@ impl WorldPorts {
             sim_time: world.time(),
             duration,
             sent_ns: monotonic_ns(),
+            late_ticks,
+            answered_ticks: sense_to_act.answered_ticks,
+            sense_to_act_p50_ns: sense_to_act.p50_ns,
+            sense_to_act_p99_ns: sense_to_act.p99_ns,
         });
     }
 
@@ -173,6 +184,7 @@ struct World<'a> {
     /// The tick's answers were waited for on the listener, which saw any signal.
     waited: bool,
     last_status: Instant,
+    sense_to_act: SenseToAct,
 }
 
 /// Runs the world until the configured duration has passed or SIGINT/SIGTERM arrives.
@@ -221,6 +233,7 @@ pub fn run(options: WorldOptions) -> Result<WorldReport, WorldError> {
         stopped_by_signal: false,
         waited: false,
         last_status: Instant::now(),
+        sense_to_act: SenseToAct::default(),
     };
     info!(robots, swarm = %options.swarm, clock = ?config.swarm.clock, "world up, waiting for robots");
     world.await_robots(options.startup_timeout)?;
@@ -244,13 +257,21 @@ impl World<'_> {
             .drain_heartbeats(&mut self.attendance, &self.liveness, now);
     }
 
+    /// Tells observers how far the world is, and whether it still runs.
+    fn publish_status(&mut self, running: bool) {
+        let late = self.clock.late_ticks();
+        let duration = self.config.swarm.duration;
+        let figures = self.sense_to_act.figures(monotonic_ns(), !running);
+        self.ports
+            .publish_status(&self.runner, duration, running, (late, figures));
+    }
+
     /// Waits for every robot's first heartbeat, or for the startup timeout.
     fn await_robots(&mut self, timeout: Duration) -> Result<(), WorldError> {
         let started = Instant::now();
         loop {
             self.drain_heartbeats();
-            self.ports
-                .publish_status(&self.runner, self.config.swarm.duration, true);
+            self.publish_status(true);
             // heard, and seen alive by a listing: else a listing taken just before a robot's
             // node was made would keep it out of tick 0
             let liveness = &self.liveness;
@@ -329,11 +350,15 @@ impl World<'_> {
         // lockstep ticks follow the answers; only real-time ones keep a schedule
         let due = self.clock.next_due(start.elapsed()).map(|d| start + d);
         let wake = self.config.swarm.wait == WaitMode::Event;
+        let frames_from = monotonic_ns();
         let mut pending = self.ports.send_frames(&mut self.runner, wake);
+        self.sense_to_act
+            .frames_out(frames_from, !pending.is_empty());
         match due {
             Some(due) => self.await_due(&mut pending, due)?,
             None => self.await_answers(&mut pending)?,
         }
+        self.sense_to_act.tick_over();
         self.end_tick(tick)
     }
 
@@ -344,8 +369,7 @@ impl World<'_> {
         }
         if self.last_status.elapsed() >= STATUS_PERIOD {
             self.last_status = Instant::now();
-            self.ports
-                .publish_status(&self.runner, self.config.swarm.duration, true);
+            self.publish_status(true);
         }
         Ok(())
     }
@@ -356,9 +380,13 @@ impl World<'_> {
     fn await_due(&mut self, pending: &mut Vec<RobotId>, due: Instant) -> Result<(), WorldError> {
         loop {
             let ports = &mut self.ports;
-            ports
+            let sent = ports
                 .inbox
                 .take_answers(&ports.links, pending, &mut self.runner, false);
+            // a real-time world looks for answers only now and then: what counts is when the
+            // last one was published
+            self.sense_to_act
+                .answers_in(pending.is_empty(), Some(sent), monotonic_ns());
             let now = Instant::now();
             if now >= due {
                 return Ok(());
@@ -383,6 +411,8 @@ impl World<'_> {
             ports
                 .inbox
                 .take_answers(&ports.links, pending, &mut self.runner, true);
+            self.sense_to_act
+                .answers_in(pending.is_empty(), None, monotonic_ns());
             if pending.is_empty() {
                 return Ok(());
             }
@@ -428,14 +458,12 @@ impl World<'_> {
             }
         }
         // every tick: observers (a fault injector) act on the simulated time
-        self.ports
-            .publish_status(&self.runner, self.config.swarm.duration, true);
+        self.publish_status(true);
         Ok(())
     }
 
     fn finish(mut self, wall: Duration) -> Result<WorldReport, WorldError> {
-        self.ports
-            .publish_status(&self.runner, self.config.swarm.duration, false);
+        self.publish_status(false);
         let world = self.runner.world();
         if let Some(r) = self.recorder.as_mut() {
             r.write(&Record::End {
@@ -450,6 +478,8 @@ impl World<'_> {
             wall_s = wall.as_secs_f64(),
             late_ticks = self.clock.late_ticks(),
             unverified = self.ports.inbox.unverified,
+            sense_to_act = ?self.sense_to_act.report(),
+            cpu_s = ipc_types::process::cpu_seconds(),
             "world stopped"
         );
         let summary = self.runner.stats().summary();
@@ -460,6 +490,7 @@ impl World<'_> {
             real_time_factor: summary.sim_time / wall.as_secs_f64().max(1e-9),
             stopped_by_signal: self.stopped_by_signal,
             late_ticks: self.clock.late_ticks(),
+            sense_to_act: self.sense_to_act.report(),
             robots: summary.robots,
         })
     }
@@ -532,15 +563,16 @@ impl Inbox {
         }
     }
 
-    /// Takes the answers that have arrived; a robot whose answer was taken is no longer
-    /// pending.
+    /// Takes the answers that have arrived; a robot whose answer to this tick was taken is no
+    /// longer pending. Returns the latest publication stamp among those answers (0: none).
     fn take_answers(
         &mut self,
         links: &[RobotLink],
         pending: &mut Vec<RobotId>,
         runner: &mut WorldRunner,
         lockstep: bool,
-    ) {
+    ) -> u64 {
+        let mut latest_sent_ns = 0;
         for l in links {
             for _ in 0..SAMPLES_PER_PASS {
                 let Ok(Some(sample)) = l.actuations.receive() else {
@@ -551,13 +583,20 @@ impl Inbox {
                 if a.robot_id != l.id.get() || !self.verified(origin, &a) {
                     continue;
                 }
+                // an answer to an earlier tick still commands (in real time) but does not
+                // answer this one
+                let this_tick = a.tick == runner.world().tick();
                 match runner.answer(&a, lockstep) {
-                    Ok(true) => pending.retain(|&p| p != l.id),
-                    Ok(false) => {}
+                    Ok(true) if this_tick => {
+                        pending.retain(|&p| p != l.id);
+                        latest_sent_ns = latest_sent_ns.max(a.sent_ns);
+                    }
+                    Ok(_) => {}
                     Err(why) => warn!(robot = l.id.get(), tick = a.tick, %why, "refused an answer"),
                 }
             }
         }
+        latest_sent_ns
     }
 }
 
