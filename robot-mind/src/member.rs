@@ -16,8 +16,10 @@ use ipc_types::messages::{
     ActuationFrame, GroupBroadcast, Heartbeat, PROTOCOL_VERSION, RelayFrame, RoundReport,
     SensorFrame, Status,
 };
+use swarm_config::SwarmConfig;
 
-use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected};
+use crate::brain::{Brain, MemberRole, Output, PeerBeat, Rejected, Start, brain_with_seed};
+use crate::mind::RobotState;
 use crate::persist::{Journal, PersistError, Store, memory_digest};
 use crate::wire::{
     actuation_frame, broadcast_frame, broadcast_msg, relay_frame, relay_msg, round_report,
@@ -160,6 +162,23 @@ impl<S: Store> Member<S> {
             frames: 0,
             frame_times: FrameTimes::default(),
         }
+    }
+
+    /// Robot `id` of the swarm `config` describes, as its process builds it: its brain from
+    /// `state`, with moods drawn from `mood_seed`, heartbeating every `liveness.heartbeat_ms`.
+    /// The robot process and the replay of its flight record both build it here, so that the
+    /// replay is of the same member.
+    pub fn of_robot(
+        config: &SwarmConfig,
+        id: RobotId,
+        (state, journal): (RobotState, Option<Journal<S>>),
+        start: Start,
+        mood_seed: u64,
+        me: Incarnation,
+    ) -> Self {
+        let brain = brain_with_seed(config, id, state, start, mood_seed);
+        let heartbeat_ns = config.liveness.heartbeat_ms.saturating_mul(1_000_000);
+        Self::new(brain, journal, config.swarm.robots, me, heartbeat_ns)
     }
 
     /// Its brain.
@@ -402,6 +421,12 @@ impl<S: Store> Member<S> {
             sent_ns: now_ns,
         };
         self.outbox.push_back(Transmit::Heartbeat(Box::new(hb)));
+    }
+
+    /// Whether [`Member::poll_transmit`] has anything to do: a frame queued, or the pivot's
+    /// own step waiting for its broadcast to go out. When not, a poll changes nothing.
+    pub fn transmit_pending(&self) -> bool {
+        !self.outbox.is_empty() || self.settle_when_sent
     }
 
     /// The next frame to publish, in order. The pivot's own step for a round it closed comes

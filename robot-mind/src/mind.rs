@@ -127,6 +127,32 @@ pub enum Activity {
     Follow = 4,
 }
 
+impl Activity {
+    /// The activity of wire code `code`, if it is one.
+    pub fn from_code(code: u8) -> Option<Activity> {
+        [
+            Activity::Wander,
+            Activity::SeekLight,
+            Activity::GoHome,
+            Activity::Escape,
+            Activity::Follow,
+        ]
+        .into_iter()
+        .find(|a| *a as u8 == code)
+    }
+
+    /// Its name, for people.
+    pub fn name(self) -> &'static str {
+        match self {
+            Activity::Wander => "wander",
+            Activity::SeekLight => "seek light",
+            Activity::GoHome => "go home",
+            Activity::Escape => "escape",
+            Activity::Follow => "follow",
+        }
+    }
+}
+
 /// A robot's place in its formation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum GroupRole {

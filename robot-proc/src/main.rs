@@ -38,6 +38,10 @@ struct Cli {
     /// epoch: the robot waits to be taken into the roster.
     #[arg(long)]
     rejoin: bool,
+    /// Write the robot's flight record under this directory: every message and clock reading
+    /// it acted on and what it answered, which `swarm replay` checks against the same code.
+    #[arg(long)]
+    flight_dir: Option<PathBuf>,
     /// Log format on stderr: human or json (filter with RUST_LOG).
     #[arg(long, default_value = "human")]
     log_format: LogFormat,
@@ -59,6 +63,7 @@ fn main() -> ExitCode {
         swarm: cli.swarm,
         id: cli.id,
         state_dir: cli.state_dir,
+        flight_dir: cli.flight_dir,
         start: if cli.rejoin {
             Start::Rejoin
         } else {

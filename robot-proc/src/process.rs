@@ -25,11 +25,12 @@ use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
 use crate::liveness::{BackgroundListing, alive_robots};
-use robot_mind::brain::{Rejected, Start, brain_for};
+use flight::{FlightError, FlightWriter, Header, RecordedMember, StateFiles, state_files};
+use robot_mind::brain::{Rejected, Start, mood_seed};
 use robot_mind::member::{Incarnation, Member, Transmit};
 use robot_mind::memory::ConceptualMemory;
 use robot_mind::mind::RobotState;
-use robot_mind::persist::{DirStore, Journal, PersistError};
+use robot_mind::persist::{DirStore, Journal, PersistError, robot_dir};
 use robot_mind::wire::stamp_own_hop;
 
 /// Longest single wait: a lost wake-up costs at most this much.
@@ -61,6 +62,8 @@ pub struct RobotOptions {
     pub state_dir: Option<PathBuf>,
     /// With the swarm at its launch, or into a swarm already under way.
     pub start: Start,
+    /// Where it writes its flight record (`robot-<id>-<started ns>.flight`); `None` writes none.
+    pub flight_dir: Option<PathBuf>,
 }
 
 /// How a robot's life went.
@@ -94,6 +97,9 @@ pub enum RobotError {
     /// The thread that lists the swarm's nodes could not be started.
     #[error("could not start the liveness listing thread")]
     Liveness(#[source] std::io::Error),
+    /// Its state directory could not be read for its flight record.
+    #[error(transparent)]
+    Flight(#[from] FlightError),
 }
 
 impl RobotError {
@@ -330,7 +336,7 @@ impl<'n> Ports<'n> {
     }
 
     /// Publishes everything the member has for the ports, in its order.
-    fn publish_all(&mut self, member: &mut Member<DirStore>) -> Result<(), PersistError> {
+    fn publish_all(&mut self, member: &mut RecordedMember<DirStore>) -> Result<(), PersistError> {
         while let Some(t) = member.poll_transmit(monotonic_ns())? {
             self.publish(t);
         }
@@ -339,7 +345,10 @@ impl<'n> Ports<'n> {
 
     /// Hands the round's traffic to the member, each message's outcome published at once:
     /// broadcasts, relays, then sensor frames.
-    fn take_round_traffic(&mut self, member: &mut Member<DirStore>) -> Result<(), PersistError> {
+    fn take_round_traffic(
+        &mut self,
+        member: &mut RecordedMember<DirStore>,
+    ) -> Result<(), PersistError> {
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.broadcast_in.receive() else {
                 break;
@@ -382,7 +391,7 @@ impl<'n> Ports<'n> {
     }
 
     /// Hands the peers' heartbeats to the member.
-    fn take_heartbeats(&mut self, member: &mut Member<DirStore>) {
+    fn take_heartbeats(&mut self, member: &mut RecordedMember<DirStore>) {
         for _ in 0..SAMPLES_PER_PASS {
             let Ok(Some(sample)) = self.heartbeat_in.receive() else {
                 break;
@@ -396,9 +405,9 @@ impl<'n> Ports<'n> {
 }
 
 /// Logs a message the member dropped: the first ten, then at every power of two.
-fn report_drop(member: &Member<DirStore>, dropped: Option<Rejected>, what: &str) {
+fn report_drop(member: &RecordedMember<DirStore>, dropped: Option<Rejected>, what: &str) {
     if let Some(why) = dropped {
-        let n = member.drops().total;
+        let n = member.member().drops().total;
         if n <= 10 || n.is_power_of_two() {
             warn!(%why, dropped = n, "dropped a {what}");
         }
@@ -453,6 +462,7 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     // the lock first: a second robot-N must not touch the live one's journal
     let _lock = ns.lock_process(&name)?;
     // memory before IPC: a robot that cannot restore what it learned leaves no node behind
+    let kept = kept_files(&options, id)?;
     let (journal, state) = restore(&options, id)?;
     ns.adopt_as_global()?;
     // a killed predecessor's ports are freed by the world; take them only once they are
@@ -465,40 +475,95 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     }
     let node = ns.create_node(&name)?;
     let mut ports = Ports::open(&node, &ns, config, id)?;
-    let brain = brain_for(config, id, state, options.start);
+    let seed = mood_seed(config, id);
     let me = Incarnation {
         pid: std::process::id(),
         started_ns: monotonic_ns(),
     };
-    let heartbeat_ns = config.liveness.heartbeat_ms.saturating_mul(1_000_000);
-    let mut member = Member::new(brain, journal, config.swarm.robots, me, heartbeat_ns);
+    // a robot that cannot keep its record still runs: its record matters less than its work
+    let flight = start_flight(&options, kept, me, seed).unwrap_or_else(|e| {
+        let e = anyhow::Error::from(e);
+        warn!("runs without a flight record: {e:#}");
+        None
+    });
+    let member = Member::of_robot(config, id, (state, journal), options.start, seed, me);
+    let mut member = RecordedMember::new(member, flight);
     let listing =
         BackgroundListing::spawn(ns.clone(), LIVENESS_PERIOD).map_err(RobotError::Liveness)?;
     info!(id = id.get(), swarm = %options.swarm, start = ?options.start, "robot up");
     serve(&mut member, &mut ports, &listing, &ns)?;
     member.leave(monotonic_ns())?;
     ports.publish_all(&mut member)?;
-    let c = member.brain().counters();
+    member.close();
+    warn_if_unrecorded(&mut member);
+    let m = member.member();
+    let c = m.brain().counters();
     info!(
         id = id.get(),
-        frames = member.frames(),
+        frames = m.frames(),
         rounds = c.rounds,
         round_timeouts = c.timeouts,
         resyncs = c.resyncs,
-        dropped = member.drops().total,
-        p_exp_light = member.brain().state().conceptual.p_exp_light(),
+        dropped = m.drops().total,
+        p_exp_light = m.brain().state().conceptual.p_exp_light(),
+        cpu_s = ipc_types::process::cpu_seconds(),
         "robot stopped"
     );
     Ok(RobotRun {
-        frames: member.frames(),
-        dropped: member.drops().total,
-        memory: member.brain().state().conceptual.clone(),
+        frames: m.frames(),
+        dropped: m.drops().total,
+        memory: m.brain().state().conceptual.clone(),
     })
+}
+
+/// The files of the robot's state directory before it restores from them, when its flight
+/// is recorded: the replay restores from the same bytes.
+fn kept_files(options: &RobotOptions, id: RobotId) -> Result<Option<StateFiles>, RobotError> {
+    match (&options.flight_dir, &options.state_dir) {
+        (Some(_), Some(state)) => Ok(Some(state_files(&robot_dir(state, id))?)),
+        _ => Ok(None),
+    }
+}
+
+/// Opens the robot's flight record, if it keeps one.
+fn start_flight(
+    options: &RobotOptions,
+    kept: Option<StateFiles>,
+    me: Incarnation,
+    mood_seed: u64,
+) -> Result<Option<FlightWriter>, RobotError> {
+    let Some(dir) = &options.flight_dir else {
+        return Ok(None);
+    };
+    let unix_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+    let header = Header {
+        format: flight::log::FORMAT_VERSION,
+        protocol: ipc_types::messages::PROTOCOL_VERSION,
+        robot: options.id,
+        rejoin: options.start == Start::Rejoin,
+        pid: me.pid,
+        started_ns: me.started_ns,
+        started_unix_ns: unix_ns,
+        mood_seed,
+        config_toml: options.config.to_toml(),
+        state: options.state_dir.as_ref().map(|_| kept.unwrap_or_default()),
+    };
+    Ok(Some(FlightWriter::create_in(dir, &header)?))
+}
+
+/// Says once that the flight record stopped, and why; the robot goes on without it.
+fn warn_if_unrecorded(member: &mut RecordedMember<DirStore>) {
+    if let Some(e) = member.take_error() {
+        let e = anyhow::Error::from(e);
+        warn!("its flight record stopped, the robot goes on unrecorded: {e:#}");
+    }
 }
 
 /// The robot's loop, until SIGINT or SIGTERM.
 fn serve(
-    member: &mut Member<DirStore>,
+    member: &mut RecordedMember<DirStore>,
     ports: &mut Ports<'_>,
     listing: &BackgroundListing,
     ns: &Namespace,
@@ -543,6 +608,7 @@ fn serve(
         }
         member.handle_timeout(monotonic_ns())?;
         ports.publish_all(member)?;
+        warn_if_unrecorded(member);
     }
 }
 

@@ -27,8 +27,8 @@ use formation::{
     MemberSet, Pose2, RelayFold, RobotId, Roster, RoundInputs, RoundOutcome, close_round,
     slot_error, slot_offset,
 };
-use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
+use rand::{Rng as _, SeedableRng};
 use serde::{Deserialize, Serialize};
 use swarm_config::{MoodSource, SwarmConfig, derive_seed};
 
@@ -397,13 +397,27 @@ pub struct Brain {
 
 /// The brain of robot `id` with a seeded (or, when asked, OS-entropy) generator.
 pub fn brain_for(config: &SwarmConfig, id: RobotId, state: RobotState, start: Start) -> Brain {
-    let rng = match config.swarm.mood_source {
-        MoodSource::Seeded => {
-            ChaCha8Rng::seed_from_u64(derive_seed(config.swarm.seed, u64::from(id.get())))
-        }
-        MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>(),
-    };
-    Brain::new(id, config, state, start, rng)
+    brain_with_seed(config, id, state, start, mood_seed(config, id))
+}
+
+/// The brain of robot `id` whose moods are drawn from `seed` ([`mood_seed`]).
+pub fn brain_with_seed(
+    config: &SwarmConfig,
+    id: RobotId,
+    state: RobotState,
+    start: Start,
+    seed: u64,
+) -> Brain {
+    Brain::new(id, config, state, start, ChaCha8Rng::seed_from_u64(seed))
+}
+
+/// The seed of robot `id`'s moods: derived from `swarm.seed`, or drawn from the OS when
+/// `swarm.mood_source` asks for entropy. A process that records it can be replayed either way.
+pub fn mood_seed(config: &SwarmConfig, id: RobotId) -> u64 {
+    match config.swarm.mood_source {
+        MoodSource::Seeded => derive_seed(config.swarm.seed, u64::from(id.get())),
+        MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>().next_u64(),
+    }
 }
 
 /// The roster of `id` alone, in no epoch.
