@@ -63,6 +63,8 @@ pub struct ProfileOptions {
     pub sweep: bool,
     /// Write a Chrome/Perfetto trace of the swarm's first rounds here.
     pub trace: Option<PathBuf>,
+    /// The swarm's robots keep their flight records, as a launch's do (its cost, measured).
+    pub flight_record: bool,
 }
 
 impl Default for ProfileOptions {
@@ -81,6 +83,7 @@ impl Default for ProfileOptions {
             warmup: 200,
             sweep: false,
             trace: None,
+            flight_record: false,
         }
     }
 }
@@ -458,9 +461,11 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     let ns = ipc_types::Namespace::new(&id)?;
     let observer = Observer::attach(&ns, "observer-profile", options.robots)?;
     let stats = observer.round_reports()?;
-    // no recording: the profile measures the rounds, not what the robots did
+    // no world recording: the profile measures the rounds, not what the robots did; flight
+    // records only when asked, to measure what they cost
     let spec = SwarmSpec {
         record: None,
+        flights: options.flight_record.then(|| dir.flights()),
         ..dir.spec(&id, options.robots, None)
     };
     let mut running = RunningSwarm::launch(Programs::beside_this_program()?, spec)?;

@@ -227,16 +227,6 @@ pub enum FromRunError {
         /// Robots in the recording.
         robots: usize,
     },
-    /// The run is too short for the visits Fig. 4 asks for.
-    #[error(
-        "the robots visited their most-visited place at most {have} times each; Fig. 4 needs {need} (run longer, or near the light)"
-    )]
-    TooFewVisits {
-        /// Visits every robot made.
-        have: u32,
-        /// Visits asked for (`figures.response_visits`).
-        need: u32,
-    },
     /// A recorded gain was not finite.
     #[error(transparent)]
     Fold(#[from] FoldError),
@@ -245,6 +235,18 @@ pub enum FromRunError {
 /// Gains after each visit, by place, by robot.
 type GainsByVisit = std::collections::BTreeMap<u32, PlaceGains>;
 type GainsByPlace = std::collections::BTreeMap<(i32, i32), GainsByVisit>;
+
+/// Where the figures of a run were drawn from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunPlace {
+    /// The place every robot visited most.
+    pub place: (i32, i32),
+    /// The visits every robot made there.
+    pub visits: u32,
+    /// Of `figures.response_visits`, those the robots did not reach there: Fig. 4 leaves
+    /// them out.
+    pub missing: Vec<u32>,
+}
 
 /// Fig. 3 from a run: the place, its points, and the visits every robot made there.
 pub type RunGains = ((i32, i32), Vec<GainPoint>, u32);
@@ -392,22 +394,20 @@ impl FigureData {
     }
 
     /// Figs. 3 and 4 from a recording (Fig. 2 stays empty): gains learned at the place every
-    /// robot visited most, and the heading responses their group's gains give.
+    /// robot visited most, and the heading responses their group's gains give at each of
+    /// `figures.response_visits` the robots reached there.
     pub fn from_run(
         config: &SwarmConfig,
         records: &[world_engine::recording::Record],
-    ) -> Result<(Self, (i32, i32)), FromRunError> {
+    ) -> Result<(Self, RunPlace), FromRunError> {
         let (place, gains, visits) = gains_from_run(config, records)?;
-        let need = config
+        let missing = config
             .figures
             .response_visits
             .iter()
             .copied()
-            .max()
-            .unwrap_or(1);
-        if visits < need {
-            return Err(FromRunError::TooFewVisits { have: visits, need });
-        }
+            .filter(|&v| v > visits)
+            .collect();
         Ok((
             Self {
                 seed: config.swarm.seed,
@@ -415,7 +415,11 @@ impl FigureData {
                 responses: heading_responses(config, &gains),
                 gains,
             },
-            place,
+            RunPlace {
+                place,
+                visits,
+                missing,
+            },
         ))
     }
 

@@ -386,13 +386,20 @@ pub fn figures_command(
     let mut files = write_figures(&data, &out, "", "from the model")?;
     print_figure_summary(&FigureSummary::of(&data));
     if let (Some((_, records)), Some(dir)) = (&run, &from_run) {
-        let (run_data, place) = FigureData::from_run(&config, records)
+        let (run_data, at) = FigureData::from_run(&config, records)
             .with_context(|| format!("drawing the figures of {}", dir.display()))?;
-        let source = format!("run {} (place {place:?})", dir.display());
+        let (place, visits) = (at.place, at.visits);
+        let source = format!("run {} (place {place:?}, {visits} visits)", dir.display());
         files.extend(write_figures(&run_data, &out, "run_", &source)?);
         say(format_args!(
-            "\nFrom the run, at the place every robot visited most, {place:?}:"
+            "\nFrom the run, at the place every robot visited most, {place:?} ({visits} visits each):"
         ));
+        if !at.missing.is_empty() {
+            say(format_args!(
+                "  the robots made {visits} visits there, so Fig. 4 leaves out visits {:?} of figures.response_visits (a longer run reaches them)",
+                at.missing
+            ));
+        }
         print_figure_summary(&FigureSummary::of(&run_data));
     }
     say(format_args!("\nwritten:"));

@@ -15,7 +15,7 @@ use ipc_types::services::{Receiver, Sender};
 use serde::Serialize;
 use swarm_config::{ClockMode, SwarmConfig};
 use world_engine::recording::{Record, read_recording_until_damage};
-use world_engine::stats::{RobotSummary, RunStats};
+use world_engine::stats::{RobotSummary, RunStats, SenseToActReport};
 
 use crate::faults::{Injector, ThisHost};
 use crate::rounds::{Percentiles, RoundTracker};
@@ -64,6 +64,8 @@ pub struct LaunchOptions {
     pub credentials: Option<PathBuf>,
     /// Plain TCP between the hosts' gateways: no credentials asked, none shown.
     pub insecure: bool,
+    /// No flight records and no `run.mcap` (the world's recording is still written).
+    pub no_flight_record: bool,
 }
 
 /// One process's resources.
@@ -105,6 +107,9 @@ pub struct LaunchSummary {
     /// Real-time ticks the world started more than half a period late, moving its schedule
     /// on (0 in lockstep).
     pub late_ticks: u64,
+    /// From the world's first frame of a tick to its last answer (taken in lockstep, published
+    /// in real time), as the world timed it.
+    pub sense_to_act: Option<SenseToActReport>,
     /// Whether Ctrl-C (or SIGTERM) ended it early.
     pub interrupted: bool,
     /// Per robot.
@@ -129,6 +134,36 @@ pub struct LaunchSummary {
     pub given_up: Vec<RobotId>,
     /// Where the recording stopped being readable, if it did (a world killed mid-write).
     pub recording_damage: Option<String>,
+    /// What `run.mcap` holds.
+    pub mcap: Option<McapWritten>,
+    /// Why `run.mcap` could not be written, if it could not.
+    pub mcap_error: Option<String>,
+}
+
+/// The run's MCAP file, as the launch wrote it.
+#[derive(Debug, Clone, Serialize)]
+pub struct McapWritten {
+    /// Its size.
+    pub bytes: u64,
+    /// Messages in it.
+    pub messages: u64,
+    /// Its channels and their messages.
+    pub channels: Vec<swarm_export::ChannelCount>,
+    /// Seconds writing it took, after the run.
+    pub export_s: f64,
+}
+
+/// Writes the run's MCAP file from what its processes recorded.
+fn write_mcap(out: &RunDir) -> Result<McapWritten, String> {
+    let started = Instant::now();
+    let s = swarm_export::export_run(out.path())
+        .map_err(|e| format!("{:#}", anyhow::Error::from(e)))?;
+    Ok(McapWritten {
+        bytes: s.bytes,
+        messages: s.messages,
+        channels: s.channels,
+        export_s: started.elapsed().as_secs_f64(),
+    })
 }
 
 /// The decision rounds of a launch, as their members reported them.
@@ -311,6 +346,8 @@ struct Watched {
     given_up: Vec<RobotId>,
     /// Whether the world ran on this host (else there is no recording here).
     world_here: bool,
+    /// Whether the robots kept flight records (and so the run gets its `run.mcap`).
+    flight_records: bool,
 }
 
 /// The fault plan of `options`, checked against the swarm's size.
@@ -349,6 +386,7 @@ fn prepare(
     Ok(SwarmSpec {
         record: world_here.then(|| out.recording()),
         report: world_here.then(|| out.world_report()),
+        flights: (!options.no_flight_record).then(|| out.flights()),
         host,
         ..spec
     })
@@ -562,6 +600,7 @@ impl Watched {
             last_tick: 0,
             given_up: Vec::new(),
             world_here: spec.runs_world(),
+            flight_records: spec.flights.is_some(),
         }
     }
 }
@@ -761,6 +800,11 @@ fn summarize(
     if !records.is_empty() {
         write_trajectory(&out.trajectory(), config, &paths_of(&records))?;
     }
+    let (mcap, mcap_error) = match w.flight_records.then(|| write_mcap(out)) {
+        Some(Ok(m)) => (Some(m), None),
+        Some(Err(e)) => (None, Some(e)),
+        None => (None, None),
+    };
     Ok(LaunchSummary {
         swarm,
         seed: config.swarm.seed,
@@ -772,6 +816,7 @@ fn summarize(
         wall_s: world_report.as_ref().map_or(0.0, |r| r.wall_s),
         real_time_factor: world_report.as_ref().map_or(0.0, |r| r.real_time_factor),
         late_ticks: world_report.as_ref().map_or(0, |r| r.late_ticks),
+        sense_to_act: world_report.as_ref().and_then(|r| r.sense_to_act),
         interrupted: w.interrupted,
         per_robot: run.map(|r| r.robots).unwrap_or_default(),
         processes,
@@ -787,6 +832,8 @@ fn summarize(
         world_died,
         given_up: w.given_up,
         recording_damage: damage.map(|e| e.to_string()),
+        mcap,
+        mcap_error,
     })
 }
 
@@ -874,6 +921,22 @@ pub fn print_launch_summary(out: &Path, s: &LaunchSummary) {
             say!("  {f}");
         }
     }
+    if out.join(flight::run::FLIGHT_DIR).exists() {
+        say!(
+            "  flight/ (each robot's flight record; `swarm replay {}` runs them again)",
+            out.display()
+        );
+    }
+    if let Some(m) = &s.mcap {
+        say!(
+            "  run.mcap ({:.1} MiB, {} channels; open it in Foxglove)",
+            m.bytes as f64 / (1024.0 * 1024.0),
+            m.channels.len()
+        );
+    }
+    if let Some(e) = &s.mcap_error {
+        say!("run.mcap was not written: {e}");
+    }
 }
 
 /// The decision rounds, faults, leads and how the run ended.
@@ -890,6 +953,16 @@ fn print_rounds_and_faults(s: &LaunchSummary) {
             relay.p50
         ),
         _ => say!("decision rounds: none (a lone robot decides alone)"),
+    }
+    if let Some(t) = &s.sense_to_act {
+        say!(
+            "sense to act (a tick's first frame to the world's last answer): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} ticks ({} gone on without an answer)",
+            t.p50_us,
+            t.p99_us,
+            t.max_us,
+            t.answered_ticks,
+            t.unanswered_ticks
+        );
     }
     if !s.faults.is_empty() {
         say!("faults and restarts:");

@@ -26,3 +26,5 @@ pub mod observer;
 pub mod rounds;
 pub mod run_dir;
 pub mod supervise;
+pub mod tap;
+pub mod top;

@@ -7,7 +7,9 @@
 use std::cell::RefCell;
 
 use iceoryx2::node::Node;
-use ipc_types::messages::{GroupBroadcast, Heartbeat, Note, RoundReport, WorldStatus};
+use ipc_types::messages::{
+    ActuationFrame, GroupBroadcast, Heartbeat, Note, RoundReport, WorldStatus,
+};
 use ipc_types::services::{self, Receiver, Sender, ServiceLimits};
 use ipc_types::{Claimed, Holders, IpcError, Namespace, Transport};
 
@@ -62,14 +64,24 @@ impl Observer {
         services::receiver(&services::stats(&self.node, &self.limits)?)
     }
 
+    /// A subscriber to robot `robot`'s answers to the world.
+    pub fn actuations(&self, robot: u16) -> Result<Receiver<ActuationFrame>, IpcError> {
+        services::receiver(&services::actuation(&self.node, &self.limits, robot)?)
+    }
+
+    /// A subscriber to the notes published into the world's recording.
+    pub fn notes_taken(&self) -> Result<Receiver<Note>, IpcError> {
+        services::receiver(&services::notes(&self.node, &self.limits)?)
+    }
+
     /// A publisher of notes into the world's recording.
     pub fn notes(&self) -> Result<Sender<Note>, IpcError> {
         services::sender(&services::notes(&self.node, &self.limits)?)
     }
 
-    /// The samples waiting in `rx` that the identity each claims ([`Claimed`]) published, in
-    /// order; the others are dropped.
-    pub fn take<T>(&self, rx: &Receiver<T>) -> Vec<T>
+    /// Every sample waiting in `rx`, in order, with who published it: the identity it claims
+    /// when its publisher holds it, else [`ipc_types::Origin::Unknown`].
+    pub fn take_with_origin<T>(&self, rx: &Receiver<T>) -> Vec<(T, ipc_types::Origin)>
     where
         T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Claimed + 'static,
     {
@@ -79,13 +91,22 @@ impl Observer {
             let Ok(Some(sample)) = rx.receive() else {
                 break;
             };
-            let verified = sample
-                .claimed()
-                .is_none_or(|claim| holders.origin_of(sample.origin(), claim) == claim);
-            if verified {
-                out.push(*sample);
-            }
+            let from = holders.sender_of(sample.origin(), &*sample);
+            out.push((*sample, from));
         }
         out
+    }
+
+    /// The samples waiting in `rx` that the identity each claims ([`Claimed`]) published, in
+    /// order; the others are dropped.
+    pub fn take<T>(&self, rx: &Receiver<T>) -> Vec<T>
+    where
+        T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Claimed + 'static,
+    {
+        self.take_with_origin(rx)
+            .into_iter()
+            .filter(|(s, from)| s.claimed().is_none_or(|claim| *from == claim))
+            .map(|(s, _)| s)
+            .collect()
     }
 }

@@ -177,6 +177,12 @@ impl RoundTracker {
         &self.done
     }
 
+    /// The rounds completed since the last take, in order; a watcher that keeps only recent
+    /// rounds takes them so that they are not kept here as well.
+    pub fn take_complete(&mut self) -> Vec<RoundTiming> {
+        std::mem::take(&mut self.done)
+    }
+
     /// Rounds some member never reported (its report was lost, or it left).
     pub fn incomplete(&self) -> usize {
         self.open.len()

@@ -9,8 +9,8 @@ use world_engine::stats::WorldReport;
 
 use crate::supervise::SwarmSpec;
 
-/// A run's directory: `config.toml`, `recording.bin`, `world-report.json`, `summary.json`,
-/// `trajectory.png`, `logs/` and `state/`.
+/// A run's directory: `config.toml`, `recording.bin`, `run.mcap`, `world-report.json`,
+/// `summary.json`, `trajectory.png`, `logs/`, `flight/` and `state/`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunDir {
     root: PathBuf,
@@ -29,12 +29,17 @@ impl RunDir {
 
     /// The configuration every process of the run loads.
     pub fn config(&self) -> PathBuf {
-        self.root.join("config.toml")
+        self.root.join(flight::run::CONFIG)
     }
 
     /// The world's recording.
     pub fn recording(&self) -> PathBuf {
-        self.root.join("recording.bin")
+        self.root.join(flight::run::RECORDING)
+    }
+
+    /// The robots' flight records, one file per robot process.
+    pub fn flights(&self) -> PathBuf {
+        self.root.join(flight::run::FLIGHT_DIR)
     }
 
     /// The world's closing report.
@@ -97,6 +102,7 @@ impl RunDir {
             config: self.config(),
             robots,
             record: Some(self.recording()),
+            flights: Some(self.flights()),
             report: Some(self.world_report()),
             logs: Some(self.logs()),
             startup_timeout: 30.0,

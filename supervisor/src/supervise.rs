@@ -131,6 +131,8 @@ pub struct SwarmSpec {
     pub robots: u16,
     /// Where the world writes its recording.
     pub record: Option<PathBuf>,
+    /// Where each robot writes its flight record; `None` writes none.
+    pub flights: Option<PathBuf>,
     /// Where the world writes its closing report (JSON).
     pub report: Option<PathBuf>,
     /// Directory of the per-process logs; `None` discards them.
@@ -657,6 +659,9 @@ impl RunningSwarm {
         cmd.arg("--id").arg(id.get().to_string());
         if let Some(state) = &self.spec.state {
             cmd.arg("--state-dir").arg(state);
+        }
+        if let Some(dir) = &self.spec.flights {
+            cmd.arg("--flight-dir").arg(dir);
         }
         if self.started[slot] {
             cmd.arg("--rejoin");

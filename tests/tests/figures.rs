@@ -108,3 +108,49 @@ fn a_bad_configuration_is_one_clear_line_and_writes_nothing() -> anyhow::Result<
     assert!(!out_dir.exists());
     Ok(())
 }
+
+#[test]
+fn a_short_run_draws_the_visits_it_has_and_says_which_it_leaves_out() -> anyhow::Result<()> {
+    let scratch = Scratch::new("short-figures")?;
+    let run = scratch.path().join("run");
+    let launched = program("swarm")?
+        .args([
+            "launch",
+            "--quiet",
+            "--duration",
+            "60",
+            "--no-flight-record",
+            "--out",
+        ])
+        .arg(&run)
+        .output()?;
+    assert!(
+        launched.status.success(),
+        "{}",
+        String::from_utf8_lossy(&launched.stderr)
+    );
+    let out = scratch.path().join("figures");
+    let drawn = figures(&[
+        "--from-run",
+        &run.to_string_lossy(),
+        "--out",
+        &out.to_string_lossy(),
+    ])?;
+    let said = String::from_utf8_lossy(&drawn.stdout);
+    assert!(
+        drawn.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&drawn.stderr)
+    );
+    assert!(said.contains("visits each)"), "{said}");
+    assert!(
+        said.contains("so Fig. 4 leaves out visits"),
+        "a minute gives fewer than 30: {said}"
+    );
+    let csv = std::fs::read_to_string(out.join("run_fig4_heading.csv"))?;
+    assert!(
+        csv.lines().count() > 10,
+        "the visits it has are drawn: {csv}"
+    );
+    Ok(())
+}

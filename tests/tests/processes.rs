@@ -71,12 +71,17 @@ fn robots_move_sense_light_get_fed_and_learn() -> anyhow::Result<()> {
             r.robot
         );
     }
-    // every robot answered every tick
+    // every robot answered every tick, and the world timed every tick from frame to answer
     assert!(
         ticks
             .iter()
             .all(|t| t.actuations.len() == 3 && t.frames.len() == 3)
     );
+    let report = RunDir::at(swarm.dir())
+        .read_world_report()
+        .context("the world's report")?;
+    let timed = report.sense_to_act.context("sense to act timed")?;
+    assert_eq!((timed.answered_ticks, timed.unanswered_ticks), (3000, 0));
     let endings = swarm.finish(Duration::from_secs(2))?;
     assert!(endings.iter().all(|e| e.code == Some(0)), "{endings:?}");
     Ok(())
@@ -424,6 +429,17 @@ fn real_time_paces_ticks_to_the_wall_clock() -> anyhow::Result<()> {
         answered > 150,
         "only {answered} of 200 ticks had every robot's answer"
     );
+    // the world timed each tick from its first frame to its last answer, or counted it apart
+    let timed = report.sense_to_act.context("sense to act timed")?;
+    assert_eq!(
+        timed.answered_ticks + timed.unanswered_ticks,
+        200,
+        "{timed:?}"
+    );
+    assert!(timed.answered_ticks > 150, "{timed:?}");
+    assert!(0.0 < timed.p50_us && timed.p50_us <= timed.p99_us && timed.p99_us <= timed.max_us);
+    // an answer after the tick was due came too late to count as that tick's
+    assert!(timed.max_us < 10_000.0 * 1.05, "{timed:?}");
     swarm.finish(Duration::from_secs(2))?;
     Ok(())
 }

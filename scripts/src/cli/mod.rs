@@ -3,13 +3,18 @@
 mod bench_launch;
 mod chaos;
 mod credentials;
+mod echo;
+mod export;
 mod fault_bench;
 mod figures;
+mod hz;
 mod inject;
 mod launch;
 mod profile_latency;
 mod relay_node;
+mod replay;
 mod simulate;
+mod top;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -20,13 +25,18 @@ use supervisor::launch::LaunchOptions;
 use bench_launch::BenchLaunchArgs;
 use chaos::ChaosArgs;
 use credentials::CredentialsArgs;
+use echo::EchoArgs;
+use export::ExportArgs;
 use fault_bench::FaultBenchArgs;
 use figures::FiguresArgs;
+use hz::HzArgs;
 use inject::InjectArgs;
 use launch::LaunchArgs;
 use profile_latency::ProfileLatencyArgs;
 use relay_node::RelayNodeArgs;
+use replay::ReplayArgs;
 use simulate::SimulateArgs;
+use top::TopArgs;
 
 /// The command line.
 #[derive(Parser)]
@@ -53,6 +63,11 @@ impl Cli {
             Command::BenchLaunch(args) => args.run(),
             Command::Figures(args) => args.run(),
             Command::Credentials(args) => args.run(),
+            Command::Replay(args) => args.run(),
+            Command::Export(args) => args.run(),
+            Command::Echo(args) => args.run(),
+            Command::Hz(args) => args.run(),
+            Command::Top(args) => args.run(),
         }
     }
 }
@@ -72,6 +87,10 @@ pub struct SwarmArgs {
     /// Configuration laid over the defaults (config/swarm.toml).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Keep no flight records and write no run.mcap (recording.bin is still written): for a
+    /// run whose speed or disk matters more than replaying it.
+    #[arg(long)]
+    no_flight_record: bool,
 }
 
 impl SwarmArgs {
@@ -81,6 +100,7 @@ impl SwarmArgs {
             robots: self.robots,
             seed: self.seed,
             duration: self.duration,
+            no_flight_record: self.no_flight_record,
             ..LaunchOptions::default()
         }
     }
@@ -134,4 +154,66 @@ enum Command {
     /// host's gateway then admits only peers that show one, and lets each publish only as the
     /// host its certificate names. Make them once and copy them to the hosts.
     Credentials(CredentialsArgs),
+    /// Replay a run: build each robot process again from its flight record (configuration,
+    /// seed, incarnation and the memory it restored), hand it every recorded message and clock
+    /// reading, and compare every answer with the recorded one; and run the world again from
+    /// its recorded answers. Prints "identical" or the first call, tick and field that differ.
+    /// Works for lockstep and real-time runs, faulted and respawned ones included. Exit codes:
+    /// 0 identical; 1 a difference, or nothing to replay.
+    Replay(ReplayArgs),
+    /// Write a run's records as one MCAP file, RUN/run.mcap (a launch writes it at its end):
+    /// one channel per service and robot, JSON with a JSON Schema each, and the swarm as a
+    /// Foxglove scene (topic `scene`). Open it in Foxglove, or read it with any MCAP library.
+    Export(ExportArgs),
+    /// Print every sample of one service of a running swarm as a JSON line: the service, the
+    /// identity that published it ("a process that holds no identity of the swarm" for a
+    /// stranger), when it was taken and the message. SERVICE is a swarm service name:
+    /// world/sensors/N, robot/N/actuation, group/relay/N, group/broadcast, group/heartbeat,
+    /// group/stats, world/notes or world/status. Only subscribes: the swarm runs as before.
+    Echo(EchoArgs),
+    /// Print the rate of one service of a running swarm, a line per window: samples per
+    /// second, the gaps between them, and how many came from strangers.
+    Hz(HzArgs),
+    /// A live view of a running swarm in the terminal: the world's progress and late ticks,
+    /// the epoch and its pivot, each robot's status, role, heartbeat age, incarnation, mood,
+    /// gains at its place and P_exp, the round rate and rolling p50/p99 of each hop and of the
+    /// round, and faults, restarts and changes of lead as they happen. Keys: q quit, s sort,
+    /// p pause. Only subscribes; leaves nothing behind when it ends.
+    Top(TopArgs),
+}
+
+/// Which service of which running swarm to tap.
+#[derive(Args)]
+pub struct TapArgs {
+    /// The service: world/sensors/N, robot/N/actuation, group/relay/N, group/broadcast,
+    /// group/heartbeat, group/stats, world/notes or world/status.
+    service: String,
+    /// The swarm id (printed by `swarm launch` as it starts).
+    #[arg(long)]
+    swarm: String,
+    /// Robots in the swarm.
+    #[arg(long, default_value_t = 3)]
+    robots: u16,
+}
+
+impl TapArgs {
+    /// The service asked for, subscribed to as node `name`.
+    fn attach(
+        &self,
+        name: &str,
+    ) -> anyhow::Result<(ipc_types::names::Service, supervisor::tap::Tap)> {
+        use ipc_types::names::Service;
+        let service = Service::parse(&self.service, self.robots).ok_or_else(|| {
+            let known: Vec<String> = Service::all(self.robots).iter().map(|s| s.name()).collect();
+            anyhow::anyhow!(
+                "`{}` is not a service of a swarm of {} robots (--robots); they are: {}",
+                self.service,
+                self.robots,
+                known.join(", ")
+            )
+        })?;
+        let ns = ipc_types::Namespace::new(&self.swarm)?;
+        let tap = supervisor::tap::Tap::attach(&ns, name, service, self.robots)?;
+        Ok((service, tap))
+    }
 }

@@ -48,6 +48,9 @@ pub struct ProfileLatencyArgs {
     /// ui.perfetto.dev.
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
+    /// The robots keep their flight records, as a launch's do: what recording costs a round.
+    #[arg(long)]
+    flight_record: bool,
     /// Configuration laid over the defaults (config/swarm.toml).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -74,6 +77,7 @@ impl ProfileLatencyArgs {
             kill_at: self.kill_at,
             sweep: self.sweep,
             trace: self.trace,
+            flight_record: self.flight_record,
             ..Default::default()
         };
         profile(&options)?;
