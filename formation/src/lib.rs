@@ -15,7 +15,7 @@ pub use relay::{
     Bounds, Contribution, FoldError, GroupDecision, GroupGains, MAX_SLOT_ERROR, PartialSums,
     RelayFold,
 };
-pub use roster::{Epoch, MemberSet, RobotId, Roster, RosterError};
+pub use roster::{Epoch, MemberSet, ONE_CHAIN_UP_TO, RobotId, Roster, RosterError, chain_len};
 pub use round::{CallVerdict, RoundInputs, RoundOutcome, close_round};
 pub use slots::{
     FollowerCommand, LeadState, Pose2, SlotError, follower_command, slot_error, slot_offset,

@@ -174,9 +174,30 @@ pub enum RosterError {
     PivotNotMember(RobotId),
 }
 
+/// Followers a roster runs as one chain, the paper's relay: up to this many, every follower
+/// relays to the next and the last to the pivot.
+pub const ONE_CHAIN_UP_TO: usize = 7;
+
+/// Followers in each relay chain of a roster of `followers`: all of them up to
+/// [`ONE_CHAIN_UP_TO`], else the ceiling of their square root, so that a round takes
+/// O(√N) hops in sequence, not N.
+pub fn chain_len(followers: usize) -> usize {
+    if followers <= ONE_CHAIN_UP_TO {
+        return followers.max(1);
+    }
+    let mut c = followers.isqrt();
+    if c * c < followers {
+        c += 1;
+    }
+    c
+}
+
 /// The members of an epoch in relay order: followers by ascending id, the pivot last.
 ///
 /// For three robots with robot 3 leading this is the paper's Robot1 -> Robot2 -> Robot3.
+/// Beyond [`ONE_CHAIN_UP_TO`] followers the followers run as chains of [`chain_len`] in
+/// that order, each chain's last relaying to the pivot, which closes the round once every
+/// chain's fold is in.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Roster {
     epoch: Epoch,
@@ -234,21 +255,47 @@ impl Roster {
         self.order.contains(&id)
     }
 
-    /// The robot that starts a round's relay (the pivot when it is alone).
+    /// The robot that starts a round's relay (the pivot when it is alone); with several
+    /// chains, the first of the first.
     pub fn first(&self) -> RobotId {
         self.order[0]
     }
 
-    /// Where `id` sends the relay next; `None` for the pivot or a non-member.
-    pub fn next_hop(&self, id: RobotId) -> Option<RobotId> {
-        let at = self.order.iter().position(|&m| m == id)?;
-        self.order.get(at + 1).copied()
+    /// Followers in each relay chain.
+    pub fn chain_len(&self) -> usize {
+        chain_len(self.followers().len())
     }
 
-    /// From whom `id` receives the relay; `None` for the first member or a non-member.
-    pub fn previous_hop(&self, id: RobotId) -> Option<RobotId> {
-        let at = self.order.iter().position(|&m| m == id)?;
-        at.checked_sub(1).map(|p| self.order[p])
+    /// The relay chains, in order; none for a lone pivot.
+    pub fn chains(&self) -> impl Iterator<Item = &[RobotId]> {
+        self.followers().chunks(self.chain_len())
+    }
+
+    /// The chains whose folds the pivot gathers before it closes a round.
+    pub fn chain_count(&self) -> usize {
+        self.chains().count()
+    }
+
+    /// Whether `id` starts a round's relay on its sensor frame: the first of a chain, or a
+    /// pivot alone.
+    pub fn starts_relay(&self, id: RobotId) -> bool {
+        match self.followers().iter().position(|&m| m == id) {
+            Some(at) => at % self.chain_len() == 0,
+            None => self.len() == 1 && id == self.pivot(),
+        }
+    }
+
+    /// Where `id` sends the relay next: the next of its chain, or the pivot from a chain's
+    /// last; `None` for the pivot or a non-member.
+    pub fn next_hop(&self, id: RobotId) -> Option<RobotId> {
+        let followers = self.followers();
+        let at = followers.iter().position(|&m| m == id)?;
+        let ends_chain = (at + 1) % self.chain_len() == 0 || at + 1 == followers.len();
+        Some(if ends_chain {
+            self.pivot()
+        } else {
+            followers[at + 1]
+        })
     }
 
     /// The formation slot of follower `id` (0 for the first follower); `None` for the pivot.
@@ -284,8 +331,8 @@ mod tests {
         assert_eq!(r.next_hop(id(1)), Some(id(2)));
         assert_eq!(r.next_hop(id(2)), Some(id(3)));
         assert_eq!(r.next_hop(id(3)), None);
-        assert_eq!(r.previous_hop(id(1)), None);
-        assert_eq!(r.previous_hop(id(3)), Some(id(2)));
+        assert!(r.starts_relay(id(1)) && !r.starts_relay(id(2)) && !r.starts_relay(id(3)));
+        assert_eq!(r.chain_count(), 1);
         assert_eq!(r.slot_index(id(2)), Some(1));
         assert_eq!(r.slot_index(id(3)), None);
     }
@@ -311,6 +358,54 @@ mod tests {
         assert_eq!(r.first(), id(1));
         assert!(r.followers().is_empty());
         assert_eq!(r.next_hop(id(1)), None);
+        assert!(r.starts_relay(id(1)));
+        assert_eq!(r.chain_count(), 0);
+    }
+
+    #[test]
+    fn up_to_seven_followers_run_one_chain_and_more_run_chains_of_their_square_root() {
+        assert_eq!(
+            (1..=20).map(chain_len).collect::<Vec<_>>(),
+            [1, 2, 3, 4, 5, 6, 7, 3, 3, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5]
+        );
+        assert_eq!((chain_len(63), chain_len(255)), (8, 16));
+        let epoch = Epoch {
+            number: 1,
+            pivot: id(16),
+        };
+        let r = Roster::new(epoch, RobotId::all(16).collect()).unwrap();
+        let chains: Vec<Vec<u16>> = r
+            .chains()
+            .map(|c| c.iter().map(|m| m.get()).collect())
+            .collect();
+        assert_eq!(
+            chains,
+            [
+                vec![1, 2, 3, 4],
+                vec![5, 6, 7, 8],
+                vec![9, 10, 11, 12],
+                vec![13, 14, 15]
+            ]
+        );
+        let starts: Vec<u16> = RobotId::all(16)
+            .filter(|&m| r.starts_relay(m))
+            .map(RobotId::get)
+            .collect();
+        assert_eq!(starts, [1, 5, 9, 13]);
+        assert_eq!(r.next_hop(id(3)), Some(id(4)));
+        assert_eq!(r.next_hop(id(4)), Some(id(16)));
+        assert_eq!(r.next_hop(id(15)), Some(id(16)));
+        assert_eq!(r.next_hop(id(16)), None);
+        // every follower reaches the pivot within a chain's length of hops
+        for m in r.followers() {
+            let mut at = *m;
+            let mut hops = 0;
+            while let Some(next) = r.next_hop(at) {
+                at = next;
+                hops += 1;
+            }
+            assert!(at == id(16) && hops <= 4, "{m} took {hops} hops");
+        }
     }
 
     #[test]

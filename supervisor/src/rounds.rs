@@ -32,10 +32,12 @@ pub struct RoundTiming {
 impl RoundTiming {
     /// The round's legs: each relay hop (from one member's send to the next one's, the last
     /// into the pivot's broadcast), then the broadcast (to the last follower's receipt). They
-    /// add up to the round end to end. `None` when a stamp is missing or out of order.
+    /// add up to the round end to end. `None` when a stamp is missing or out of order, and
+    /// for a roster that relays as several chains, whose places are no one path (see
+    /// [`Self::relay_and_broadcast`]).
     pub fn legs(&self) -> Option<RoundLegs> {
         let n = self.sent_ns.len();
-        if n < 2 || self.followers_received_ns == 0 {
+        if !(2..=formation::ONE_CHAIN_UP_TO + 1).contains(&n) || self.followers_received_ns == 0 {
             return None;
         }
         let mut points: Vec<u64> = self.sent_ns[..n - 1].to_vec();
@@ -52,6 +54,22 @@ impl RoundTiming {
             broadcast: *broadcast,
         })
     }
+    /// The round's legs as the relay (from the first member's send to the pivot's broadcast)
+    /// and the broadcast: the breakdown of a round whose roster relays as several chains,
+    /// where the hops by place in the fold are not one path. They add up as [`Self::legs`]'
+    /// do; `None` when a stamp is missing or out of order.
+    pub fn relay_and_broadcast(&self) -> Option<RoundLegs> {
+        let points = [self.first_ns, self.broadcast_ns, self.followers_received_ns];
+        if points.contains(&0) || points.windows(2).any(|w| w[1] < w[0]) {
+            return None;
+        }
+        Some(RoundLegs {
+            round: self.round,
+            hops: vec![points[1] - points[0]],
+            broadcast: points[2] - points[1],
+        })
+    }
+
     /// From the first member's send to the last member's receipt, nanoseconds.
     pub fn end_to_end_ns(&self) -> u64 {
         self.last_received_ns.saturating_sub(self.first_ns)
@@ -317,6 +335,23 @@ mod tests {
             received_ns,
             ..RoundReport::default()
         }
+    }
+
+    #[test]
+    fn a_round_of_chains_splits_into_its_relay_and_its_broadcast() {
+        let mut t = RoundTracker::new();
+        for (robot, received) in [(1, 9_000), (2, 7_000), (3, 5_000)] {
+            t.observe(&report(robot, 1, received));
+        }
+        let r = &t.complete()[0];
+        let legs = r.relay_and_broadcast().unwrap();
+        assert_eq!((legs.hops.clone(), legs.broadcast), (vec![4_000], 4_000));
+        assert_eq!(legs.end_to_end(), r.end_to_end_ns());
+        let broken = RoundTiming {
+            broadcast_ns: 500,
+            ..r.clone()
+        };
+        assert!(broken.relay_and_broadcast().is_none());
     }
 
     #[test]

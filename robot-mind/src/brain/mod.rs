@@ -280,6 +280,10 @@ struct PendingTick {
     phase: Phase,
     /// When the tick began waiting for its round (CLOCK_MONOTONIC ns).
     since_ns: u64,
+    /// The pivot's: the folds of its chains gathered so far for this round.
+    gathered: RelayFold,
+    /// The pivot's: the chains' last members whose folds came for this round.
+    heard: MemberSet,
 }
 
 /// What a member knows of its group.
@@ -354,7 +358,7 @@ const ROUND_WINDOW: u64 = 16;
 /// frame, and so its round, may come a tick before a follower's.
 const ROUNDS_AHEAD: u64 = 1;
 /// Relays that arrive before their tick's frame are kept, up to this many.
-const EARLY_RELAYS: usize = 8;
+const EARLY_RELAYS: usize = 16;
 
 /// One robot's mind and its place in the swarm.
 #[derive(Debug)]
@@ -417,6 +421,20 @@ pub fn mood_seed(config: &SwarmConfig, id: RobotId) -> u64 {
     match config.swarm.mood_source {
         MoodSource::Seeded => derive_seed(config.swarm.seed, u64::from(id.get())),
         MoodSource::Entropy => rand::make_rng::<ChaCha8Rng>().next_u64(),
+    }
+}
+
+/// Adds a chain's `fold` to the pivot `me`'s gathering of its round, whole or not at all: a
+/// fold that speaks for `me`, or for a robot another chain already spoke for, is forged or
+/// stale, and is left out.
+fn gather(gathered: &mut RelayFold, fold: &RelayFold, me: RobotId) {
+    let mut merged = gathered.clone();
+    let clean = fold
+        .contributions()
+        .iter()
+        .all(|c| c.robot != me && merged.add(*c).is_ok());
+    if clean {
+        *gathered = merged;
     }
 }
 
@@ -659,22 +677,39 @@ impl Brain {
             contribution,
             phase: Phase::AwaitRelay,
             since_ns: now_ns,
+            gathered: RelayFold::new(),
+            heard: MemberSet::default(),
         });
-        if self.group.roster.first() == self.id {
+        if self.group.roster.starts_relay(self.id) {
             let mut fold = RelayFold::new();
             // our own contribution is within bounds by construction
             let _ = fold.add(contribution);
             out.extend(self.forward(fold, now_ns));
-        } else if let Some(at) = self
-            .early
-            .iter()
-            .position(|m| m.epoch == self.group.roster.epoch() && m.round == round)
-        {
-            let msg = self.early.remove(at);
-            out.extend(self.take_relay(msg, now_ns));
+        } else {
+            out.extend(self.take_early_relays(round, now_ns));
         }
         self.early
             .retain(|m| m.round > round && m.round <= round + ROUNDS_AHEAD + 1);
+        out
+    }
+
+    /// Takes the relays of `round` that came before its frame: from the previous member of
+    /// its chain, or, for the pivot, from each chain's last.
+    fn take_early_relays(&mut self, round: u64, now_ns: u64) -> Vec<Output> {
+        let epoch = self.group.roster.epoch();
+        let (now, later) = std::mem::take(&mut self.early)
+            .into_iter()
+            .partition(|m| m.epoch == epoch && m.round == round);
+        self.early = later;
+        let mut out = Vec::new();
+        for msg in now {
+            let open = self.pending.as_ref().is_some_and(|p| {
+                p.round == round && p.phase == Phase::AwaitRelay && !p.heard.contains(msg.from)
+            });
+            if open {
+                out.extend(self.take_relay(msg, now_ns));
+            }
+        }
         out
     }
 
@@ -704,7 +739,7 @@ impl Brain {
         self.heard_of(msg.epoch);
         self.check_epoch(msg.epoch)?;
         let roster = &self.group.roster;
-        if msg.to != self.id || roster.previous_hop(self.id) != Some(msg.from) {
+        if msg.to != self.id || roster.next_hop(msg.from) != Some(self.id) {
             return Err(Rejected::WrongHop {
                 from: msg.from.get(),
                 to: msg.to.get(),
@@ -713,7 +748,11 @@ impl Brain {
         self.check_fold(&msg.fold, roster)?;
         self.near(msg.round)?;
         match &self.pending {
-            Some(p) if p.round == msg.round && p.phase == Phase::AwaitRelay => {
+            Some(p)
+                if p.round == msg.round
+                    && p.phase == Phase::AwaitRelay
+                    && !p.heard.contains(msg.from) =>
+            {
                 Ok(self.take_relay(msg, now_ns))
             }
             Some(p) if msg.round <= p.round => Err(Rejected::Stale(msg.round)),
@@ -827,14 +866,16 @@ impl Brain {
         self.counters.timeouts += 1;
         match p.phase {
             Phase::AwaitRelay => {
-                // start the fold afresh: those after us still get a round
-                let mut fold = RelayFold::new();
+                // go on with what came (a pivot: the chains' folds gathered; anyone else:
+                // nothing), so that those after us still get a round
+                let mut fold = p.gathered.clone();
                 let _ = fold.add(Contribution {
                     stamp_ns: now_ns,
                     ..p.contribution
                 });
                 self.pending = Some(PendingTick {
                     since_ns: now_ns,
+                    gathered: RelayFold::new(),
                     ..p
                 });
                 self.forward(fold, now_ns)
@@ -844,7 +885,9 @@ impl Brain {
     }
 
     fn take_relay(&mut self, msg: RelayMsg, now_ns: u64) -> Vec<Output> {
-        let Some(p) = self.pending.as_ref() else {
+        let (me, chains) = (self.id, self.group.roster.chain_count());
+        let gathers = self.group.roster.pivot() == me;
+        let Some(p) = self.pending.as_mut() else {
             return Vec::new();
         };
         // a hop's stamp is when it adds its contribution and passes the fold on
@@ -852,7 +895,16 @@ impl Brain {
             stamp_ns: now_ns,
             ..p.contribution
         };
-        let mut fold = msg.fold;
+        let mut fold = if gathers {
+            p.heard.insert(msg.from);
+            gather(&mut p.gathered, &msg.fold, me);
+            if p.heard.len() < chains {
+                return Vec::new();
+            }
+            std::mem::take(&mut p.gathered)
+        } else {
+            msg.fold
+        };
         if fold.add(ours).is_err() {
             // someone contributed in our name: start over with ours alone
             fold = RelayFold::new();

@@ -45,6 +45,10 @@ struct Swarm {
     brains: Vec<Option<Brain>>,
     now: u64,
     tick: u64,
+    /// Every relay carried, `(from, to)`.
+    relays: Vec<(u16, u16)>,
+    /// Every broadcast carried.
+    broadcasts: Vec<BroadcastMsg>,
 }
 
 impl Swarm {
@@ -55,6 +59,8 @@ impl Swarm {
             brains: (1..=robots).map(|n| Some(fresh(&config, n))).collect(),
             now: 1_000 * MS,
             tick: 0,
+            relays: Vec::new(),
+            broadcasts: Vec::new(),
         }
     }
 
@@ -71,23 +77,16 @@ impl Swarm {
             let more: Vec<(u16, Vec<Output>)> = match o {
                 Output::Relay(m) => {
                     let to = m.to.get();
+                    self.relays.push((from, to));
                     match self.brains[usize::from(to) - 1].as_mut() {
                         Some(b) => vec![(to, b.on_relay(m, now).unwrap_or_default())],
                         None => vec![],
                     }
                 }
-                Output::Broadcast(m) => self
-                    .brains
-                    .iter_mut()
-                    .flatten()
-                    .filter(|b| b.id().get() != from)
-                    .map(|b| {
-                        (
-                            b.id().get(),
-                            b.on_broadcast(m.clone(), now).unwrap_or_default(),
-                        )
-                    })
-                    .collect(),
+                Output::Broadcast(m) => {
+                    self.broadcasts.push(m.clone());
+                    self.deliver(from, m)
+                }
                 Output::SettleOwnRound => vec![(from, self.brain(from).settle_own_round())],
                 Output::Applied(_) | Output::Answer(_) => vec![],
             };
@@ -95,6 +94,22 @@ impl Swarm {
                 queue.extend(outs.into_iter().map(|o| (who, o)));
             }
         }
+    }
+
+    /// Hands broadcast `m` of robot `from` to every other living robot.
+    fn deliver(&mut self, from: u16, m: BroadcastMsg) -> Vec<(u16, Vec<Output>)> {
+        let now = self.now;
+        self.brains
+            .iter_mut()
+            .flatten()
+            .filter(|b| b.id().get() != from)
+            .map(|b| {
+                (
+                    b.id().get(),
+                    b.on_broadcast(m.clone(), now).unwrap_or_default(),
+                )
+            })
+            .collect()
     }
 
     /// Every living robot hears every other's heartbeat, lists the nodes, and polls.
@@ -128,10 +143,15 @@ impl Swarm {
 
     /// One tick: frames to every living robot, pivot first, and all that follows; then 10 ms.
     fn step(&mut self) {
-        let (tick, now) = (self.tick, self.now);
         let mut ids: Vec<u16> = self.brains.iter().flatten().map(|b| b.id().get()).collect();
         ids.reverse();
-        for n in ids {
+        self.step_in(&ids);
+    }
+
+    /// One tick with frames to robots `ids` in that order.
+    fn step_in(&mut self, ids: &[u16]) {
+        let (tick, now) = (self.tick, self.now);
+        for &n in ids {
             let out = self
                 .brain(n)
                 .on_frame(tick, Sensation::default(), now)
@@ -496,4 +516,131 @@ fn relays_and_broadcasts_out_of_the_window_or_bounds_are_refused() {
         b[2].on_relay(to_3, 30).is_ok(),
         "the genuine one still closes the round"
     );
+}
+
+/// The relays of one robot's chain, from its first member's frame to the pivot: the last
+/// relay, to the pivot.
+fn chain_to_the_pivot(b: &mut [Brain], chain: &[u16], now: u64) -> RelayMsg {
+    let mut relay: Option<RelayMsg> = None;
+    for &n in chain {
+        let brain = &mut b[usize::from(n) - 1];
+        let out = brain.on_frame(0, Sensation::default(), now).unwrap();
+        relay = Some(match relay {
+            None => relay_of(out),
+            Some(m) => relay_of(brain.on_relay(m, now).unwrap()),
+        });
+    }
+    relay.expect("a chain")
+}
+
+#[test]
+fn sixteen_robots_relay_in_four_chains_and_the_pivot_decides_over_every_one() {
+    for pivot_first in [true, false] {
+        let mut swarm = Swarm::fresh(16);
+        for _ in 0..10 {
+            if pivot_first {
+                swarm.step();
+            } else {
+                // every relay comes before its receiver's frame, the pivot's last
+                swarm.step_in(&(1..=16).collect::<Vec<_>>());
+            }
+        }
+        assert!(swarm.settled().is_some(), "pivot first: {pivot_first}");
+        assert_eq!(swarm.broadcasts.len(), 2, "rounds at ticks 0 and 5");
+        for b in &swarm.broadcasts {
+            assert_eq!(b.fold.len(), 16, "eq. 13 and 14 over every member");
+            assert_eq!(b.fold.group_gains(), Some(b.outcome.gains));
+        }
+        let into_pivot: std::collections::BTreeSet<u16> = swarm
+            .relays
+            .iter()
+            .filter(|r| r.1 == 16)
+            .map(|r| r.0)
+            .collect();
+        assert_eq!(into_pivot, [4, 8, 12, 15].into());
+        assert_eq!(
+            swarm.relays.len(),
+            2 * 15,
+            "one relay per follower per round"
+        );
+    }
+}
+
+#[test]
+fn a_chains_last_member_killed_then_the_pivot_killed_the_swarm_reforms_each_time() {
+    let mut swarm = Swarm::fresh(16);
+    swarm.run(20);
+    // robot 4 ends the first chain
+    swarm.brains[3] = None;
+    swarm.run(100);
+    let e = swarm.settled().expect("the fifteen left go on");
+    assert_eq!(swarm.broadcasts.last().map(|b| b.fold.len()), Some(15));
+    swarm.brains[15] = None;
+    swarm.run(100);
+    let after = swarm
+        .settled()
+        .expect("the fourteen left go on under another pivot");
+    assert!(after.pivot != id(16) && after > e, "{after} after {e}");
+    assert_eq!(swarm.broadcasts.last().map(|b| b.fold.len()), Some(14));
+}
+
+#[test]
+fn the_pivot_takes_one_fold_from_each_chain_and_none_that_speaks_for_it() {
+    let config = {
+        let mut c = SwarmConfig::default();
+        c.swarm.robots = 16;
+        c
+    };
+    let mut b: Vec<Brain> = (1..=16).map(|n| fresh(&config, n)).collect();
+    let _ = b[15].on_frame(0, Sensation::default(), 10).unwrap();
+    let from_15 = chain_to_the_pivot(&mut b, &[13, 14, 15], 10);
+    assert_eq!(from_15.fold.len(), 3);
+    assert!(b[15].on_relay(from_15.clone(), 20).unwrap().is_empty());
+    assert!(
+        matches!(b[15].on_relay(from_15, 21), Err(Rejected::Stale(0))),
+        "a chain heard twice"
+    );
+    // robot 3 does not end a chain: its relay to the pivot is the wrong hop
+    let mut to_3 = chain_to_the_pivot(&mut b, &[1, 2], 10);
+    to_3.from = id(3);
+    to_3.to = id(16);
+    assert!(matches!(
+        b[15].on_relay(to_3, 22),
+        Err(Rejected::WrongHop { from: 3, to: 16 })
+    ));
+
+    // a fold that speaks for the pivot, or repeats who another chain spoke for, is left out
+    let gathered_with = |fold: &RelayFold| {
+        let mut gathered = RelayFold::new();
+        let mut first = RelayFold::new();
+        first.add(contribution(1)).unwrap();
+        gather(&mut gathered, &first, id(16));
+        gather(&mut gathered, fold, id(16));
+        gathered.contributors()
+    };
+    let mut forged = RelayFold::new();
+    forged.add(contribution(5)).unwrap();
+    forged.add(contribution(16)).unwrap();
+    assert_eq!(gathered_with(&forged), members(&[1]));
+    let mut repeated = RelayFold::new();
+    repeated.add(contribution(5)).unwrap();
+    repeated.add(contribution(1)).unwrap();
+    assert_eq!(gathered_with(&repeated), members(&[1]));
+    let mut clean = RelayFold::new();
+    clean.add(contribution(5)).unwrap();
+    assert_eq!(gathered_with(&clean), members(&[1, 5]));
+}
+
+fn contribution(n: u16) -> Contribution {
+    Contribution {
+        robot: id(n),
+        kp: 1.0,
+        kd: 0.5,
+        mood: 0.5,
+        p_exp_call_dl: 0.0,
+        light: 0.0,
+        hungry: false,
+        slot_error: 0.0,
+        stamp_ns: 1,
+    }
 }

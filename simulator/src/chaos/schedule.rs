@@ -215,6 +215,8 @@ impl Schedule {
             0..=1 => 2,
             2..=6 => 3,
             7..=8 => 4,
+            // half of these run the relay as chains into the pivot
+            _ if rng.random_bool(0.5) => rng.random_range(9..=12),
             _ => 5,
         };
         let window_ns = rng.random_range(100..=2000) * MS;
@@ -288,7 +290,7 @@ mod tests {
         assert_eq!(differ, 20);
         for s in 0..200 {
             let sch = Schedule::of_seed(s);
-            assert!((2..=5).contains(&sch.robots));
+            assert!((2..=5).contains(&sch.robots) || (9..=12).contains(&sch.robots));
             assert!(sch.faults.windows(2).all(|w| w[0].0 <= w[1].0));
             assert!(sch.faults.iter().all(|(at, _)| *at < sch.window_ns));
         }
