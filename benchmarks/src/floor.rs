@@ -5,6 +5,13 @@
 //!
 //! Every member writes `member-<i>.csv` (`round,sent_ns,received_ns`): when it sent its relay
 //! hop (the pivot: its broadcast) and when it had the broadcast (the pivot: when it sent it).
+//!
+//! Started by a world ([`WorldStart`], iceoryx2 only), the relay runs the swarm's whole path:
+//! one more process, as the swarm's world does, publishes a frame to every member and wakes
+//! each; member 0 relays on its frame, and every member answers the world once it has the
+//! round's broadcast (the pivot: once it sent it). The world writes `world.csv`
+//! (`round,frames_ns,last_answer_sent_ns,answers`): sense to act, timed as the swarm's world
+//! times it.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -62,6 +69,30 @@ pub struct FloorMember {
     pub dir: PathBuf,
     /// iceoryx2 namespace id.
     pub swarm: String,
+    /// A world-like process starts each round with a frame to every member, and takes their
+    /// answers; it is the process of index `members`.
+    pub world: Option<WorldStart>,
+}
+
+/// The message sizes of a relay started by a world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WorldStart {
+    /// Bytes of a frame from the world to a member.
+    pub frame_bytes: usize,
+    /// Bytes of a member's answer to the world.
+    pub answer_bytes: usize,
+}
+
+impl FloorMember {
+    /// The processes of the relay: its members, and its world if it has one.
+    fn processes(&self) -> usize {
+        self.members + usize::from(self.world.is_some())
+    }
+
+    /// Whether this process is the relay's world.
+    fn is_world(&self) -> bool {
+        self.world.is_some() && self.index == self.members
+    }
 }
 
 /// The round number that tells every member to finish.
@@ -81,6 +112,14 @@ trait Links {
     fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>>;
     /// Sleeps until a message may have come, or `timeout`.
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()>;
+    /// The next frame from the world that has come, if any (none without a world).
+    fn take_frame(&mut self) -> anyhow::Result<Option<u64>> {
+        Ok(None)
+    }
+    /// Answers the world for round `round` (nothing without a world).
+    fn answer(&mut self, _round: u64) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// Marks `stage` reached by member `m.index` and waits until every member has reached it:
@@ -89,7 +128,7 @@ fn barrier(m: &FloorMember, stage: &str) -> anyhow::Result<()> {
     let mark = |i: usize| m.dir.join(format!("{stage}-{i}"));
     std::fs::write(mark(m.index), b"")?;
     let end = Instant::now() + Duration::from_secs(20);
-    while (0..m.members).any(|i| !mark(i).exists()) {
+    while (0..m.processes()).any(|i| !mark(i).exists()) {
         if Instant::now() > end {
             bail!("the other members did not reach `{stage}` within 20 s");
         }
@@ -100,12 +139,21 @@ fn barrier(m: &FloorMember, stage: &str) -> anyhow::Result<()> {
 
 /// Runs one member to the end and writes its `member-<i>.csv`.
 pub fn run_member(m: &FloorMember) -> anyhow::Result<()> {
-    if m.members < 2 || m.index >= m.members {
+    if m.members < 2 || m.index >= m.processes() {
         bail!(
             "member {} of {}: a relay needs 2 or more members",
             m.index,
             m.members
         );
+    }
+    if m.world.is_some() && m.transport == FloorTransport::Uds {
+        bail!("a relay started by a world runs over iceoryx2 only");
+    }
+    if m.is_world() {
+        return match m.transport {
+            FloorTransport::Iceoryx2Futex => run_world::<FutexTransport>(m),
+            _ => run_world::<Transport>(m),
+        };
     }
     let mut links: Box<dyn Links> = match m.transport {
         FloorTransport::Iceoryx2 => Box::new(IoxLinks::<Transport>::open(m, false)?),
@@ -128,7 +176,7 @@ type Stamps = Vec<(u64, u64)>;
 
 /// The member's part of every round: `(round, sent_ns, received_ns)`.
 fn relay_loop(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<Vec<(u64, u64, u64)>> {
-    let (sent, received) = if m.index == 0 {
+    let (sent, received) = if m.index == 0 && m.world.is_none() {
         start_rounds(m, links)?
     } else {
         pass_rounds_on(m, links)?
@@ -197,7 +245,9 @@ fn start_rounds(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamp
     Ok((sent, received))
 }
 
-/// Every other member: passes each relay on (the pivot broadcasts it) until the last round.
+/// Every other member (and, started by a world, member 0 too): passes each relay on (member
+/// 0: each frame; the pivot broadcasts it) until the last round, answering the world, if
+/// there is one, once it has the round's broadcast.
 fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamps, Stamps)> {
     let pivot = m.index == m.members - 1;
     let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
@@ -206,11 +256,19 @@ fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Sta
     let mut received = Stamps::new();
     let mut done = false;
     while !done && Instant::now() < give_up {
+        while let Some(r) = links.take_frame()? {
+            if m.index == 0 {
+                let at = monotonic_ns();
+                links.relay(r)?;
+                sent.push((r, at));
+            }
+        }
         while let Some(r) = links.take_relay()? {
             let at = monotonic_ns();
             if pivot {
                 links.broadcast(r)?;
                 received.push((r, at));
+                links.answer(r)?;
                 done |= r == END;
             } else {
                 links.relay(r)?;
@@ -220,7 +278,10 @@ fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Sta
         if !pivot {
             let before = received.len();
             drain_broadcasts(links, &mut received)?;
-            done |= received[before..].iter().any(|(r, _)| *r == END);
+            for &(r, _) in &received[before..] {
+                links.answer(r)?;
+                done |= r == END;
+            }
         }
         if !done {
             floor_wait(m, links, None)?;
@@ -263,6 +324,50 @@ struct IoxLinks<S: Service> {
     blocking: bool,
     /// Broadcasts owed to the first member: relays it started that have not come back.
     owed: u64,
+    /// Its ports to the relay's world, if it has one.
+    world: Option<ToWorld<S>>,
+}
+
+/// A member's ports to the relay's world.
+struct ToWorld<S: Service> {
+    frames: Subscriber<S, [u8], ()>,
+    answers: Option<Publisher<S, [u8], ()>>,
+    /// An answer: its round, then when it was sent.
+    buf: Vec<u8>,
+}
+
+impl<S: Service> ToWorld<S> {
+    /// The member's frame subscriber, made before the `ready` barrier so that no frame is
+    /// missed; `None` without a world.
+    fn subscribe(node: &Node<S>, m: &FloorMember) -> anyhow::Result<Option<Self>> {
+        let Some(world) = m.world else {
+            return Ok(None);
+        };
+        let name = format!("floor/frame/{}", m.index);
+        Ok(Some(Self {
+            frames: floor_subscriber(&floor_pubsub(node, &name, m.members)?)?,
+            answers: None,
+            buf: vec![3; world.answer_bytes.max(16)],
+        }))
+    }
+
+    /// The member's answer publisher. It wakes no one, as the swarm's robots do not wake a
+    /// real-time world: the world takes the answers between its ticks.
+    fn connect(&mut self, node: &Node<S>, m: &FloorMember) -> anyhow::Result<()> {
+        let name = format!("floor/answer/{}", m.index);
+        let svc = floor_pubsub(node, &name, m.members)?;
+        self.answers = Some(floor_publisher(&svc, self.buf.len())?);
+        Ok(())
+    }
+
+    fn answer(&mut self, round: u64) -> anyhow::Result<()> {
+        stamp_round(&mut self.buf, round);
+        self.buf[8..16].copy_from_slice(&monotonic_ns().to_le_bytes());
+        match &self.answers {
+            Some(p) => publish_bytes(p, &self.buf),
+            None => Ok(()),
+        }
+    }
 }
 
 /// A publish-subscribe service of the floor's relay, for `members` members.
@@ -354,8 +459,12 @@ impl<S: Service> IoxLinks<S> {
         } else {
             Some(floor_subscriber(&broadcast)?)
         };
+        let mut world = ToWorld::subscribe(&node, m)?;
         // the subscribers exist before anyone publishes
         barrier(m, "ready")?;
+        if let Some(w) = world.as_mut() {
+            w.connect(&node, m)?;
+        }
         // spinning members look for themselves, as the swarm's robots do: a notification would
         // be a system call per hop for nothing
         let wakes = m.mode == WaitMode::Event;
@@ -395,6 +504,7 @@ impl<S: Service> IoxLinks<S> {
             broadcast_buf: vec![2; m.broadcast_bytes.max(8)],
             blocking,
             owed: 0,
+            world,
         })
     }
 }
@@ -406,6 +516,11 @@ fn publish_round<S: Service>(
     round: u64,
 ) -> anyhow::Result<()> {
     stamp_round(buf, round);
+    publish_bytes(p, buf)
+}
+
+/// Publishes a copy of `buf` in a loaned sample.
+fn publish_bytes<S: Service>(p: &Publisher<S, [u8], ()>, buf: &[u8]) -> anyhow::Result<()> {
     p.loan_slice_uninit(buf.len())
         .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?
         .write_from_slice(buf)
@@ -442,6 +557,17 @@ impl<S: Service> Links for IoxLinks<S> {
         take(self.relay_in.as_ref())
     }
 
+    fn take_frame(&mut self) -> anyhow::Result<Option<u64>> {
+        take(self.world.as_ref().map(|w| &w.frames))
+    }
+
+    fn answer(&mut self, round: u64) -> anyhow::Result<()> {
+        match self.world.as_mut() {
+            Some(w) => w.answer(round),
+            None => Ok(()),
+        }
+    }
+
     fn take_broadcast(&mut self) -> anyhow::Result<Option<u64>> {
         let got = take(self.broadcast_in.as_ref())?;
         if got.is_some() {
@@ -451,9 +577,9 @@ impl<S: Service> Links for IoxLinks<S> {
     }
 
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
-        // the first member owes nothing between a round's broadcast and the next round's start;
-        // every other member always waits for a message
-        let owed = self.relay_in.is_some() || self.owed > 0;
+        // the first member owes nothing between a round's broadcast and the next round's start
+        // (unless a world starts the rounds); every other member always waits for a message
+        let owed = self.relay_in.is_some() || self.world.is_some() || self.owed > 0;
         let waited = if self.blocking && !owed {
             std::thread::sleep(timeout);
             Ok(0)
@@ -480,6 +606,145 @@ fn take<S: Service>(sub: Option<&Subscriber<S, [u8], ()>>) -> anyhow::Result<Opt
         Ok(None) => Ok(None),
         Err(e) => bail!("receive: {e:?}"),
     }
+}
+
+/// One tick of the relay's world: when its frames went out, and the answers it took.
+#[derive(Debug, Clone, Copy)]
+struct WorldTick {
+    round: u64,
+    frames_ns: u64,
+    answers: usize,
+    /// When the last answer taken was sent, CLOCK_MONOTONIC ns.
+    last_answer_ns: u64,
+}
+
+/// The relay's world: a frame to every member, and its wake in event mode, at the rate, as
+/// the swarm's real-time world sends them; the answers taken between ticks.
+struct WorldLinks<S: Service> {
+    _node: Node<S>,
+    frames: Vec<Publisher<S, [u8], ()>>,
+    wakes: Vec<Notifier<S>>,
+    answers: Vec<Subscriber<S, [u8], ()>>,
+    frame_buf: Vec<u8>,
+}
+
+impl<S: Service> WorldLinks<S> {
+    fn open(m: &FloorMember, world: WorldStart) -> anyhow::Result<Self> {
+        let ns = Namespace::new(&m.swarm)?;
+        let node = ns.create_node_of::<S>("floor-world")?;
+        let mut answers = Vec::new();
+        for i in 0..m.members {
+            let svc = floor_pubsub(&node, &format!("floor/answer/{i}"), m.members)?;
+            answers.push(floor_subscriber(&svc)?);
+        }
+        barrier(m, "ready")?;
+        let (mut frames, mut wakes) = (Vec::new(), Vec::new());
+        for i in 0..m.members {
+            let svc = floor_pubsub(&node, &format!("floor/frame/{i}"), m.members)?;
+            frames.push(floor_publisher(&svc, world.frame_bytes)?);
+            // spinning members look for their frames themselves, as the swarm's robots do
+            if m.mode == WaitMode::Event {
+                wakes.push(floor_notifier(&node, i, m.members)?);
+            }
+        }
+        Ok(Self {
+            _node: node,
+            frames,
+            wakes,
+            answers,
+            frame_buf: vec![4; world.frame_bytes.max(8)],
+        })
+    }
+
+    /// Publishes round `round`'s frame to every member and wakes each.
+    fn frames(&mut self, round: u64) -> anyhow::Result<()> {
+        for (i, p) in self.frames.iter().enumerate() {
+            publish_round(p, &mut self.frame_buf, round)?;
+            if let Some(n) = self.wakes.get(i) {
+                let _ = n.notify();
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes every answer that has come, each into its tick.
+    fn take_answers(&mut self, ticks: &mut [WorldTick]) -> anyhow::Result<()> {
+        for sub in &self.answers {
+            while let Some(sample) = sub.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+                let bytes = sample.payload();
+                let sent = bytes.get(8..16).and_then(|b| b.try_into().ok());
+                let (Some(round), Some(sent)) = (round_of(bytes), sent.map(u64::from_le_bytes))
+                else {
+                    continue;
+                };
+                if let Some(t) = ticks.iter_mut().rev().find(|t| t.round == round) {
+                    t.answers += 1;
+                    t.last_answer_ns = t.last_answer_ns.max(sent);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs the relay's world to the end and writes its `world.csv`.
+fn run_world<S: Service>(m: &FloorMember) -> anyhow::Result<()> {
+    let Some(world) = m.world else {
+        bail!("process {} is no world: the relay has none", m.index);
+    };
+    let mut links = WorldLinks::<S>::open(m, world)?;
+    barrier(m, "up")?;
+    let ticks = drive_ticks(m, &mut links)?;
+    let mut csv = String::from("round,frames_ns,last_answer_sent_ns,answers\n");
+    for t in ticks.iter().filter(|t| t.round != END) {
+        let WorldTick {
+            round,
+            frames_ns,
+            answers,
+            last_answer_ns,
+        } = t;
+        csv.push_str(&format!("{round},{frames_ns},{last_answer_ns},{answers}\n"));
+    }
+    std::fs::write(m.dir.join("world.csv"), csv)?;
+    Ok(())
+}
+
+/// The world's ticks: frames at the rate, whether or not the last tick's answers are all in
+/// (a real-time world keeps its schedule), then the last answers.
+fn drive_ticks<S: Service>(
+    m: &FloorMember,
+    w: &mut WorldLinks<S>,
+) -> anyhow::Result<Vec<WorldTick>> {
+    let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
+    let start = Instant::now() + Duration::from_millis(50);
+    let mut ticks = Vec::new();
+    for round in 0..=m.rounds {
+        let due = start + period * round as u32;
+        loop {
+            w.take_answers(&mut ticks)?;
+            let now = Instant::now();
+            if now >= due {
+                break;
+            }
+            // a timer, as the swarm's real-time world waits: no member wakes it
+            std::thread::sleep(due.saturating_duration_since(now).min(SLICE));
+        }
+        let round = if round == m.rounds { END } else { round };
+        let frames_ns = monotonic_ns();
+        w.frames(round)?;
+        ticks.push(WorldTick {
+            round,
+            frames_ns,
+            answers: 0,
+            last_answer_ns: 0,
+        });
+    }
+    let end = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < end && ticks.last().is_some_and(|t| t.answers < m.members) {
+        w.take_answers(&mut ticks)?;
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    Ok(ticks)
 }
 
 struct UdsLinks {

@@ -2,7 +2,10 @@
 //! floor, in one invocation on one machine: (a) the real swarm's decision rounds in real time,
 //! (b) a bare iceoryx2 relay of the same topology and message sizes, (c) the same relay over
 //! iceoryx2 with the semaphore (futex) event instead of the default socket one, (d) the same
-//! relay over Unix domain sockets.
+//! relay over Unix domain sockets; and (e) the iceoryx2 relay started the way the swarm's is,
+//! by a world-like process that wakes every member with a frame and takes their answers, so
+//! that the swarm's sense to act (the world's frames out to the last answer sent) has a floor
+//! timed over the same path.
 //!
 //! Every stamp is CLOCK_MONOTONIC, one clock for all processes of a host. A round's legs are
 //! its relay hops (from one member's send to the next one's; the last ends at the pivot's
@@ -19,14 +22,14 @@ use supervisor::run_dir::RunDir;
 
 use anyhow::{Context, bail};
 use indicatif::ProgressBar;
-use ipc_types::messages::{GroupBroadcast, RelayFrame, RoundReport};
+use ipc_types::messages::{ActuationFrame, GroupBroadcast, RelayFrame, RoundReport, SensorFrame};
 use ipc_types::services;
 use nix::sched::{CpuSet, sched_setaffinity};
 use nix::unistd::Pid;
 use serde::Serialize;
 use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
 
-use crate::floor::FloorTransport;
+use crate::floor::{FloorTransport, WorldStart};
 use crate::steal::{HostSteal, StealLog, read_steal_ms};
 use paper_figures::plot::{PALETTE, Panel, Series, Stroke, write_figure};
 use supervisor::rounds::{
@@ -204,6 +207,73 @@ pub struct ProfileReport {
     pub world_late_ticks: Option<u64>,
     /// The payload sweep, with `--sweep`.
     pub sweep: Vec<SweepPoint>,
+    /// Sense to act of the swarm (from its world's report) and of the floor started the same
+    /// way ([`WORLD_STARTED`]).
+    pub sense_to_act: Vec<SenseToActRow>,
+    /// Swarm / floor started the same way, sense to act, at p50 and p99.
+    pub sense_over_floor: Option<(f64, f64)>,
+}
+
+/// The bare iceoryx2 relay started by a world, as a system's name.
+pub const WORLD_STARTED: &str = "iceoryx2+world";
+
+/// Sense to act of one system: from the world's frames of a tick to the last answer's
+/// publication, over the ticks every member answered.
+#[derive(Debug, Clone, Serialize)]
+pub struct SenseToActRow {
+    /// `swarm` or [`WORLD_STARTED`].
+    pub system: String,
+    /// Ticks every member answered.
+    pub answered_ticks: u64,
+    /// Ticks some member did not answer.
+    pub unanswered_ticks: u64,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Largest, µs.
+    pub max_us: f64,
+}
+
+impl SenseToActRow {
+    /// The floor's row from its world's ticks `(frames_ns, last_answer_sent_ns, answers)`:
+    /// every tick, as the swarm's world counts them, but those not every one of `members`
+    /// answered are left out of the percentiles.
+    pub fn of_floor(ticks: &[(u64, u64, usize)], members: usize) -> Self {
+        let answered: Vec<f64> = ticks
+            .iter()
+            .filter(|t| t.2 >= members && t.1 >= t.0)
+            .map(|t| (t.1 - t.0) as f64 / 1e3)
+            .collect();
+        let p = Percentiles::of(&answered);
+        Self {
+            system: WORLD_STARTED.to_string(),
+            answered_ticks: answered.len() as u64,
+            unanswered_ticks: (ticks.len() - answered.len()) as u64,
+            p50_us: p.map_or(f64::NAN, |p| p.p50),
+            p99_us: p.map_or(f64::NAN, |p| p.p99),
+            max_us: p.map_or(f64::NAN, |p| p.max),
+        }
+    }
+
+    /// The swarm's row, from its world's report.
+    fn of_swarm(r: &world_engine::stats::SenseToActReport) -> Self {
+        Self {
+            system: "swarm".to_string(),
+            answered_ticks: r.answered_ticks,
+            unanswered_ticks: r.unanswered_ticks,
+            p50_us: r.p50_us,
+            p99_us: r.p99_us,
+            max_us: r.max_us,
+        }
+    }
+}
+
+/// Swarm / floor started the same way, sense to act, at p50 and p99.
+fn sense_ratio(rows: &[SenseToActRow]) -> Option<(f64, f64)> {
+    let find = |name: &str| rows.iter().find(|r| r.system == name);
+    let (swarm, floor) = (find("swarm")?, find(WORLD_STARTED)?);
+    Some((swarm.p50_us / floor.p50_us, swarm.p99_us / floor.p99_us))
 }
 
 fn ratio(a: Option<&SystemProfile>, b: Option<&SystemProfile>) -> Option<(f64, f64)> {
@@ -273,15 +343,7 @@ fn pin(pid: u32, cpus: &[usize]) -> anyhow::Result<()> {
 
 /// Runs the profile, prints its table, writes `latency.csv`, `latency.json` and `latency.png`.
 pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
-    if options.robots < 2 {
-        bail!(
-            "--robots {}: a relay needs 2 or more robots",
-            options.robots
-        );
-    }
-    if options.rounds == 0 || !(options.rate_hz > 0.0 && options.rate_hz <= 10_000.0) {
-        bail!("--rounds must be positive and --rate between 0 and 10000 Hz");
-    }
+    check_options(options)?;
     // a configuration that does not load fails here, before anything runs
     let config = profile_config(options)?;
     std::fs::create_dir_all(&options.out)
@@ -290,7 +352,7 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         std::mem::size_of::<RelayFrame>(),
         std::mem::size_of::<GroupBroadcast>(),
     );
-    let steps = 1 + FLOORS.len() as u64 * (1 + u64::from(options.sweep) * SWEEP.len() as u64);
+    let steps = 2 + FLOORS.len() as u64 * (1 + u64::from(options.sweep) * SWEEP.len() as u64);
     let bar = supervisor::launch::count_bar(steps);
     let say = |text: &str| match &bar {
         Some(b) => b.set_message(text.to_string()),
@@ -307,6 +369,17 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         all.push((name_of(transport).to_string(), rounds));
         tick(&bar);
     }
+    say("the bare iceoryx2 relay, started by a world");
+    let (rounds, floor_sense) = world_started_floor(options, bytes)?;
+    all.push((WORLD_STARTED.to_string(), rounds));
+    tick(&bar);
+    let sense_to_act: Vec<SenseToActRow> = swarm
+        .sense_to_act
+        .as_ref()
+        .map(SenseToActRow::of_swarm)
+        .into_iter()
+        .chain([floor_sense])
+        .collect();
     let sweep = if options.sweep {
         payload_sweep(options, &bar, &say)?
     } else {
@@ -336,6 +409,8 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         host_steal: swarm.host_steal,
         world_late_ticks: swarm.world_late_ticks,
         sweep,
+        sense_over_floor: sense_ratio(&sense_to_act),
+        sense_to_act,
     };
     write_outputs(&options.out, &report, &all)?;
     print_report(&report, &options.out);
@@ -343,6 +418,20 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
         check_budget(&report, budget)?;
     }
     Ok(report)
+}
+
+/// Refuses what no profile can run.
+fn check_options(options: &ProfileOptions) -> anyhow::Result<()> {
+    if options.robots < 2 {
+        bail!(
+            "--robots {}: a relay needs 2 or more robots",
+            options.robots
+        );
+    }
+    if options.rounds == 0 || !(options.rate_hz > 0.0 && options.rate_hz <= 10_000.0) {
+        bail!("--rounds must be positive and --rate between 0 and 10000 Hz");
+    }
+    Ok(())
 }
 
 /// The bare relays at every payload size of the sweep.
@@ -451,6 +540,8 @@ struct SwarmPhase {
     host_steal: Option<HostSteal>,
     /// The world's late ticks, from its report.
     world_late_ticks: Option<u64>,
+    /// The world's sense to act, from its report.
+    sense_to_act: Option<world_engine::stats::SenseToActReport>,
 }
 
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
@@ -482,9 +573,10 @@ fn swarm_rounds(options: &ProfileOptions, config: &SwarmConfig) -> anyhow::Resul
     drop(observer);
     running.namespace().remove_files()?;
     // the world writes its report as it ends (as a launch's does), so it is read once it is gone
-    let late_ticks = dir.read_world_report().map(|r| r.late_ticks);
+    let report = dir.read_world_report();
     outcome.map(|phase| SwarmPhase {
-        world_late_ticks: late_ticks,
+        world_late_ticks: report.as_ref().map(|r| r.late_ticks),
+        sense_to_act: report.and_then(|r| r.sense_to_act),
         ..phase
     })
 }
@@ -580,7 +672,16 @@ impl<'a> RoundWatch<'a> {
             if self.warm >= options.warmup && (self.measured.len() as u64) < options.rounds {
                 self.decided.push((t.epoch, t.round, t.first_ns));
             }
-            let Some(legs) = t.legs() else { continue };
+            // a roster of chains has no one path of hops: its relay is one leg
+            let chains = usize::from(full) > formation::ONE_CHAIN_UP_TO + 1;
+            let legs = if chains {
+                t.relay_and_broadcast()
+            } else {
+                t.legs()
+            };
+            let Some(legs) = legs else {
+                continue;
+            };
             let hops = t.hops;
             let expected = if self.kill.is_some() { full - 1 } else { full };
             if hops != expected {
@@ -646,6 +747,7 @@ impl<'a> RoundWatch<'a> {
             gaps: round_gaps(&numbers),
             host_steal: self.steal.report(&missing_round_times(&self.decided)),
             world_late_ticks: None,
+            sense_to_act: None,
         })
     }
 
@@ -747,10 +849,57 @@ fn floor_rounds(
     bytes: (usize, usize),
     rounds: u64,
 ) -> anyhow::Result<Vec<RoundLegs>> {
-    let members = usize::from(options.robots);
+    let relay = BareRelay {
+        name: name_of(transport),
+        transport,
+        bytes,
+        world: None,
+    };
+    let dir = run_floor(options, &relay, rounds)?;
+    read_floor_legs(options, &dir, rounds)
+}
+
+/// The bare iceoryx2 relay started by a world: its rounds, and its sense to act.
+fn world_started_floor(
+    options: &ProfileOptions,
+    bytes: (usize, usize),
+) -> anyhow::Result<(Vec<RoundLegs>, SenseToActRow)> {
+    let relay = BareRelay {
+        name: WORLD_STARTED,
+        transport: FloorTransport::Iceoryx2,
+        bytes,
+        world: Some(WorldStart {
+            frame_bytes: std::mem::size_of::<SensorFrame>(),
+            answer_bytes: std::mem::size_of::<ActuationFrame>(),
+        }),
+    };
+    let dir = run_floor(options, &relay, options.rounds)?;
+    let rounds = read_floor_legs(options, &dir, options.rounds)?;
+    let path = dir.join("world.csv");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let ticks = parse_world_csv(&text);
+    Ok((
+        rounds,
+        SenseToActRow::of_floor(&ticks, usize::from(options.robots)),
+    ))
+}
+
+/// One bare relay to run.
+struct BareRelay {
+    /// Its system's name, and its directory's.
+    name: &'static str,
+    transport: FloorTransport,
+    /// Bytes of a relay frame and of a broadcast.
+    bytes: (usize, usize),
+    world: Option<WorldStart>,
+}
+
+/// Runs `relay` for the warm-up and `rounds` more; the directory its processes wrote in.
+fn run_floor(options: &ProfileOptions, relay: &BareRelay, rounds: u64) -> anyhow::Result<PathBuf> {
     let dir = options
         .out
-        .join(format!("floor-{}-{}", name_of(transport), bytes.0));
+        .join(format!("floor-{}-{}", relay.name, relay.bytes.0));
     if dir.exists() {
         std::fs::remove_dir_all(&dir)?;
     }
@@ -761,7 +910,7 @@ fn floor_rounds(
     let pause_ns = ipc_types::Namespace::new(&supervisor::launch::fresh_swarm_id())?;
     let pause = pause_ns.create_node("profile-pause")?;
     let mut children: Vec<Child> = Vec::new();
-    let spawned = spawn_floor_members(options, transport, bytes, total, &dir, &id, &mut children);
+    let spawned = spawn_floor_members(options, relay, total, &dir, &id, &mut children);
     let limit = Duration::from_secs_f64(total as f64 / options.rate_hz) + Duration::from_secs(60);
     let failed = match spawned {
         Err(e) => Some(e),
@@ -777,8 +926,17 @@ fn floor_rounds(
         }
         return Err(e);
     }
+    Ok(dir)
+}
+
+/// The rounds of the bare relay whose members wrote into `dir`.
+fn read_floor_legs(
+    options: &ProfileOptions,
+    dir: &Path,
+    rounds: u64,
+) -> anyhow::Result<Vec<RoundLegs>> {
     let mut members_csv: Vec<BTreeMap<u64, (u64, u64)>> = Vec::new();
-    for index in 0..members {
+    for index in 0..usize::from(options.robots) {
         let path = dir.join(format!("member-{index}.csv"));
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
@@ -791,8 +949,7 @@ fn floor_rounds(
 /// `children`.
 fn spawn_floor_members(
     options: &ProfileOptions,
-    transport: FloorTransport,
-    bytes: (usize, usize),
+    relay: &BareRelay,
     total: u64,
     dir: &Path,
     id: &str,
@@ -800,10 +957,23 @@ fn spawn_floor_members(
 ) -> anyhow::Result<()> {
     let me = std::env::current_exe().context("finding this program")?;
     let members = usize::from(options.robots);
-    for index in 0..members {
-        let child = Command::new(&me)
-            .arg("relay-node")
-            .args(["--transport", name_of(transport)])
+    let bytes = relay.bytes;
+    for index in 0..members + usize::from(relay.world.is_some()) {
+        let mut command = Command::new(&me);
+        command.arg("relay-node");
+        if let Some(w) = relay.world {
+            command
+                .arg("--world-start")
+                .args(["--frame-bytes", &w.frame_bytes.to_string()])
+                .args(["--answer-bytes", &w.answer_bytes.to_string()]);
+        }
+        let log = if index == members {
+            "world.log".to_string()
+        } else {
+            format!("member-{index}.log")
+        };
+        let child = command
+            .args(["--transport", name_of(relay.transport)])
             .args(["--mode", mode_name(options.mode)])
             .args(["--index", &index.to_string()])
             .args(["--members", &members.to_string()])
@@ -816,9 +986,7 @@ fn spawn_floor_members(
             .args(["--swarm", id])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(std::fs::File::create(
-                dir.join(format!("member-{index}.log")),
-            )?)
+            .stderr(std::fs::File::create(dir.join(log))?)
             .spawn()
             .context("starting a relay member")?;
         if let Some(cpus) = &options.pin {
@@ -880,6 +1048,17 @@ fn mode_name(m: WaitMode) -> &'static str {
         WaitMode::Event => "event",
         WaitMode::Spin => "spin",
     }
+}
+
+/// `(frames_ns, last_answer_sent_ns, answers)` of each tick of a bare relay's world.
+fn parse_world_csv(text: &str) -> Vec<(u64, u64, usize)> {
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',').skip(1).map(|v| v.parse::<u64>().ok());
+            Some((f.next()??, f.next()??, usize::try_from(f.next()??).ok()?))
+        })
+        .collect()
 }
 
 /// `round -> (sent_ns, received_ns)` of one member's CSV.
@@ -1169,12 +1348,33 @@ fn print_ratios(r: &ProfileReport) {
     if let Some(late) = r.world_late_ticks {
         supervisor::say!("{}", supervisor::launch::late_ticks_line(late));
     }
+    print_sense_to_act(r);
     if let Some((p50, p99)) = r.iceoryx2_over_uds {
         supervisor::say!("iceoryx2 / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99");
     }
     if let Some((p50, p99)) = r.futex_over_uds {
         supervisor::say!(
             "iceoryx2 with the semaphore event / UDS, end to end: {p50:.2}× at p50, {p99:.2}× at p99"
+        );
+    }
+}
+
+/// Sense to act of the swarm and of its floor started the same way, and their ratio.
+fn print_sense_to_act(r: &ProfileReport) {
+    for row in &r.sense_to_act {
+        supervisor::say!(
+            "{} sense to act (the world's frames out to the last answer sent): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} ticks every member answered ({} not)",
+            row.system,
+            row.p50_us,
+            row.p99_us,
+            row.max_us,
+            row.answered_ticks,
+            row.unanswered_ticks
+        );
+    }
+    if let Some((p50, p99)) = r.sense_over_floor {
+        supervisor::say!(
+            "swarm / {WORLD_STARTED} floor, sense to act: {p50:.2}× at p50, {p99:.2}× at p99"
         );
     }
 }
@@ -1261,6 +1461,27 @@ mod tests {
 
     fn member(rows: &[(u64, u64, u64)]) -> BTreeMap<u64, (u64, u64)> {
         rows.iter().map(|&(r, s, g)| (r, (s, g))).collect()
+    }
+
+    #[test]
+    fn the_floors_sense_to_act_counts_only_ticks_every_member_answered() {
+        // (frames_ns, last_answer_sent_ns, answers) of 3 members
+        let mut ticks: Vec<(u64, u64, usize)> =
+            (0..100).map(|i| (i * 1000, i * 1000 + 10_000, 3)).collect();
+        ticks[7] = (7000, 7_000_000, 2);
+        ticks[8] = (8000, 0, 0);
+        ticks[99].1 = 99_000 + 50_000;
+        let row = SenseToActRow::of_floor(&ticks, 3);
+        assert_eq!((row.answered_ticks, row.unanswered_ticks), (98, 2));
+        assert_eq!(row.p50_us, 10.0);
+        assert_eq!(row.max_us, 50.0);
+        let swarm = SenseToActRow {
+            system: "swarm".to_string(),
+            p50_us: 12.0,
+            p99_us: 100.0,
+            ..row.clone()
+        };
+        assert_eq!(sense_ratio(&[swarm, row]), Some((1.2, 2.0)));
     }
 
     #[test]

@@ -30,7 +30,13 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "the budget was exceeded: {stdout}");
     assert!(stderr.contains("budget exceeded"), "{stderr}");
-    for system in ["swarm", "iceoryx2 ", "iceoryx2-futex", "uds"] {
+    for system in [
+        "swarm",
+        "iceoryx2 ",
+        "iceoryx2-futex",
+        "uds",
+        "iceoryx2+world",
+    ] {
         assert!(
             stdout
                 .lines()
@@ -42,7 +48,7 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("latency.json"))?)?;
     let systems = report["systems"].as_array().context("systems")?;
-    assert_eq!(systems.len(), 4);
+    assert_eq!(systems.len(), 5);
     for s in systems {
         assert_eq!(s["rounds"], 300, "{}", s["system"]);
         let legs: Vec<&str> = s["legs"]
@@ -67,7 +73,7 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
             .or_default()
             .push((leg.to_string(), ns.parse()?));
     }
-    assert_eq!(rounds.len(), 1200, "300 rounds of each of the four");
+    assert_eq!(rounds.len(), 1500, "300 rounds of each of the five");
     for ((system, round), legs) in &rounds {
         let names: Vec<&str> = legs.iter().map(|(l, _)| l.as_str()).collect();
         assert_eq!(
@@ -129,6 +135,50 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
     assert!(late <= ticks, "{late} late of {ticks} ticks");
     assert!(
         stdout.contains(&format!("the world started {late} of its ticks")),
+        "{stdout}"
+    );
+
+    // sense to act: the swarm's from its world's report, its floor's from the floor's world,
+    // which sent a frame for every tick (200 of warm-up and 300 measured)
+    let rows = report["sense_to_act"].as_array().context("sense_to_act")?;
+    let row = |system: &str| rows.iter().find(|r| r["system"] == system).cloned();
+    let swarm_row = row("swarm").context("the swarm's sense to act")?;
+    let sense = world.sense_to_act.context("the world's sense to act")?;
+    assert_eq!(swarm_row["p50_us"].as_f64(), Some(sense.p50_us));
+    assert_eq!(
+        swarm_row["answered_ticks"].as_u64(),
+        Some(sense.answered_ticks)
+    );
+    let floor = row("iceoryx2+world").context("the floor's sense to act")?;
+    let answered = floor["answered_ticks"].as_u64().context("answered")?;
+    let unanswered = floor["unanswered_ticks"].as_u64().context("unanswered")?;
+    assert_eq!(answered + unanswered, 500, "{floor}");
+    assert!(answered >= 400, "{floor}");
+    for r in [&swarm_row, &floor] {
+        let (p50, p99, max) = (
+            r["p50_us"].as_f64().context("p50")?,
+            r["p99_us"].as_f64().context("p99")?,
+            r["max_us"].as_f64().context("max")?,
+        );
+        assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{r}");
+    }
+    let floor_world = std::fs::read_to_string(out.join("floor-iceoryx2+world-4128/world.csv"))
+        .context("the floor's world.csv")?;
+    let ticks: Vec<Vec<u64>> = floor_world
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect())
+        .collect();
+    assert_eq!(ticks.len(), 500);
+    assert!(
+        ticks.iter().all(|t| t.len() == 4 && t[3] <= 3),
+        "{floor_world}"
+    );
+    let ratio = report["sense_over_floor"][0].as_f64().context("ratio")?;
+    assert!(
+        stdout.contains(&format!(
+            "swarm / iceoryx2+world floor, sense to act: {ratio:.2}× at p50"
+        )),
         "{stdout}"
     );
 

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use benchmarks::floor::{FloorMember, run_member};
+use benchmarks::floor::{FloorMember, WorldStart, run_member};
 use clap::Args;
 
 /// The arguments of `swarm relay-node`.
@@ -29,6 +29,16 @@ pub struct RelayNodeArgs {
     dir: PathBuf,
     #[arg(long)]
     swarm: String,
+    /// A world-like process (index `--members`) starts each round with a frame to every
+    /// member and takes their answers.
+    #[arg(long, requires_all = ["frame_bytes", "answer_bytes"])]
+    world_start: bool,
+    /// Bytes of the world's frame, with `--world-start`.
+    #[arg(long)]
+    frame_bytes: Option<usize>,
+    /// Bytes of a member's answer, with `--world-start`.
+    #[arg(long)]
+    answer_bytes: Option<usize>,
 }
 
 impl RelayNodeArgs {
@@ -45,6 +55,13 @@ impl RelayNodeArgs {
             rate_hz: self.rate,
             dir: self.dir,
             swarm: self.swarm,
+            world: match (self.world_start, self.frame_bytes, self.answer_bytes) {
+                (true, Some(frame_bytes), Some(answer_bytes)) => Some(WorldStart {
+                    frame_bytes,
+                    answer_bytes,
+                }),
+                _ => None,
+            },
         })?;
         Ok(ExitCode::SUCCESS)
     }
