@@ -220,6 +220,53 @@ fn a_killed_pivot_gives_one_new_pivot_and_the_relay_reforms_over_the_survivors()
 }
 
 #[test]
+fn twelve_robots_relay_as_chains_and_reform_when_a_chains_last_and_then_the_pivot_are_killed()
+-> anyhow::Result<()> {
+    let overlay = "[swarm]\nclock = \"realtime\"\nduration = 0.0\nrobots = 12\n";
+    let mut swarm = TestSwarm::start("kill-chains", overlay)?;
+    let mut observer = swarm.observer()?;
+    let before = settled(&mut observer, 12)?;
+    let all: Vec<u16> = (1..=12).collect();
+    let rounds = next_rounds(&mut observer, 20)?;
+    assert_rounds_over(&rounds, &all);
+    // eleven followers run as chains of four, four and three: the chains run side by side,
+    // so a later chain's first stamps before an earlier chain's last, which one chain of
+    // eleven, stamping in roster order, never does
+    let followers: Vec<u16> = all.iter().copied().filter(|&r| r != before.lead).collect();
+    assert_eq!(formation::chain_len(followers.len()), 4);
+    let side_by_side = rounds.iter().filter(|b| b.kind == 0).any(|b| {
+        let stamp = |robot: u16| {
+            b.contributions[..usize::from(b.count)]
+                .iter()
+                .find(|c| c.robot_id == robot)
+                .map(|c| c.stamp_ns)
+        };
+        stamp(followers[4]) < stamp(followers[3]) || stamp(followers[8]) < stamp(followers[7])
+    });
+    assert!(side_by_side, "twenty rounds relayed as one chain");
+    let tail = followers[3];
+    swarm.running().kill_robot(robot_id(tail))?;
+    let (_, without_tail) = until(&mut observer, Duration::from_secs(10), "without it", |b| {
+        b.kind == 0 && !b.roster_in_use().contains(&tail) && b.roster_in_use().len() == 11
+    })?;
+    let eleven: Vec<u16> = all.iter().copied().filter(|&r| r != tail).collect();
+    assert_rounds_over(&next_rounds(&mut observer, 10)?, &eleven);
+    let old = without_tail.lead;
+    swarm.running().kill_robot(robot_id(old))?;
+    until(
+        &mut observer,
+        Duration::from_secs(10),
+        "from a new pivot",
+        |b| b.kind == 0 && b.pivot != old && b.roster_in_use().len() == 10,
+    )?;
+    let ten: Vec<u16> = eleven.iter().copied().filter(|&r| r != old).collect();
+    assert_rounds_over(&next_rounds(&mut observer, 10)?, &ten);
+    drop(observer);
+    swarm.finish(Duration::from_secs(2))?;
+    assert_one_pivot_per_epoch(&swarm.recording()?)
+}
+
+#[test]
 fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("stop-pivot", REALTIME)?;
     let deadline = Duration::from_millis(swarm.config().liveness.deadline_ms);
