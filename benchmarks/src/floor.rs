@@ -93,6 +93,40 @@ impl FloorMember {
     fn is_world(&self) -> bool {
         self.world.is_some() && self.index == self.members
     }
+
+    /// Members in each relay chain before the pivot: started by a world, whose frames start
+    /// every chain, the swarm's chains ([`formation::chain_len`]); else one chain.
+    fn chain_len(&self) -> usize {
+        let followers = self.members.saturating_sub(1).max(1);
+        if self.world.is_some() {
+            formation::chain_len(followers)
+        } else {
+            followers
+        }
+    }
+
+    /// The chains whose relays the pivot gathers before it broadcasts.
+    fn chains(&self) -> usize {
+        self.members
+            .saturating_sub(1)
+            .max(1)
+            .div_ceil(self.chain_len())
+    }
+
+    /// Whether member `i` starts a chain.
+    fn starts_chain(&self, i: usize) -> bool {
+        i.is_multiple_of(self.chain_len())
+    }
+
+    /// Where member `i` relays: the next of its chain, or the pivot from a chain's last.
+    fn next_of(&self, i: usize) -> usize {
+        let pivot = self.members - 1;
+        if (i + 1).is_multiple_of(self.chain_len()) || i + 1 >= pivot {
+            pivot
+        } else {
+            i + 1
+        }
+    }
 }
 
 /// The round number that tells every member to finish.
@@ -245,19 +279,20 @@ fn start_rounds(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamp
     Ok((sent, received))
 }
 
-/// Every other member (and, started by a world, member 0 too): passes each relay on (member
-/// 0: each frame; the pivot broadcasts it) until the last round, answering the world, if
-/// there is one, once it has the round's broadcast.
+/// Every other member (and, started by a world, every chain's first too): passes each relay
+/// on (a chain's first: each frame; the pivot broadcasts once every chain's relay is in) until
+/// the last round, answering the world, if there is one, once it has the round's broadcast.
 fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Stamps, Stamps)> {
     let pivot = m.index == m.members - 1;
     let period = Duration::from_secs_f64(1.0 / m.rate_hz.max(1e-3));
     let give_up = Instant::now() + period * (m.rounds as u32 + 10) + Duration::from_secs(20);
     let mut sent = Stamps::new();
     let mut received = Stamps::new();
+    let mut gathered: std::collections::BTreeMap<u64, usize> = Default::default();
     let mut done = false;
     while !done && Instant::now() < give_up {
         while let Some(r) = links.take_frame()? {
-            if m.index == 0 {
+            if m.starts_chain(m.index) && !pivot {
                 let at = monotonic_ns();
                 links.relay(r)?;
                 sent.push((r, at));
@@ -266,6 +301,12 @@ fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Sta
         while let Some(r) = links.take_relay()? {
             let at = monotonic_ns();
             if pivot {
+                let heard = gathered.entry(r).or_default();
+                *heard += 1;
+                if *heard < m.chains() {
+                    continue;
+                }
+                gathered.remove(&r);
                 links.broadcast(r)?;
                 received.push((r, at));
                 links.answer(r)?;
@@ -380,7 +421,8 @@ fn floor_pubsub<S: Service>(
 ) -> anyhow::Result<FloorPubSub<S>> {
     node.service_builder(&ServiceName::new(name)?)
         .publish_subscribe::<[u8]>()
-        .max_publishers(2)
+        // the pivot's relay comes from every chain's last
+        .max_publishers(members.max(2))
         .max_subscribers(members + 1)
         .max_nodes(members + 2)
         .subscriber_max_buffer_size(16)
@@ -471,7 +513,7 @@ impl<S: Service> IoxLinks<S> {
         let (relay_out, wake_next) = if pivot {
             (None, None)
         } else {
-            let next = m.index + 1;
+            let next = m.next_of(m.index);
             let svc = floor_pubsub(&node, &format!("floor/relay/{next}"), members)?;
             let notifier = floor_notifier(&node, next, members)?;
             (
@@ -912,5 +954,47 @@ impl Links for UdsLinks {
             poll(&mut fds, ms)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_floor_started_by_a_world_relays_as_the_swarms_chains() {
+        let member = |index: usize, members: usize| FloorMember {
+            index,
+            members,
+            transport: FloorTransport::Iceoryx2,
+            mode: WaitMode::Event,
+            relay_bytes: 8,
+            broadcast_bytes: 8,
+            rounds: 1,
+            rate_hz: 1.0,
+            dir: PathBuf::new(),
+            swarm: String::new(),
+            world: Some(WorldStart {
+                frame_bytes: 8,
+                answer_bytes: 16,
+            }),
+        };
+        // sixteen: fifteen followers in chains of four into the pivot, member 15
+        let nexts: Vec<usize> = (0..15).map(|i| member(i, 16).next_of(i)).collect();
+        assert_eq!(nexts, [1, 2, 3, 15, 5, 6, 7, 15, 9, 10, 11, 15, 13, 14, 15]);
+        assert_eq!(member(0, 16).chains(), 4);
+        let heads: Vec<usize> = (0..15).filter(|&i| member(0, 16).starts_chain(i)).collect();
+        assert_eq!(heads, [0, 4, 8, 12]);
+        // three: the paper's chain, with or without a world
+        let three = member(0, 3);
+        assert_eq!(
+            (three.next_of(0), three.next_of(1), three.chains()),
+            (1, 2, 1)
+        );
+        let rate_started = FloorMember {
+            world: None,
+            ..member(0, 16)
+        };
+        assert_eq!((rate_started.next_of(3), rate_started.chains()), (4, 1));
     }
 }

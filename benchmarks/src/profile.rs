@@ -3,9 +3,9 @@
 //! (b) a bare iceoryx2 relay of the same topology and message sizes, (c) the same relay over
 //! iceoryx2 with the semaphore (futex) event instead of the default socket one, (d) the same
 //! relay over Unix domain sockets; and (e) the iceoryx2 relay started the way the swarm's is,
-//! by a world-like process that wakes every member with a frame and takes their answers, so
-//! that the swarm's sense to act (the world's frames out to the last answer sent) has a floor
-//! timed over the same path.
+//! by a world-like process that wakes every member with a frame and takes their answers, and
+//! relaying as the swarm's chains beyond eight members, so that the swarm's sense to act (the
+//! world's frames out to the last answer sent) has a floor timed over the same path.
 //!
 //! Every stamp is CLOCK_MONOTONIC, one clock for all processes of a host. A round's legs are
 //! its relay hops (from one member's send to the next one's; the last ends at the pivot's
@@ -856,7 +856,7 @@ fn floor_rounds(
         world: None,
     };
     let dir = run_floor(options, &relay, rounds)?;
-    read_floor_legs(options, &dir, rounds)
+    read_floor_legs(options, &dir, rounds, true)
 }
 
 /// The bare iceoryx2 relay started by a world: its rounds, and its sense to act.
@@ -874,7 +874,9 @@ fn world_started_floor(
         }),
     };
     let dir = run_floor(options, &relay, options.rounds)?;
-    let rounds = read_floor_legs(options, &dir, options.rounds)?;
+    // started by a world, the floor relays as the swarm's chains
+    let one_path = usize::from(options.robots) <= formation::ONE_CHAIN_UP_TO + 1;
+    let rounds = read_floor_legs(options, &dir, options.rounds, one_path)?;
     let path = dir.join("world.csv");
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
@@ -934,6 +936,7 @@ fn read_floor_legs(
     options: &ProfileOptions,
     dir: &Path,
     rounds: u64,
+    one_path: bool,
 ) -> anyhow::Result<Vec<RoundLegs>> {
     let mut members_csv: Vec<BTreeMap<u64, (u64, u64)>> = Vec::new();
     for index in 0..usize::from(options.robots) {
@@ -942,7 +945,7 @@ fn read_floor_legs(
             .with_context(|| format!("reading {}", path.display()))?;
         members_csv.push(parse_member_csv(&text));
     }
-    Ok(floor_legs(&members_csv, options.warmup, rounds))
+    Ok(floor_legs(&members_csv, options.warmup, rounds, one_path))
 }
 
 /// Starts every member of a bare relay (`swarm relay-node`), pinned as the profile asks, into
@@ -1074,10 +1077,14 @@ fn parse_member_csv(text: &str) -> BTreeMap<u64, (u64, u64)> {
 
 /// The legs of the bare relay's rounds from every member's stamps; the first `warmup` rounds
 /// and rounds some member missed are left out, and at most `rounds` are kept.
+///
+/// `one_path`: the members are one chain, each hop a leg; else (chains) the relay is one leg,
+/// from the first send to the pivot's broadcast.
 pub fn floor_legs(
     members: &[BTreeMap<u64, (u64, u64)>],
     warmup: u64,
     rounds: u64,
+    one_path: bool,
 ) -> Vec<RoundLegs> {
     let Some((first, rest)) = members.split_first() else {
         return Vec::new();
@@ -1093,7 +1100,12 @@ pub fn floor_legs(
             continue;
         };
         let receipt = stamps[..n - 1].iter().map(|s| s.1).max().unwrap_or(0);
-        let mut points: Vec<u64> = stamps.iter().map(|s| s.0).collect();
+        let mut points: Vec<u64> = if one_path {
+            stamps.iter().map(|s| s.0).collect()
+        } else {
+            let first_send = stamps[..n - 1].iter().map(|s| s.0).min().unwrap_or(0);
+            vec![first_send, stamps[n - 1].0]
+        };
         points.push(receipt);
         if points.windows(2).any(|w| w[1] < w[0]) {
             continue;
@@ -1493,7 +1505,7 @@ mod tests {
             member(&[(0, 20, 35), (1, 250, 480)]),
             member(&[(0, 30, 30), (1, 400, 400), (2, 950, 950)]),
         ];
-        let legs = floor_legs(&members, 1, 10);
+        let legs = floor_legs(&members, 1, 10, true);
         assert_eq!(legs.len(), 1, "round 0 is warm-up, member 1 missed round 2");
         assert_eq!(
             (legs[0].hops.as_slice(), legs[0].broadcast),
@@ -1504,5 +1516,15 @@ mod tests {
         assert_eq!(swarm.legs[0].0, "hop 1");
         assert_eq!(swarm.legs[2].0, "broadcast");
         assert_eq!(swarm.end_to_end.p50, 0.42);
+        // as chains, member 1 started its own chain at 90, before member 0's send: the relay
+        // is one leg from the first send
+        let mut chains = members.clone();
+        chains[1].insert(1, (90, 480));
+        let legs = floor_legs(&chains, 1, 10, false);
+        assert_eq!(
+            (legs[0].hops.as_slice(), legs[0].broadcast),
+            ([310].as_slice(), 120)
+        );
+        assert!(floor_legs(&chains, 1, 10, true).is_empty(), "no one path");
     }
 }
