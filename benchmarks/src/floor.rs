@@ -19,6 +19,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use formation::Chains;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -94,38 +95,20 @@ impl FloorMember {
         self.world.is_some() && self.index == self.members
     }
 
-    /// Members in each relay chain before the pivot: started by a world, whose frames start
-    /// every chain, the swarm's chains ([`formation::chain_len`]); else one chain.
-    fn chain_len(&self) -> usize {
-        let followers = self.members.saturating_sub(1).max(1);
+    /// How the members before the pivot relay into it: started by a world, whose frames start
+    /// every chain, as the swarm's roster does; else as one chain.
+    fn chains(&self) -> Chains {
+        let followers = self.members.saturating_sub(1);
         if self.world.is_some() {
-            formation::chain_len(followers)
+            Chains::of(followers)
         } else {
-            followers
+            Chains::one(followers)
         }
-    }
-
-    /// The chains whose relays the pivot gathers before it broadcasts.
-    fn chains(&self) -> usize {
-        self.members
-            .saturating_sub(1)
-            .max(1)
-            .div_ceil(self.chain_len())
-    }
-
-    /// Whether member `i` starts a chain.
-    fn starts_chain(&self, i: usize) -> bool {
-        i.is_multiple_of(self.chain_len())
     }
 
     /// Where member `i` relays: the next of its chain, or the pivot from a chain's last.
     fn next_of(&self, i: usize) -> usize {
-        let pivot = self.members - 1;
-        if (i + 1).is_multiple_of(self.chain_len()) || i + 1 >= pivot {
-            pivot
-        } else {
-            i + 1
-        }
+        self.chains().next(i).unwrap_or(self.members - 1)
     }
 }
 
@@ -292,7 +275,7 @@ fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Sta
     let mut done = false;
     while !done && Instant::now() < give_up {
         while let Some(r) = links.take_frame()? {
-            if m.starts_chain(m.index) && !pivot {
+            if m.chains().starts(m.index) {
                 let at = monotonic_ns();
                 links.relay(r)?;
                 sent.push((r, at));
@@ -303,7 +286,7 @@ fn pass_rounds_on(m: &FloorMember, links: &mut dyn Links) -> anyhow::Result<(Sta
             if pivot {
                 let heard = gathered.entry(r).or_default();
                 *heard += 1;
-                if *heard < m.chains() {
+                if *heard < m.chains().count() {
                     continue;
                 }
                 gathered.remove(&r);
@@ -982,19 +965,24 @@ mod tests {
         // sixteen: fifteen followers in chains of four into the pivot, member 15
         let nexts: Vec<usize> = (0..15).map(|i| member(i, 16).next_of(i)).collect();
         assert_eq!(nexts, [1, 2, 3, 15, 5, 6, 7, 15, 9, 10, 11, 15, 13, 14, 15]);
-        assert_eq!(member(0, 16).chains(), 4);
-        let heads: Vec<usize> = (0..15).filter(|&i| member(0, 16).starts_chain(i)).collect();
+        assert_eq!(member(0, 16).chains().count(), 4);
+        let heads: Vec<usize> = (0..15)
+            .filter(|&i| member(0, 16).chains().starts(i))
+            .collect();
         assert_eq!(heads, [0, 4, 8, 12]);
         // three: the paper's chain, with or without a world
         let three = member(0, 3);
         assert_eq!(
-            (three.next_of(0), three.next_of(1), three.chains()),
+            (three.next_of(0), three.next_of(1), three.chains().count()),
             (1, 2, 1)
         );
         let rate_started = FloorMember {
             world: None,
             ..member(0, 16)
         };
-        assert_eq!((rate_started.next_of(3), rate_started.chains()), (4, 1));
+        assert_eq!(
+            (rate_started.next_of(3), rate_started.chains().count()),
+            (4, 1)
+        );
     }
 }

@@ -36,6 +36,7 @@ use supervisor::rounds::{
     Percentiles, RoundGaps, RoundLegs, RoundTracker, missing_round_times, round_gaps,
 };
 use supervisor::supervise::{Programs, RunningSwarm, SwarmSpec};
+use world_engine::stats::SenseToActReport;
 
 /// What to profile.
 #[derive(Debug, Clone)]
@@ -223,16 +224,9 @@ pub const WORLD_STARTED: &str = "iceoryx2+world";
 pub struct SenseToActRow {
     /// `swarm` or [`WORLD_STARTED`].
     pub system: String,
-    /// Ticks every member answered.
-    pub answered_ticks: u64,
-    /// Ticks some member did not answer.
-    pub unanswered_ticks: u64,
-    /// Median, µs.
-    pub p50_us: f64,
-    /// 99th percentile, µs.
-    pub p99_us: f64,
-    /// Largest, µs.
-    pub max_us: f64,
+    /// Its figures, as the swarm's world reports them.
+    #[serde(flatten)]
+    pub figures: SenseToActReport,
 }
 
 impl SenseToActRow {
@@ -248,23 +242,13 @@ impl SenseToActRow {
         let p = Percentiles::of(&answered);
         Self {
             system: WORLD_STARTED.to_string(),
-            answered_ticks: answered.len() as u64,
-            unanswered_ticks: (ticks.len() - answered.len()) as u64,
-            p50_us: p.map_or(f64::NAN, |p| p.p50),
-            p99_us: p.map_or(f64::NAN, |p| p.p99),
-            max_us: p.map_or(f64::NAN, |p| p.max),
-        }
-    }
-
-    /// The swarm's row, from its world's report.
-    fn of_swarm(r: &world_engine::stats::SenseToActReport) -> Self {
-        Self {
-            system: "swarm".to_string(),
-            answered_ticks: r.answered_ticks,
-            unanswered_ticks: r.unanswered_ticks,
-            p50_us: r.p50_us,
-            p99_us: r.p99_us,
-            max_us: r.max_us,
+            figures: SenseToActReport {
+                answered_ticks: answered.len() as u64,
+                unanswered_ticks: (ticks.len() - answered.len()) as u64,
+                p50_us: p.map_or(f64::NAN, |p| p.p50),
+                p99_us: p.map_or(f64::NAN, |p| p.p99),
+                max_us: p.map_or(f64::NAN, |p| p.max),
+            },
         }
     }
 }
@@ -273,6 +257,7 @@ impl SenseToActRow {
 fn sense_ratio(rows: &[SenseToActRow]) -> Option<(f64, f64)> {
     let find = |name: &str| rows.iter().find(|r| r.system == name);
     let (swarm, floor) = (find("swarm")?, find(WORLD_STARTED)?);
+    let (swarm, floor) = (&swarm.figures, &floor.figures);
     Some((swarm.p50_us / floor.p50_us, swarm.p99_us / floor.p99_us))
 }
 
@@ -376,7 +361,10 @@ pub fn profile(options: &ProfileOptions) -> anyhow::Result<ProfileReport> {
     let sense_to_act: Vec<SenseToActRow> = swarm
         .sense_to_act
         .as_ref()
-        .map(SenseToActRow::of_swarm)
+        .map(|&figures| SenseToActRow {
+            system: "swarm".to_string(),
+            figures,
+        })
         .into_iter()
         .chain([floor_sense])
         .collect();
@@ -541,7 +529,7 @@ struct SwarmPhase {
     /// The world's late ticks, from its report.
     world_late_ticks: Option<u64>,
     /// The world's sense to act, from its report.
-    sense_to_act: Option<world_engine::stats::SenseToActReport>,
+    sense_to_act: Option<SenseToActReport>,
 }
 
 /// Runs the swarm until `rounds` full rounds (after the warm-up) were reported.
@@ -673,11 +661,10 @@ impl<'a> RoundWatch<'a> {
                 self.decided.push((t.epoch, t.round, t.first_ns));
             }
             // a roster of chains has no one path of hops: its relay is one leg
-            let chains = usize::from(full) > formation::ONE_CHAIN_UP_TO + 1;
-            let legs = if chains {
-                t.relay_and_broadcast()
-            } else {
+            let legs = if formation::runs_one_chain(usize::from(full)) {
                 t.legs()
+            } else {
+                t.relay_and_broadcast()
             };
             let Some(legs) = legs else {
                 continue;
@@ -875,7 +862,7 @@ fn world_started_floor(
     };
     let dir = run_floor(options, &relay, options.rounds)?;
     // started by a world, the floor relays as the swarm's chains
-    let one_path = usize::from(options.robots) <= formation::ONE_CHAIN_UP_TO + 1;
+    let one_path = formation::runs_one_chain(usize::from(options.robots));
     let rounds = read_floor_legs(options, &dir, options.rounds, one_path)?;
     let path = dir.join("world.csv");
     let text =
@@ -1373,15 +1360,15 @@ fn print_ratios(r: &ProfileReport) {
 
 /// Sense to act of the swarm and of its floor started the same way, and their ratio.
 fn print_sense_to_act(r: &ProfileReport) {
-    for row in &r.sense_to_act {
+    for SenseToActRow { system, figures: f } in &r.sense_to_act {
         supervisor::say!(
             "{} sense to act (the world's frames out to the last answer sent): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} ticks every member answered ({} not)",
-            row.system,
-            row.p50_us,
-            row.p99_us,
-            row.max_us,
-            row.answered_ticks,
-            row.unanswered_ticks
+            system,
+            f.p50_us,
+            f.p99_us,
+            f.max_us,
+            f.answered_ticks,
+            f.unanswered_ticks
         );
     }
     if let Some((p50, p99)) = r.sense_over_floor {
@@ -1484,14 +1471,17 @@ mod tests {
         ticks[8] = (8000, 0, 0);
         ticks[99].1 = 99_000 + 50_000;
         let row = SenseToActRow::of_floor(&ticks, 3);
-        assert_eq!((row.answered_ticks, row.unanswered_ticks), (98, 2));
-        assert_eq!(row.p50_us, 10.0);
-        assert_eq!(row.max_us, 50.0);
+        let f = &row.figures;
+        assert_eq!((f.answered_ticks, f.unanswered_ticks), (98, 2));
+        assert_eq!(f.p50_us, 10.0);
+        assert_eq!(f.max_us, 50.0);
         let swarm = SenseToActRow {
             system: "swarm".to_string(),
-            p50_us: 12.0,
-            p99_us: 100.0,
-            ..row.clone()
+            figures: SenseToActReport {
+                p50_us: 12.0,
+                p99_us: 100.0,
+                ..row.figures
+            },
         };
         assert_eq!(sense_ratio(&[swarm, row]), Some((1.2, 2.0)));
     }

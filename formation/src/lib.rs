@@ -15,7 +15,10 @@ pub use relay::{
     Bounds, Contribution, FoldError, GroupDecision, GroupGains, MAX_SLOT_ERROR, PartialSums,
     RelayFold,
 };
-pub use roster::{Epoch, MemberSet, ONE_CHAIN_UP_TO, RobotId, Roster, RosterError, chain_len};
+pub use roster::{
+    Chains, Epoch, MemberSet, ONE_CHAIN_UP_TO, RobotId, Roster, RosterError, chain_len,
+    runs_one_chain,
+};
 pub use round::{CallVerdict, RoundInputs, RoundOutcome, close_round};
 pub use slots::{
     FollowerCommand, LeadState, Pose2, SlotError, follower_command, slot_error, slot_offset,

@@ -192,6 +192,70 @@ pub fn chain_len(followers: usize) -> usize {
     c
 }
 
+/// How a relay's followers, by place from 0, relay into its pivot: in chains of `len`, in
+/// order, each chain's last to the pivot. Rosters and the bare relays of the profile share it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Chains {
+    followers: usize,
+    len: usize,
+}
+
+impl Chains {
+    /// The chains a roster of `followers` runs ([`chain_len`]).
+    pub fn of(followers: usize) -> Self {
+        Self::of_len(followers, chain_len(followers))
+    }
+
+    /// `followers` in one chain, whatever their number.
+    pub fn one(followers: usize) -> Self {
+        Self::of_len(followers, followers)
+    }
+
+    fn of_len(followers: usize, len: usize) -> Self {
+        Self {
+            followers,
+            len: len.max(1),
+        }
+    }
+
+    /// Followers in each chain.
+    pub fn len(self) -> usize {
+        self.len
+    }
+
+    /// Whether there is no follower at all.
+    pub fn is_empty(self) -> bool {
+        self.followers == 0
+    }
+
+    /// The chains whose relays the pivot gathers.
+    pub fn count(self) -> usize {
+        self.followers.div_ceil(self.len)
+    }
+
+    /// Whether every follower is in the one chain.
+    pub fn is_one(self) -> bool {
+        self.count() <= 1
+    }
+
+    /// Whether the follower at place `at` starts a chain.
+    pub fn starts(self, at: usize) -> bool {
+        at < self.followers && at.is_multiple_of(self.len)
+    }
+
+    /// Where the follower at place `at` relays: the next follower's place, or `None` for the
+    /// pivot (from a chain's last).
+    pub fn next(self, at: usize) -> Option<usize> {
+        let ends_chain = (at + 1).is_multiple_of(self.len) || at + 1 >= self.followers;
+        (!ends_chain).then_some(at + 1)
+    }
+}
+
+/// Whether a relay of `members` (its pivot among them) runs as one chain.
+pub fn runs_one_chain(members: usize) -> bool {
+    Chains::of(members.saturating_sub(1)).is_one()
+}
+
 /// The members of an epoch in relay order: followers by ascending id, the pivot last.
 ///
 /// For three robots with robot 3 leading this is the paper's Robot1 -> Robot2 -> Robot3.
@@ -261,26 +325,26 @@ impl Roster {
         self.order[0]
     }
 
-    /// Followers in each relay chain.
-    pub fn chain_len(&self) -> usize {
-        chain_len(self.followers().len())
+    /// How its followers relay into the pivot.
+    pub fn chain_shape(&self) -> Chains {
+        Chains::of(self.followers().len())
     }
 
     /// The relay chains, in order; none for a lone pivot.
     pub fn chains(&self) -> impl Iterator<Item = &[RobotId]> {
-        self.followers().chunks(self.chain_len())
+        self.followers().chunks(self.chain_shape().len())
     }
 
     /// The chains whose folds the pivot gathers before it closes a round.
     pub fn chain_count(&self) -> usize {
-        self.chains().count()
+        self.chain_shape().count()
     }
 
     /// Whether `id` starts a round's relay on its sensor frame: the first of a chain, or a
     /// pivot alone.
     pub fn starts_relay(&self, id: RobotId) -> bool {
         match self.followers().iter().position(|&m| m == id) {
-            Some(at) => at % self.chain_len() == 0,
+            Some(at) => self.chain_shape().starts(at),
             None => self.len() == 1 && id == self.pivot(),
         }
     }
@@ -290,11 +354,9 @@ impl Roster {
     pub fn next_hop(&self, id: RobotId) -> Option<RobotId> {
         let followers = self.followers();
         let at = followers.iter().position(|&m| m == id)?;
-        let ends_chain = (at + 1) % self.chain_len() == 0 || at + 1 == followers.len();
-        Some(if ends_chain {
-            self.pivot()
-        } else {
-            followers[at + 1]
+        Some(match self.chain_shape().next(at) {
+            Some(next) => followers[next],
+            None => self.pivot(),
         })
     }
 

@@ -37,7 +37,7 @@ impl RoundTiming {
     /// [`Self::relay_and_broadcast`]).
     pub fn legs(&self) -> Option<RoundLegs> {
         let n = self.sent_ns.len();
-        if !(2..=formation::ONE_CHAIN_UP_TO + 1).contains(&n) || self.followers_received_ns == 0 {
+        if n < 2 || !formation::runs_one_chain(n) || self.followers_received_ns == 0 {
             return None;
         }
         let mut points: Vec<u64> = self.sent_ns[..n - 1].to_vec();
