@@ -403,8 +403,10 @@ mod tests {
 
     #[test]
     fn robot_count_is_bounded() {
-        assert!(err("[swarm]\nrobots = 0\n").contains("swarm.robots = 0 must be between 1 and 64"));
-        assert!(err("[swarm]\nrobots = 65\n").contains("swarm.robots = 65"));
+        assert!(
+            err("[swarm]\nrobots = 0\n").contains("swarm.robots = 0 must be between 1 and 256")
+        );
+        assert!(err("[swarm]\nrobots = 257\n").contains("swarm.robots = 257"));
     }
 
     #[test]

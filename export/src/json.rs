@@ -322,7 +322,10 @@ mod tests {
         frame.count = 999;
         frame.contributions[0].kd = f64::NAN;
         let forged: Value = serde_json::from_str(&frame.to_json()).expect("valid JSON");
-        assert_eq!(forged["contributions"].as_array().map(Vec::len), Some(64));
+        assert_eq!(
+            forged["contributions"].as_array().map(Vec::len),
+            Some(ipc_types::ROBOT_SLOTS)
+        );
         assert_eq!(
             forged["contributions"][0]["kd"],
             Value::Null,

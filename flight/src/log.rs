@@ -1,6 +1,6 @@
 //! The flight file: `CIRBAFLT`, a little-endian `u32` length, the postcard-encoded
 //! [`Header`] and its CRC-32, then one record per call the process made on its member: a
-//! varint length (held at three bytes), the call (its time as the step from the call before)
+//! varint length (held at three bytes) and a byte that checks it, the call (its time as the step from the call before)
 //! with what came back, and the CRC-32 of the two. A process killed mid-write leaves a torn
 //! last record, which a reader leaves out and says so.
 
@@ -9,6 +9,7 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use formation::MemberSet;
 use ipc_types::Origin;
 use serde::{Deserialize, Serialize};
 
@@ -17,7 +18,7 @@ use crate::squeeze::{put_squeezed, put_varint, take_squeezed, take_varint};
 /// The first bytes of a flight file.
 pub const MAGIC: &[u8; 8] = b"CIRBAFLT";
 /// Version of the flight format.
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 /// Largest message or header a reader accepts: a guard against reading garbage as a length.
 pub const MAX_MESSAGE: usize = 16 << 20;
 /// Longest record a reader takes: a call with two of the largest messages, with room.
@@ -70,8 +71,8 @@ pub enum Call<B> {
     Heartbeat(Input<B>),
     /// A listing of the robots alive.
     Listing {
-        /// The robots alive, one bit each.
-        alive: u64,
+        /// The robots alive.
+        alive: MemberSet,
         /// When.
         now_ns: u64,
     },
@@ -123,8 +124,8 @@ pub enum Outcome<B> {
     },
     /// A broadcast, and whom to wake.
     Broadcast {
-        /// The robots woken, one bit each.
-        tell: u64,
+        /// The robots woken.
+        tell: MemberSet,
         /// The frame, before the process stamps it.
         bytes: B,
     },
@@ -337,7 +338,7 @@ fn encode_entry(out: &mut Vec<u8>, call: &Call<&[u8]>, outcome: &Outcome<&[u8]>,
             put_varint(out, origin_code(i.from));
             put_squeezed(out, i.bytes);
         }
-        Call::Listing { alive, .. } => put_varint(out, *alive),
+        Call::Listing { alive, .. } => put_set(out, *alive),
         Call::Timeout { .. } | Call::Leave { .. } | Call::Poll { .. } => {}
     }
     encode_outcome(out, outcome);
@@ -363,13 +364,28 @@ fn encode_outcome(out: &mut Vec<u8>, outcome: &Outcome<&[u8]>) {
         }
         Outcome::Broadcast { tell, bytes } => {
             out.push(4);
-            put_varint(out, *tell);
+            put_set(out, *tell);
             put_squeezed(out, bytes);
         }
         Outcome::Actuation(b) => tagged(out, 5, b),
         Outcome::Heartbeat(b) => tagged(out, 6, b),
         Outcome::Report(b) => tagged(out, 7, b),
     }
+}
+
+/// A set of robots, word by word.
+fn put_set(out: &mut Vec<u8>, set: MemberSet) {
+    for word in set.words() {
+        put_varint(out, word);
+    }
+}
+
+fn take_set(bytes: &[u8], at: &mut usize) -> Option<MemberSet> {
+    let mut words = [0u64; MemberSet::WORDS];
+    for word in &mut words {
+        *word = take_varint(bytes, at)?;
+    }
+    Some(MemberSet::from_words(words))
 }
 
 fn tagged(out: &mut Vec<u8>, tag: u8, bytes: &[u8]) {
@@ -405,7 +421,7 @@ fn decode_call(bytes: &[u8], at: &mut usize, last_ns: u64) -> Option<Call<Vec<u8
         3 => Call::Broadcast(input(at)?),
         4 => Call::Heartbeat(input(at)?),
         5 => Call::Listing {
-            alive: take_varint(bytes, at)?,
+            alive: take_set(bytes, at)?,
             now_ns,
         },
         6 => Call::Timeout { now_ns },
@@ -439,7 +455,7 @@ fn decode_outcome(bytes: &[u8], at: &mut usize) -> Option<Outcome<Vec<u8>>> {
             }
         }
         4 => Outcome::Broadcast {
-            tell: take_varint(bytes, at)?,
+            tell: take_set(bytes, at)?,
             bytes: take_squeezed(bytes, at)?,
         },
         5 => Outcome::Actuation(take_squeezed(bytes, at)?),
@@ -453,24 +469,50 @@ fn decode_outcome(bytes: &[u8], at: &mut usize) -> Option<Outcome<Vec<u8>>> {
 /// set on the first two), so that the body is encoded in place after it, with no copy.
 const LENGTH_BYTES: usize = 3;
 const _: () = assert!(MAX_RECORD < 1 << (7 * LENGTH_BYTES));
+/// The record's head: its length, and a byte that checks the length. A flipped bit in the
+/// length would otherwise read as a record running past the end, a kill's torn record.
+const HEAD_BYTES: usize = LENGTH_BYTES + 1;
+
+/// The byte that checks a record's length bytes: any one flipped bit among the four changes it.
+fn length_check(length: [u8; LENGTH_BYTES]) -> u8 {
+    !(length[0] ^ length[1].rotate_left(1) ^ length[2].rotate_left(2))
+}
+
+/// A record's length from its head; `None` when the head is not one the writer wrote.
+fn record_length(head: [u8; HEAD_BYTES]) -> Option<usize> {
+    let length = [head[0], head[1], head[2]];
+    let continued = length.map(|b| b & 0x80);
+    if continued != [0x80, 0x80, 0] || length_check(length) != head[LENGTH_BYTES] {
+        return None;
+    }
+    Some(
+        length
+            .iter()
+            .rev()
+            .fold(0, |len, b| len << 7 | usize::from(b & 0x7f)),
+    )
+}
 
 /// Appends a record as the file holds it: the body's length, the body as `body` writes it, and
 /// its CRC-32 (little-endian), so that damage anywhere is found, not only where it breaks the
 /// decoding. A body longer than any record is taken back: `false`.
 fn put_record(out: &mut Vec<u8>, body: impl FnOnce(&mut Vec<u8>)) -> bool {
     let start = out.len();
-    out.extend_from_slice(&[0; LENGTH_BYTES]);
+    out.extend_from_slice(&[0; HEAD_BYTES]);
     body(out);
-    let len = out.len() - start - LENGTH_BYTES;
+    let len = out.len() - start - HEAD_BYTES;
     if len > MAX_RECORD {
         out.truncate(start);
         return false;
     }
-    for (i, byte) in out[start..start + LENGTH_BYTES].iter_mut().enumerate() {
+    let mut length = [0u8; LENGTH_BYTES];
+    for (i, byte) in length.iter_mut().enumerate() {
         let more = if i + 1 < LENGTH_BYTES { 0x80 } else { 0 };
         *byte = ((len >> (7 * i)) & 0x7f) as u8 | more;
     }
-    let crc = crc32fast::hash(&out[start + LENGTH_BYTES..]);
+    out[start..start + LENGTH_BYTES].copy_from_slice(&length);
+    out[start + LENGTH_BYTES] = length_check(length);
+    let crc = crc32fast::hash(&out[start + HEAD_BYTES..]);
     out.extend_from_slice(&crc.to_le_bytes());
     true
 }
@@ -710,16 +752,19 @@ fn parse_entries(bytes: &[u8], mut at: usize) -> Result<(Vec<Entry>, Ending), Pa
         if start == bytes.len() {
             return Ok((entries, torn));
         }
-        let Some(len) = take_varint(bytes, &mut at).and_then(|l| usize::try_from(l).ok()) else {
+        let Some(head) = bytes.get(at..at + HEAD_BYTES) else {
             return Ok((entries, torn));
         };
-        // a kill tears the last record; a length no record has is damage
-        if len > MAX_RECORD {
+        at += HEAD_BYTES;
+        // a kill tears the last record; a head the writer did not write, or a length no
+        // record has, is damage
+        let len = record_length([head[0], head[1], head[2], head[3]]).filter(|&l| l <= MAX_RECORD);
+        let Some(len) = len else {
             return Err(ParseError::Damaged {
                 what: format!("record {}", entries.len() + 1),
                 offset: start,
             });
-        }
+        };
         let Some(record) = bytes.get(at..at.saturating_add(len)) else {
             return Ok((entries, torn));
         };
@@ -795,6 +840,21 @@ pub fn write_flight(path: &Path, log: &FlightLog) -> Result<(), FlightError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_record_head_reads_back_its_length_and_any_one_flipped_bit_is_found() {
+        for len in [0usize, 1, 127, 128, 5_000, MAX_RECORD] {
+            let mut out = Vec::new();
+            assert!(put_record(&mut out, |o| o.resize(o.len() + len, 7)));
+            let head: [u8; HEAD_BYTES] = [out[0], out[1], out[2], out[3]];
+            assert_eq!(record_length(head), Some(len));
+            for bit in 0..8 * HEAD_BYTES {
+                let mut flipped = head;
+                flipped[bit / 8] ^= 1 << (bit % 8);
+                assert_eq!(record_length(flipped), None, "length {len}, bit {bit}");
+            }
+        }
+    }
 
     #[test]
     fn a_call_time_reads_back_from_its_step_whichever_way_the_clock_went() {

@@ -46,7 +46,7 @@ pub fn outcome_of(transmit: Option<&Transmit>) -> Outcome<&[u8]> {
             bytes: frame.wire_bytes_in_use(),
         },
         Some(Transmit::Broadcast { frame, tell }) => Outcome::Broadcast {
-            tell: tell.bits(),
+            tell: *tell,
             bytes: frame.wire_bytes_in_use(),
         },
         Some(Transmit::Actuation(f)) => Outcome::Actuation(f.as_wire_bytes()),
@@ -143,10 +143,7 @@ impl<S: Store> RecordedMember<S> {
     /// [`Member::handle_listing`], recorded.
     pub fn handle_listing(&mut self, alive: MemberSet, now_ns: u64) -> Result<(), PersistError> {
         self.member.handle_listing(alive, now_ns)?;
-        let call = Call::Listing {
-            alive: alive.bits(),
-            now_ns,
-        };
+        let call = Call::Listing { alive, now_ns };
         self.record(call, &Outcome::Taken);
         Ok(())
     }

@@ -171,7 +171,7 @@ fn call_again(
             Ok(handled(&member.handle_heartbeat(&f, i.from, i.now_ns)))
         }
         Call::Listing { alive, now_ns } => member
-            .handle_listing(MemberSet::from_bits(*alive), *now_ns)
+            .handle_listing(*alive, *now_ns)
             .map(|()| Outcome::Taken),
         Call::Timeout { now_ns } => member.handle_timeout(*now_ns).map(|()| Outcome::Taken),
         Call::Leave { now_ns } => member.leave(*now_ns).map(|()| Outcome::Taken),
@@ -252,13 +252,19 @@ fn described(outcome: &Outcome<Vec<u8>>) -> (String, Option<String>) {
             pretty::<RelayFrame>(bytes),
         ),
         Outcome::Broadcast { tell, bytes } => (
-            format!("a broadcast telling {:#x}", tell),
+            format!("a broadcast telling {}", robots_named(*tell)),
             pretty::<GroupBroadcast>(bytes),
         ),
         Outcome::Actuation(b) => ("an actuation".into(), pretty::<ActuationFrame>(b)),
         Outcome::Heartbeat(b) => ("a heartbeat".into(), pretty::<Heartbeat>(b)),
         Outcome::Report(b) => ("a round report".into(), pretty::<RoundReport>(b)),
     }
+}
+
+/// The robots of `set` by number, as "robots 1, 3, 5".
+fn robots_named(set: MemberSet) -> String {
+    let ids: Vec<String> = set.iter().map(|r| r.get().to_string()).collect();
+    format!("robots {}", ids.join(", "))
 }
 
 /// The first field where two outcomes differ: `(field, recorded, replayed)`.

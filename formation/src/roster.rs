@@ -42,55 +42,76 @@ impl std::fmt::Display for RobotId {
     }
 }
 
+/// Words of a [`MemberSet`]: one bit for every id a swarm can have.
+const SET_WORDS: usize = (MAX_ROBOTS as usize).div_ceil(64);
+
 /// A set of robots, one bit per id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, Serialize, Deserialize)]
-pub struct MemberSet(u64);
+pub struct MemberSet([u64; SET_WORDS]);
 
 impl MemberSet {
-    /// No robot.
-    pub const EMPTY: MemberSet = MemberSet(0);
+    /// Words of the set, for those that store it ([`MemberSet::words`]).
+    pub const WORDS: usize = SET_WORDS;
 
-    /// The set whose bits are `bits` (bit 0 is robot 1).
-    pub fn from_bits(bits: u64) -> Self {
-        Self(bits)
+    /// No robot.
+    pub const EMPTY: MemberSet = MemberSet([0; SET_WORDS]);
+
+    /// The set whose words are `words` (bit 0 of word 0 is robot 1).
+    pub fn from_words(words: [u64; SET_WORDS]) -> Self {
+        Self(words)
     }
 
-    /// The bits (bit 0 is robot 1).
-    pub fn bits(self) -> u64 {
+    /// The words (bit 0 of word 0 is robot 1).
+    pub fn words(self) -> [u64; SET_WORDS] {
         self.0
+    }
+
+    fn word_and_bit(id: RobotId) -> (usize, u64) {
+        (id.index() / 64, 1u64 << (id.index() % 64))
     }
 
     /// Adds `id`; returns whether it was new.
     pub fn insert(&mut self, id: RobotId) -> bool {
-        let bit = 1u64 << id.index();
-        let new = self.0 & bit == 0;
-        self.0 |= bit;
+        let (word, bit) = Self::word_and_bit(id);
+        let new = self.0[word] & bit == 0;
+        self.0[word] |= bit;
         new
     }
 
     /// Removes `id`.
     pub fn remove(&mut self, id: RobotId) {
-        self.0 &= !(1u64 << id.index());
+        let (word, bit) = Self::word_and_bit(id);
+        self.0[word] &= !bit;
     }
 
     /// Whether `id` is in the set.
     pub fn contains(self, id: RobotId) -> bool {
-        self.0 & (1u64 << id.index()) != 0
+        let (word, bit) = Self::word_and_bit(id);
+        self.0[word] & bit != 0
     }
 
     /// Number of members.
     pub fn len(self) -> usize {
-        self.0.count_ones() as usize
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
     }
 
     /// Whether the set is empty.
     pub fn is_empty(self) -> bool {
-        self.0 == 0
+        self.0.iter().all(|&w| w == 0)
     }
 
     /// Members in ascending id order.
     pub fn iter(self) -> impl Iterator<Item = RobotId> {
-        (0..MAX_ROBOTS).filter_map(move |i| (self.0 & (1u64 << i) != 0).then_some(RobotId(i + 1)))
+        self.0.into_iter().enumerate().flat_map(|(word, mut bits)| {
+            std::iter::from_fn(move || {
+                if bits == 0 {
+                    return None;
+                }
+                let bit = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                u16::try_from(word * 64 + bit + 1).ok().map(RobotId)
+            })
+        })
     }
 }
 
@@ -377,8 +398,8 @@ mod tests {
     #[test]
     fn ids_are_bounded() {
         assert!(RobotId::new(0).is_err());
-        assert!(RobotId::new(65).is_err());
-        assert_eq!(id(64).index(), 63);
+        assert!(RobotId::new(MAX_ROBOTS + 1).is_err());
+        assert_eq!(id(MAX_ROBOTS).index(), usize::from(MAX_ROBOTS) - 1);
     }
 
     #[test]
@@ -520,6 +541,23 @@ mod tests {
             pivot: id(1),
         };
         assert_eq!(top.next(id(2)).number, Epoch::MAX_NUMBER);
+    }
+
+    #[test]
+    fn member_sets_hold_every_id_across_their_words() {
+        let edges = [1, 63, 64, 65, 128, 129, 200, MAX_ROBOTS].map(id);
+        let mut s: MemberSet = edges.into_iter().collect();
+        assert_eq!(s.iter().collect::<Vec<_>>(), edges.to_vec());
+        assert_eq!(s.len(), edges.len());
+        assert!(!s.insert(id(129)), "already in");
+        s.remove(id(64));
+        s.remove(id(MAX_ROBOTS));
+        assert!(!s.contains(id(64)) && s.contains(id(65)) && s.contains(id(63)));
+        assert_eq!(MemberSet::from_words(s.words()), s);
+        assert_eq!(s.len(), edges.len() - 2);
+        let all: MemberSet = RobotId::all(MAX_ROBOTS).collect();
+        assert_eq!(all.len(), usize::from(MAX_ROBOTS));
+        assert!(RobotId::all(MAX_ROBOTS).eq(all.iter()));
     }
 
     #[test]

@@ -19,7 +19,7 @@ pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Largest swarm the runtime is built for: the messages describe it, the services are sized for
 /// it, and the configuration refuses more.
-pub const MAX_ROBOTS: u16 = 64;
+pub const MAX_ROBOTS: u16 = 256;
 
 /// Length of every per-robot array of a message: [`MAX_ROBOTS`] entries.
 pub const ROBOT_SLOTS: usize = MAX_ROBOTS as usize;
@@ -76,13 +76,13 @@ pub trait WireBytes: sealed::PlainBytes {
     /// The message whose bytes start with `bytes`, the rest zero; `None` when they are
     /// longer than one message. What [`InUse::wire_bytes_in_use`] kept reads back this way.
     fn from_wire_prefix(bytes: &[u8]) -> Option<Self> {
-        let mut whole = [0u8; 8192];
         let size = size_of::<Self>();
-        if bytes.len() > size || size > whole.len() {
+        if bytes.len() > size {
             return None;
         }
+        let mut whole = vec![0u8; size];
         whole[..bytes.len()].copy_from_slice(bytes);
-        Self::from_wire_bytes(&whole[..size])
+        Self::from_wire_bytes(&whole)
     }
 
     /// The message of `bytes`, or `None` when they are not exactly one message long.
@@ -396,7 +396,7 @@ wire_message! {
 wire_message! {
     /// `group/relay/<id>`: the contributions of a round so far, from robot `id`'s predecessor.
     #[derive(Debug, Clone, Copy, PartialEq)]
-    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.RelayFrame.2"))]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.RelayFrame.3"))]
     pub struct RelayFrame {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,
@@ -460,7 +460,7 @@ impl CallDecision {
 wire_message! {
     /// `group/broadcast`: the pivot's result of a round, to every member.
     #[derive(Debug, Clone, Copy, PartialEq)]
-    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.GroupBroadcast.2"))]
+    #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("cirba.GroupBroadcast.3"))]
     pub struct GroupBroadcast {
         /// [`PROTOCOL_VERSION`].
         pub protocol: u16,

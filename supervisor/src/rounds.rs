@@ -3,6 +3,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
+use formation::{MemberSet, RobotId};
 use ipc_types::messages::RoundReport;
 use serde::Serialize;
 
@@ -87,7 +88,7 @@ struct Partial {
     /// Members of the roster it ran over: each reports it once.
     members: u16,
     /// Who has reported it.
-    reported: u64,
+    reported: MemberSet,
     first_ns: u64,
     broadcast_ns: u64,
     last_received_ns: u64,
@@ -130,7 +131,7 @@ fn plausible(r: &RoundReport) -> bool {
     r.first_ns <= r.broadcast_ns
         && r.broadcast_ns <= r.received_ns
         && r.received_ns - r.first_ns <= MINUTE_NS
-        && (1..=64).contains(&r.robot_id)
+        && RobotId::new(r.robot_id).is_ok()
 }
 
 impl RoundTracker {
@@ -148,7 +149,7 @@ impl RoundTracker {
         let p = self.open.entry(key).or_insert(Partial {
             hops: r.hops,
             members: r.members.max(r.hops),
-            reported: 0,
+            reported: MemberSet::EMPTY,
             first_ns: r.first_ns,
             broadcast_ns: r.broadcast_ns,
             last_received_ns: 0,
@@ -156,11 +157,12 @@ impl RoundTracker {
             followers_received_ns: 0,
             robots: vec![0; usize::from(r.hops)],
         });
-        let bit = 1u64 << (r.robot_id - 1);
-        if p.reported & bit != 0 {
+        let Ok(robot) = RobotId::new(r.robot_id) else {
+            return;
+        };
+        if !p.reported.insert(robot) {
             return;
         }
-        p.reported |= bit;
         p.last_received_ns = p.last_received_ns.max(r.received_ns);
         let place = usize::from(r.position);
         if let Some(s) = p.sent_ns.get_mut(place) {
@@ -172,7 +174,7 @@ impl RoundTracker {
         if place + 1 < usize::from(p.hops) {
             p.followers_received_ns = p.followers_received_ns.max(r.received_ns);
         }
-        if p.reported.count_ones() >= u32::from(p.members)
+        if p.reported.len() >= usize::from(p.members)
             && let Some(p) = self.open.remove(&key)
         {
             self.closed.insert(key);

@@ -162,8 +162,9 @@ fn the_profilers_rounds_are_as_many_as_asked_and_their_legs_add_up() -> anyhow::
         );
         assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{r}");
     }
-    let floor_world = std::fs::read_to_string(out.join("floor-iceoryx2+world-4128/world.csv"))
-        .context("the floor's world.csv")?;
+    let relay_bytes = size_of::<ipc_types::messages::RelayFrame>();
+    let floor_world = out.join(format!("floor-iceoryx2+world-{relay_bytes}/world.csv"));
+    let floor_world = std::fs::read_to_string(floor_world).context("the floor's world.csv")?;
     let ticks: Vec<Vec<u64>> = floor_world
         .lines()
         .skip(1)

@@ -15,7 +15,7 @@ use crate::recording::{ActuationRecord, FORMAT_VERSION, FrameRecord, Record, Tic
 use crate::stats::RunStats;
 use crate::world::{Command, Reading, World};
 
-/// Seed stream of the world's generator (robots use their ids, 1..=64).
+/// Seed stream of the world's generator (robots use their ids, 1 and up).
 const WORLD_STREAM: u64 = 0;
 
 /// The wire frame of `reading` for robot `id`.

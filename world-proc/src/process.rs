@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use formation::RobotId;
+use formation::{MemberSet, RobotId};
 use iceoryx2::node::Node;
 use ipc_types::messages::{
     ActuationFrame, Heartbeat, Note, PROTOCOL_VERSION, SensorFrame, Status, WorldStatus, flag,
@@ -619,8 +619,8 @@ struct Liveness {
 /// What the latest listing of the liveness thread showed.
 #[derive(Default)]
 struct Shown {
-    /// Bit `id - 1` set: robot `id`'s node is alive.
-    alive: AtomicU64,
+    /// The words of the set of robots whose nodes are alive ([`MemberSet::words`]).
+    alive: [AtomicU64; MemberSet::WORDS],
     /// Increases with every listing; 0 before the first.
     listings: AtomicU64,
     /// When the latest listing began (CLOCK_MONOTONIC ns).
@@ -645,12 +645,14 @@ fn list_once(
     }
     let any_dead = !dead.is_empty();
     *told = dead;
-    let mask = live_robots(&nodes)
-        .filter(|&r| (1..=64).contains(&r))
-        .fold(0u64, |m, r| m | (1 << (r - 1)));
-    // the mask before its time: a reader that takes the time first never pairs a mask with a
+    let alive: MemberSet = live_robots(&nodes)
+        .filter_map(|r| RobotId::new(r).ok())
+        .collect();
+    // the set before its time: a reader that takes the time first never pairs a set with a
     // later time than its own listing's, and a listing judged older judges fewer holdings
-    shown.alive.store(mask, Ordering::Release);
+    for (word, bits) in shown.alive.iter().zip(alive.words()) {
+        word.store(bits, Ordering::Release);
+    }
     shown.began_ns.store(began, Ordering::Release);
     shown.listings.fetch_add(1, Ordering::Release);
     if any_dead {
@@ -798,8 +800,12 @@ impl Liveness {
         if self.listings() == 0 {
             return true;
         }
-        let i = id.index();
-        i < 64 && self.shown.alive.load(Ordering::Acquire) & (1 << i) != 0
+        let words = self
+            .shown
+            .alive
+            .each_ref()
+            .map(|w| w.load(Ordering::Acquire));
+        MemberSet::from_words(words).contains(id)
     }
 }
 
