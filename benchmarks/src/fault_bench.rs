@@ -460,7 +460,7 @@ pub fn fault_bench(options: &FaultBenchOptions) -> anyhow::Result<FaultBenchRepo
     let report = FaultBenchReport::of(
         &cycles,
         options.robots,
-        config.liveness.deadline_ms,
+        config.liveness().deadline_ms,
         log_errors,
         stale_end,
     );
@@ -750,7 +750,7 @@ impl Bench<'_> {
             FaultKind::Kill => self.await_restart(c, faulted_ns, running, watch)?,
             FaultKind::Stop => {
                 // hung well past the deadline, then resumed: it must catch up and rejoin
-                let deadline = Duration::from_millis(self.config.liveness.deadline_ms);
+                let deadline = Duration::from_millis(self.config.liveness().deadline_ms);
                 let hold = Instant::now() + deadline * 2;
                 let _ = self.until(running, watch, deadline * 3, |_| Instant::now() >= hold);
                 running.signal_robot(robot, Signal::SIGCONT)?;

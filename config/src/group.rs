@@ -81,6 +81,27 @@ pub struct LivenessParams {
 }
 
 impl LivenessParams {
+    /// Robots a swarm may have for these timings to hold as written.
+    pub const ROBOTS_AS_WRITTEN: u16 = 16;
+
+    /// How many times longer a swarm of `robots` robots makes every timing of this section:
+    /// one more for every further [`Self::ROBOTS_AS_WRITTEN`] robots. Every robot hears every
+    /// other's heartbeats, so at fixed timings the swarm's liveness traffic grows as the square
+    /// of its size; stretched so, it grows only as its size.
+    pub fn stretch(robots: u16) -> u32 {
+        u32::from(robots.div_ceil(Self::ROBOTS_AS_WRITTEN).max(1))
+    }
+
+    /// These timings as a swarm of `robots` robots keeps them ([`Self::stretch`]).
+    pub fn for_swarm(&self, robots: u16) -> LivenessParams {
+        let stretch = u64::from(Self::stretch(robots));
+        LivenessParams {
+            heartbeat_ms: self.heartbeat_ms.saturating_mul(stretch),
+            deadline_ms: self.deadline_ms.saturating_mul(stretch),
+            resync_ms: self.resync_ms.saturating_mul(stretch),
+        }
+    }
+
     /// Checks the rules of this section; the first broken one is returned.
     pub(crate) fn check(&self) -> Result<(), ConfigError> {
         let l = self;

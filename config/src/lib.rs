@@ -164,6 +164,13 @@ impl Default for SwarmConfig {
 }
 
 impl SwarmConfig {
+    /// The liveness timings this swarm keeps: `[liveness]` as written for up to
+    /// [`LivenessParams::ROBOTS_AS_WRITTEN`] robots, stretched for a larger swarm
+    /// ([`LivenessParams::for_swarm`]). Every process reads its timings from here.
+    pub fn liveness(&self) -> LivenessParams {
+        self.liveness.for_swarm(self.swarm.robots)
+    }
+
     /// Reads `path`, lays it over the defaults and validates the result.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
@@ -407,6 +414,29 @@ mod tests {
             err("[swarm]\nrobots = 0\n").contains("swarm.robots = 0 must be between 1 and 256")
         );
         assert!(err("[swarm]\nrobots = 257\n").contains("swarm.robots = 257"));
+    }
+
+    #[test]
+    fn a_larger_swarm_stretches_its_liveness_timings_in_proportion() {
+        let small = SwarmConfig::from_toml("[swarm]\nrobots = 16\n", "t").expect("valid");
+        assert_eq!(
+            small.liveness(),
+            small.liveness,
+            "as written up to 16 robots"
+        );
+        let large = SwarmConfig::from_toml("[swarm]\nrobots = 256\n", "t").expect("valid");
+        let l = large.liveness();
+        let written = large.liveness;
+        assert_eq!(
+            (l.heartbeat_ms, l.deadline_ms, l.resync_ms),
+            (
+                written.heartbeat_ms * 16,
+                written.deadline_ms * 16,
+                written.resync_ms * 16
+            )
+        );
+        assert_eq!(LivenessParams::stretch(17), 2);
+        assert_eq!(LivenessParams::stretch(1), 1);
     }
 
     #[test]

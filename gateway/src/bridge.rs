@@ -370,7 +370,7 @@ fn zenoh_config(options: &GatewayOptions) -> Result<zenoh::Config, GatewayError>
         .map(|h| format!("\"{}\"", h.endpoint_over(protocol)))
         .collect();
     // a lost peer is found within the robots' own liveness deadline
-    let lease = options.config.liveness.deadline_ms.clamp(100, 10_000);
+    let lease = options.config.liveness().deadline_ms.clamp(100, 10_000);
     let mut config = zenoh::Config::default();
     let base = [
         ("mode", "\"peer\"".to_string()),

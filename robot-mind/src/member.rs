@@ -177,7 +177,7 @@ impl<S: Store> Member<S> {
         me: Incarnation,
     ) -> Self {
         let brain = brain_with_seed(config, id, state, start, mood_seed);
-        let heartbeat_ns = config.liveness.heartbeat_ms.saturating_mul(1_000_000);
+        let heartbeat_ns = config.liveness().heartbeat_ms.saturating_mul(1_000_000);
         Self::new(brain, journal, config.swarm.robots, me, heartbeat_ns)
     }
 

@@ -21,7 +21,7 @@ use ipc_types::services::{
     self, Receiver, Sender, ServiceLimits, Wake, WakeListener, WakeNotifier, wait_on_listener,
 };
 use ipc_types::{Holders, IpcError, Namespace, Transport, WORLD_PROCESS, robot_process};
-use swarm_config::{ClockMode, RobotScheduling, SwarmConfig, WaitMode};
+use swarm_config::{ClockMode, LivenessParams, RobotScheduling, SwarmConfig, WaitMode};
 use tracing::{info, warn};
 
 use crate::liveness::{BackgroundListing, alive_robots};
@@ -35,19 +35,29 @@ use robot_mind::wire::stamp_own_hop;
 
 /// Longest single wait: a lost wake-up costs at most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(10);
-/// How often the robot lists the swarm's nodes when nothing told it a peer died. Listing is
-/// dear (iceoryx2 reads every node's details), so deaths come as events: the world removes a
-/// dead node's resources, and iceoryx2 wakes everyone the dead process had a notifier to;
-/// the periodic listing runs in a thread of its own ([`BackgroundListing`]).
-/// The listing is also what shows a restarted robot alive again. It is not made rarer: with
-/// restarted robots taken back within ~20 ms, robots killed while they open their ports to
-/// the roster left shared memory that no cleaner removed (faults test, 100 kill cycles).
+/// How often a robot lists the swarm's nodes when nothing told it a peer died, in a swarm of up
+/// to [`LivenessParams::ROBOTS_AS_WRITTEN`] robots. Listing is dear (iceoryx2 reads every
+/// node's details), so deaths come as events: the world removes a dead node's resources, and
+/// iceoryx2 wakes everyone the dead process had a notifier to; the periodic listing runs in a
+/// thread of its own ([`BackgroundListing`]).
+/// The listing is also what shows a restarted robot alive again. It is not made rarer for small
+/// swarms: with restarted robots taken back within ~20 ms, robots killed while they open their
+/// ports to the roster left shared memory that no cleaner removed (faults test, 100 kill
+/// cycles).
 const LIVENESS_PERIOD: Duration = Duration::from_millis(500);
+
+/// How often a robot of a swarm of `robots` lists its nodes: every robot lists every node, so
+/// a larger swarm lists as much less often as its heartbeats come ([`LivenessParams::stretch`]),
+/// and the swarm's listing work grows only as its size.
+fn liveness_period(robots: u16) -> Duration {
+    LIVENESS_PERIOD * LivenessParams::stretch(robots)
+}
+
 /// Longest a stream of wake-ups defers the housekeeping (heartbeats in, listings, deadlines).
 const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(1);
 /// Most samples taken from one service in one pass: a flood on one service does not starve
-/// the others, nor the housekeeping.
-const SAMPLES_PER_PASS: usize = 64;
+/// the others, nor the housekeeping; one heartbeat of every robot fits in one pass.
+const SAMPLES_PER_PASS: usize = ipc_types::ROBOT_SLOTS;
 
 /// How to run a robot.
 #[derive(Debug, Clone)]
@@ -173,6 +183,16 @@ struct Ports<'n> {
     world_waits: bool,
     /// Whether the robots queue behind their senders (`SCHED_BATCH`) rather than preempt them.
     batch: bool,
+    /// How often the peers' heartbeats are taken ([`heartbeat_take_period`]).
+    heartbeat_take: Duration,
+}
+
+/// How often a robot takes its peers' heartbeats: a tenth of their period, so that none waits
+/// in the buffer long enough to matter against the liveness deadline. Taking them costs a look
+/// at every peer's queue, a cost that grows with the swarm, so it is not done on every
+/// housekeeping pass.
+fn heartbeat_take_period(heartbeat_ms: u64) -> Duration {
+    Duration::from_millis(heartbeat_ms / 10).max(HOUSEKEEPING_PERIOD)
 }
 
 impl<'n> Ports<'n> {
@@ -205,6 +225,7 @@ impl<'n> Ports<'n> {
             wait: config.swarm.wait,
             world_waits: config.swarm.clock == ClockMode::Lockstep,
             batch: config.swarm.scheduling == RobotScheduling::Batch,
+            heartbeat_take: heartbeat_take_period(config.liveness().heartbeat_ms),
         };
         // a notifier to every other robot's wake: if this robot dies, everyone is told
         for other in RobotId::all(robots).filter(|&r| r != me) {
@@ -488,8 +509,8 @@ pub fn run(options: RobotOptions) -> Result<RobotRun, RobotError> {
     });
     let member = Member::of_robot(config, id, (state, journal), options.start, seed, me);
     let mut member = RecordedMember::new(member, flight);
-    let listing =
-        BackgroundListing::spawn(ns.clone(), LIVENESS_PERIOD).map_err(RobotError::Liveness)?;
+    let listing = BackgroundListing::spawn(ns.clone(), liveness_period(config.swarm.robots))
+        .map_err(RobotError::Liveness)?;
     info!(id = id.get(), swarm = %options.swarm, start = ?options.start, "robot up");
     serve(&mut member, &mut ports, &listing, &ns)?;
     member.leave(monotonic_ns())?;
@@ -570,6 +591,7 @@ fn serve(
 ) -> Result<(), RobotError> {
     let mut spin = Spinner::default();
     let mut last_housekeeping: Option<Instant> = None;
+    let mut last_heartbeats: Option<Instant> = None;
     loop {
         let wake = match ports.wait {
             WaitMode::Event => {
@@ -593,7 +615,12 @@ fn serve(
             continue;
         }
         last_housekeeping = Some(Instant::now());
-        ports.take_heartbeats(member);
+        if wake == Wake::PeerGone
+            || last_heartbeats.is_none_or(|t| t.elapsed() >= ports.heartbeat_take)
+        {
+            last_heartbeats = last_housekeeping;
+            ports.take_heartbeats(member);
+        }
         // a death told is listed at once; the periodic listing comes from its thread
         let listed = if wake == Wake::PeerGone || !listing.robot_listed() {
             let began = monotonic_ns();
@@ -621,5 +648,24 @@ fn schedule_as(scheduling: RobotScheduling) {
     };
     if let Err(e) = set_sched_policy(policy) {
         warn!(%e, "running with the scheduling policy it was started with");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_larger_swarm_lists_its_nodes_less_often_in_proportion() {
+        assert_eq!(liveness_period(3), LIVENESS_PERIOD);
+        assert_eq!(liveness_period(16), LIVENESS_PERIOD);
+        assert_eq!(liveness_period(17), LIVENESS_PERIOD * 2);
+        assert_eq!(liveness_period(256), LIVENESS_PERIOD * 16);
+    }
+
+    #[test]
+    fn heartbeats_are_taken_ten_times_a_period_and_never_more_often_than_housekeeping() {
+        assert_eq!(heartbeat_take_period(50), Duration::from_millis(5));
+        assert_eq!(heartbeat_take_period(5), HOUSEKEEPING_PERIOD);
     }
 }

@@ -59,7 +59,7 @@ impl Simulation {
             stopped: vec![false; usize::from(robots)],
             incarnations: vec![0; usize::from(robots)],
             robots,
-            heartbeat_ns: config.liveness.heartbeat_ms * 1_000_000,
+            heartbeat_ns: config.liveness().heartbeat_ms * 1_000_000,
             dropped: 0,
             last_broadcast: None,
         };

@@ -269,7 +269,7 @@ fn twelve_robots_relay_as_chains_and_reform_when_a_chains_last_and_then_the_pivo
 #[test]
 fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> anyhow::Result<()> {
     let mut swarm = TestSwarm::start("stop-pivot", REALTIME)?;
-    let deadline = Duration::from_millis(swarm.config().liveness.deadline_ms);
+    let deadline = Duration::from_millis(swarm.config().liveness().deadline_ms);
     let mut observer = swarm.observer()?;
     let before = settled(&mut observer, 3)?;
     let old = before.lead;
@@ -303,7 +303,7 @@ fn a_pivot_stopped_past_the_deadline_is_replaced_and_rejoins_as_a_follower() -> 
     drop(observer);
     swarm.finish(Duration::from_secs(2))?;
     // the deadline runs from the last heartbeat heard, up to one period before the stop
-    let heartbeat = Duration::from_millis(swarm.config().liveness.heartbeat_ms);
+    let heartbeat = Duration::from_millis(swarm.config().liveness().heartbeat_ms);
     assert!(
         found >= deadline.saturating_sub(heartbeat) && found < deadline + Duration::from_secs(2),
         "a hung pivot found after {found:?} (deadline {deadline:?}, heartbeat {heartbeat:?})"

@@ -224,7 +224,7 @@ pub fn run(options: WorldOptions) -> Result<WorldReport, WorldError> {
         ports,
         liveness,
         runner: WorldRunner::new(config),
-        attendance: Attendance::new(robots, ms(config.liveness.deadline_ms)),
+        attendance: Attendance::new(robots, ms(config.liveness().deadline_ms)),
         recorder,
         clock: TickClock::new(
             config.swarm.clock == ClockMode::Lockstep,

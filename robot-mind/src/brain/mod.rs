@@ -503,7 +503,7 @@ impl Brain {
             early: Vec::new(),
             counters: BrainCounters::default(),
             joining,
-            peers: Peers::new(id, robots, ms(config.liveness.deadline_ms)),
+            peers: Peers::new(id, robots, ms(config.liveness().deadline_ms)),
             last_lights: Vec::new(),
             last_pose: Pose2::default(),
             last_tick: None,
@@ -513,7 +513,7 @@ impl Brain {
             own_round: None,
             last_resync: None,
             relay_timeout_ns: ms(config.formation.relay_timeout_ms),
-            resync_ns: ms(config.liveness.resync_ms),
+            resync_ns: ms(config.liveness().resync_ms),
         }
     }
 

@@ -241,7 +241,7 @@ fn beat(robot: u16, joining: bool, incarnation: u64, epoch: Option<Epoch>) -> Pe
 #[test]
 fn a_peer_missing_from_the_first_listings_is_dead_only_after_the_deadline() {
     let config = SwarmConfig::default();
-    let deadline_ns = config.liveness.deadline_ms * MS;
+    let deadline_ns = config.liveness().deadline_ms * MS;
     let mut pivot = fresh(&config, 3);
     let not_1 = members(&[2, 3]);
     pivot.on_liveness(not_1, 0);
@@ -272,7 +272,7 @@ fn a_peer_heard_after_a_listing_without_it_is_not_taken_for_dead() {
     // a listing without it again: never listed, it is dead only after the deadline
     pivot.on_liveness(not_1, 3_500);
     assert_eq!(roster_without(&pivot.on_poll(4_000)), None);
-    let deadline_ns = config.liveness.deadline_ms * MS;
+    let deadline_ns = config.liveness().deadline_ms * MS;
     let later = pivot.on_poll(1_000 + deadline_ns + 1);
     assert_eq!(roster_without(&later), Some(vec![2, 3]));
 }
@@ -372,7 +372,7 @@ fn two_robots_that_each_took_the_other_for_gone_and_never_heard_the_others_epoch
     // each is cut off from the other past the deadline: each goes on alone, in an epoch of
     // its own, and the announcements of both are lost
     let config = SwarmConfig::default();
-    swarm.now += (config.liveness.deadline_ms + 1) * MS;
+    swarm.now += (config.liveness().deadline_ms + 1) * MS;
     let now = swarm.now;
     for n in [1, 2] {
         let _ = swarm.brain(n).on_poll(now);

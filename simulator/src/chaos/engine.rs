@@ -271,7 +271,7 @@ impl Sim {
         let ms = |v: u64| v.saturating_mul(MS);
         let world = SimWorld {
             runner: WorldRunner::new(&config),
-            attendance: Attendance::new(robots, ms(config.liveness.deadline_ms)),
+            attendance: Attendance::new(robots, ms(config.liveness().deadline_ms)),
             alive: MemberSet::EMPTY,
             listed: false,
             started: false,

@@ -237,7 +237,7 @@ fn main() -> anyhow::Result<()> {
     let faults = plan(arg(&args, "--cycles", 5)?, arg(&args, "--long-cuts", 2)?);
     let mut two = HostSwarm::start("fbh", CONFIG, &[1, 2])?;
     let robots = two.config().swarm.robots;
-    let deadline_ms = two.config().liveness.deadline_ms;
+    let deadline_ms = two.config().liveness().deadline_ms;
     let on = [
         Observer::attach(two.host(0).namespace(), robots)?,
         Observer::attach(two.host(1).namespace(), robots)?,

@@ -80,7 +80,7 @@ impl Sim {
             pid: self.next_pid,
             started_ns: self.now,
         };
-        let heartbeat_ns = self.config.liveness.heartbeat_ms * MS;
+        let heartbeat_ns = self.config.liveness().heartbeat_ms * MS;
         let member = Member::new(brain, Some(journal), self.schedule.robots, me, heartbeat_ns);
         let slot = self.robot(id);
         slot.life = Life::Running {
