@@ -571,7 +571,7 @@ fn watch(
     progress.finish();
     injector.resume_all();
     w.given_up = running.given_up();
-    w.endings = running.shutdown(Duration::from_secs(3));
+    w.endings = running.shutdown(shutdown_grace(config.swarm.robots));
     observer.take(&mut w.tracker, &progress);
     drop(observer);
     w.removed = running.namespace().remove_files()?;
@@ -860,18 +860,35 @@ pub fn late_ticks_line(late: u64) -> String {
     )
 }
 
+/// How long the processes of a swarm of `robots` have to end once asked: each lets go of ports
+/// toward every other robot, and they do so all at once on two cores.
+fn shutdown_grace(robots: u16) -> Duration {
+    Duration::from_secs(3) + Duration::from_millis(50) * u32::from(robots)
+}
+
+/// Epochs the leads line names at either end when there are more than twice as many; the
+/// others are counted (`summary.json` lists every one).
+const LEADS_SHOWN_AT_EACH_END: usize = 4;
+
 /// Who led from when: each epoch's pivot and the simulated second of the first tick it was
-/// seen, at `control_hz` ticks a second; `None` without epochs.
+/// seen, at `control_hz` ticks a second; `None` without epochs. Of a long list, the first and
+/// last few, and how many between.
 fn leads_line(epochs: &[(u64, u32, u16)], control_hz: f64) -> Option<String> {
-    let leads: Vec<String> = epochs
-        .iter()
-        .map(|(tick, n, pivot)| {
-            format!(
-                "epoch {n}: robot-{pivot} from {:.2} s",
-                *tick as f64 / control_hz.max(f64::MIN_POSITIVE)
-            )
-        })
-        .collect();
+    let lead = |(tick, n, pivot): &(u64, u32, u16)| {
+        format!(
+            "epoch {n}: robot-{pivot} from {:.2} s",
+            *tick as f64 / control_hz.max(f64::MIN_POSITIVE)
+        )
+    };
+    let ends = LEADS_SHOWN_AT_EACH_END;
+    let leads: Vec<String> = if epochs.len() > 2 * ends {
+        let between = format!("… {} more …", epochs.len() - 2 * ends);
+        let first = epochs[..ends].iter().map(lead);
+        let last = epochs[epochs.len() - ends..].iter().map(lead);
+        first.chain(std::iter::once(between)).chain(last).collect()
+    } else {
+        epochs.iter().map(lead).collect()
+    };
     (!leads.is_empty()).then(|| format!("leads: {}", leads.join("; ")))
 }
 
@@ -1208,6 +1225,22 @@ mod tests {
             Some("leads: epoch 1: robot-3 from 0.00 s; epoch 2: robot-1 from 50.00 s")
         );
         assert_eq!(leads_line(&[], 100.0), None);
+    }
+
+    #[test]
+    fn a_long_list_of_leads_names_the_first_and_last_few_and_counts_the_rest() {
+        let epochs: Vec<(u64, u32, u16)> = (1..=20).map(|n| (u64::from(n) * 100, n, 1)).collect();
+        let line = leads_line(&epochs, 100.0).unwrap_or_default();
+        assert!(
+            line.starts_with("leads: epoch 1: robot-1 from 1.00 s; epoch 2:"),
+            "{line}"
+        );
+        assert!(
+            line.contains("epoch 4: robot-1 from 4.00 s; … 12 more …; epoch 17:"),
+            "{line}"
+        );
+        assert!(line.ends_with("epoch 20: robot-1 from 20.00 s"), "{line}");
+        assert!(!line.contains("epoch 5:"), "{line}");
     }
 
     #[test]

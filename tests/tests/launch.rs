@@ -266,3 +266,43 @@ fn a_run_directory_holds_the_config_that_lets_iceoryx2s_own_tools_look_in() -> a
     );
     Ok(())
 }
+
+#[test]
+fn a_swarm_of_more_than_sixty_four_robots_decides_every_round_and_ends_of_itself()
+-> anyhow::Result<()> {
+    // ids past 64 are where a set of robots takes a second word, in every process
+    const ROBOTS: usize = 72;
+    let scratch = Scratch::new("large-swarm")?;
+    let swarm = unique_swarm_id("ls");
+    let out = scratch.path().join("run");
+    let ns = Namespace::new(&swarm)?;
+    let _files = RemovedOnDrop(ns.clone());
+    let run = program("swarm")?
+        .args(["launch", "--quiet", "--no-flight-record", "--duration", "1"])
+        .args(["--robots", &ROBOTS.to_string(), "--swarm", &swarm, "--out"])
+        .arg(&out)
+        .output()?;
+    let said = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "{said}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    let rounds = &summary["rounds"];
+    assert_eq!(rounds["complete"].as_u64(), Some(20), "{rounds}");
+    assert_eq!(rounds["incomplete"].as_u64(), Some(0), "{rounds}");
+    let robots = summary["per_robot"].as_array().context("per_robot")?;
+    assert_eq!(robots.len(), ROBOTS);
+    for r in robots {
+        assert_eq!(
+            r["ticks"].as_u64(),
+            Some(100),
+            "took part in every tick: {r}"
+        );
+    }
+    let processes = summary["processes"].as_array().context("processes")?;
+    assert_eq!(processes.len(), ROBOTS + 1);
+    for p in processes {
+        assert_eq!(p["exit_code"].as_i64(), Some(0), "{p}");
+        assert_eq!(p["forced"].as_bool(), Some(false), "ended of itself: {p}");
+    }
+    Ok(())
+}
