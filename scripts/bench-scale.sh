@@ -5,14 +5,16 @@
 # reported, ticks the world went on without every answer, CPU per tick (every process, as each
 # says when it stops) and peak memory of the world and of the largest robot. Writes the table
 # to runs/bench-scale/table.md and a log-log plot of CPU per tick against the number of robots
-# to runs/bench-scale/cost-per-tick.svg, with the fitted exponent.
-#   scripts/bench-scale.sh [--sizes "3 16 64"] [--runs N] [--duration SIM_S]
+# to runs/bench-scale/cost-per-tick.svg, with the fitted exponent. The largest sizes are slow
+# on two cores: 256 robots run at about 0.3 of real time in lockstep (some four minutes for
+# the default 60 simulated s) and take some 25 s to come up.
+#   scripts/bench-scale.sh [--sizes "3 16 64 128 256"] [--runs N] [--duration SIM_S]
 #                          [--realtime-duration SIM_S] [--clock lockstep|realtime|both]
 #                          [any launch option, e.g. --config FILE]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 target="${CARGO_TARGET_DIR:-$root/target}"
-sizes="3 16 64"
+sizes="3 16 64 128 256"
 runs=3
 duration=60
 realtime_duration=10
@@ -31,7 +33,7 @@ while [[ $# -gt 0 ]]; do
         *) echo "bench-scale: --clock is lockstep, realtime or both, not '$2'" >&2; exit 1 ;;
       esac
       shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) args+=("$1"); shift ;;
   esac
 done
