@@ -117,26 +117,8 @@ fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
     if let Err(e) = set_sched_policy(SchedPolicy::Idle) {
         debug!(error = %e, "the liveness listing runs under the robot's own policy");
     }
-    let mut stop = shared.stop.lock().unwrap_or_else(PoisonError::into_inner);
     let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX);
-    loop {
-        let due = shared
-            .latest_ns
-            .load(Ordering::Relaxed)
-            .saturating_add(period_ns);
-        let now = monotonic_ns();
-        if now < due {
-            stop = shared
-                .ended
-                .wait_timeout_while(stop, Duration::from_nanos(due - now), |stop| !*stop)
-                .unwrap_or_else(PoisonError::into_inner)
-                .0;
-            if *stop {
-                return;
-            }
-            // the robot may have listed meanwhile: look at the due time again
-            continue;
-        }
+    while wait_until_due(shared, period_ns) {
         let began = monotonic_ns();
         shared.latest_ns.fetch_max(began, Ordering::Relaxed);
         match alive_robots(ns) {
@@ -146,6 +128,32 @@ fn list_until_stopped(ns: &Namespace, period: Duration, shared: &Shared) {
             }
             Err(e) => debug!(error = %e, "a liveness listing failed; the next one may not"),
         }
+    }
+}
+
+/// Waits until a listing is due, one period after the latest; `false` when the listing is to
+/// end instead. The stop lock is held only while waiting: a robot that ends while a listing
+/// runs (slowly, at `SCHED_IDLE` on a busy machine) takes it at once and is not held up.
+fn wait_until_due(shared: &Shared, period_ns: u64) -> bool {
+    let mut stop = shared.stop.lock().unwrap_or_else(PoisonError::into_inner);
+    loop {
+        if *stop {
+            return false;
+        }
+        let due = shared
+            .latest_ns
+            .load(Ordering::Relaxed)
+            .saturating_add(period_ns);
+        let now = monotonic_ns();
+        if now >= due {
+            return true;
+        }
+        // the robot may list meanwhile: the due time is looked at again after the wait
+        stop = shared
+            .ended
+            .wait_timeout_while(stop, Duration::from_nanos(due - now), |stop| !*stop)
+            .unwrap_or_else(PoisonError::into_inner)
+            .0;
     }
 }
 
