@@ -1,8 +1,8 @@
 //! The flight file: `CIRBAFLT`, a little-endian `u32` length, the postcard-encoded
 //! [`Header`] and its CRC-32, then one record per call the process made on its member: a
-//! varint length (held at three bytes) and a byte that checks it, the call (its time as the step from the call before)
-//! with what came back, and the CRC-32 of the two. A process killed mid-write leaves a torn
-//! last record, which a reader leaves out and says so.
+//! varint length (held at three bytes) and a byte that checks it, the call (its time as the
+//! step from the call before) with what came back, and the CRC-32 of the two. A process
+//! killed mid-write leaves a torn last record, which a reader leaves out and says so.
 
 use std::borrow::Cow;
 use std::fs::File;
