@@ -45,7 +45,7 @@ impl std::fmt::Display for RobotId {
 /// Words of a [`MemberSet`]: one bit for every id a swarm can have.
 const SET_WORDS: usize = (MAX_ROBOTS as usize).div_ceil(64);
 // every bit of every word is an id, so no set read from outside holds one that is not
-const _: () = assert!(MAX_ROBOTS as usize % 64 == 0);
+const _: () = assert!((MAX_ROBOTS as usize).is_multiple_of(64));
 
 /// A set of robots, one bit per id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, Serialize, Deserialize)]
