@@ -102,6 +102,13 @@ impl MemberSet {
         self.0.iter().all(|&w| w == 0)
     }
 
+    /// The robots of `ids` (as numbers, from outside); numbers that are no robot's are left out.
+    pub fn of_numbers(ids: impl IntoIterator<Item = u16>) -> Self {
+        ids.into_iter()
+            .filter_map(|n| RobotId::new(n).ok())
+            .collect()
+    }
+
     /// Members in ascending id order.
     pub fn iter(self) -> impl Iterator<Item = RobotId> {
         self.0.into_iter().enumerate().flat_map(|(word, mut bits)| {

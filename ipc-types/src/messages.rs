@@ -76,13 +76,22 @@ pub trait WireBytes: sealed::PlainBytes {
     /// The message whose bytes start with `bytes`, the rest zero; `None` when they are
     /// longer than one message. What [`InUse::wire_bytes_in_use`] kept reads back this way.
     fn from_wire_prefix(bytes: &[u8]) -> Option<Self> {
-        let size = size_of::<Self>();
-        if bytes.len() > size {
+        if bytes.len() > size_of::<Self>() {
             return None;
         }
-        let mut whole = vec![0u8; size];
-        whole[..bytes.len()].copy_from_slice(bytes);
-        Self::from_wire_bytes(&whole)
+        // no buffer of the message's size per call: replay reads every recorded message so
+        let mut whole = core::mem::MaybeUninit::<Self>::zeroed();
+        // SAFETY: `bytes` fits the message, the copy is bytewise, and every bit pattern (the
+        // zeros included) is a value of every field (integers and floats only)
+        #[allow(unsafe_code)]
+        unsafe {
+            core::ptr::copy_nonoverlapping(
+                bytes.as_ptr(),
+                whole.as_mut_ptr().cast::<u8>(),
+                bytes.len(),
+            );
+            Some(whole.assume_init())
+        }
     }
 
     /// The message of `bytes`, or `None` when they are not exactly one message long.

@@ -12,7 +12,7 @@ use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use formation::{MemberSet, RobotId};
+use formation::MemberSet;
 use ipc_types::live_robots;
 use ipc_types::process::{SchedPolicy, monotonic_ns, set_sched_policy};
 use ipc_types::{IpcError, Namespace};
@@ -20,9 +20,7 @@ use tracing::debug;
 
 /// The robots of `ns` whose nodes are alive.
 pub fn alive_robots(ns: &Namespace) -> Result<MemberSet, IpcError> {
-    Ok(live_robots(&ns.nodes()?)
-        .filter_map(|r| RobotId::new(r).ok())
-        .collect())
+    Ok(MemberSet::of_numbers(live_robots(&ns.nodes()?)))
 }
 
 /// A listing's outcome: when it began (CLOCK_MONOTONIC ns) and the robots alive.
@@ -160,6 +158,7 @@ fn wait_until_due(shared: &Shared, period_ns: u64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use formation::RobotId;
     use ipc_types::RemovedOnDrop as Removed;
 
     #[test]

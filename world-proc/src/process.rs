@@ -645,9 +645,7 @@ fn list_once(
     }
     let any_dead = !dead.is_empty();
     *told = dead;
-    let alive: MemberSet = live_robots(&nodes)
-        .filter_map(|r| RobotId::new(r).ok())
-        .collect();
+    let alive = MemberSet::of_numbers(live_robots(&nodes));
     // the set before its time: a reader that takes the time first never pairs a set with a
     // later time than its own listing's, and a listing judged older judges fewer holdings
     for (word, bits) in shown.alive.iter().zip(alive.words()) {
